@@ -1,0 +1,142 @@
+"""The robot model in CPU MuJoCo: structure, size, mass, the six-bar and the scripted jump."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from locust_mjx import constants as C
+from locust_mjx import robot, scene, scripted
+from locust_mjx.linkage import straightness
+
+TARGET_SIZE = np.array([0.177, 0.079, 0.082])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return scene.load_model()
+
+
+@pytest.fixture(scope="module")
+def jump(model):
+    return scripted.run_scripted_jump(model, mujoco.MjData(model))
+
+
+def test_robot_alone_and_scene_load():
+    alone = robot.load_robot()
+    assert alone.nu == 9
+    assert alone.body(C.TORSO).id == 1
+
+
+def test_actuators_in_documented_order(model):
+    names = [model.actuator(i).name for i in range(model.nu)]
+    assert names == list(C.ACTUATORS)
+    for i, joint in enumerate(C.ACTUATED_JOINTS):
+        assert model.actuator_trnid[i, 0] == model.joint(joint).id
+        assert model.jnt_type[model.joint(joint).id] == mujoco.mjtJoint.mjJNT_HINGE
+    assert np.all(model.actuator_ctrlrange == [-1.0, 1.0])
+
+
+def test_every_constant_name_exists(model):
+    for body in (C.TORSO, *C.HIND_BODIES, C.OBSTACLE_BODY, C.TARGET_BODY):
+        model.body(body)
+    for joint in (*C.HIND_PASSIVE_JOINTS, *C.TARSUS_JOINTS):
+        assert model.jnt_type[model.joint(joint).id] == mujoco.mjtJoint.mjJNT_HINGE
+    for site in (*C.FOOT_SITES, C.IMU_SITE):
+        model.site(site)
+    for geom in (*C.FOOT_GEOMS, C.TORSO_GEOM, C.FLOOR_GEOM, C.OBSTACLE_GEOM):
+        model.geom(geom)
+
+
+def test_loops_are_connect_equalities(model):
+    assert model.neq == len(C.LOOP_EQUALITIES) == 4
+    for name in C.LOOP_EQUALITIES:
+        assert model.eq_type[model.equality(name).id] == mujoco.mjtEq.mjEQ_CONNECT
+    # six links per hind leg (torso, femur, extensor, flexor, tibia, coxa) plus the tarsus, and
+    # one actuated hinge for both legs
+    hind_actuated = [j for j in C.ACTUATED_JOINTS if j in C.HIND_BODIES]
+    assert hind_actuated == [C.FEMUR]
+    assert len(C.HIND_PASSIVE_JOINTS) == 8  # 4 tree hinges per side, + 2 connects = 6 passive
+
+
+def test_overall_size_within_5_percent(model):
+    size = robot.overall_size(model, model.key(C.HOME_KEY).qpos)
+    np.testing.assert_allclose(size, TARGET_SIZE, rtol=0.05)
+
+
+def test_mass_is_realistic(model):
+    assert 0.100 <= robot.total_mass(model) <= 0.300
+    # every body with mass has a positive-definite inertia
+    massive = model.body_mass > 0
+    assert np.all(model.body_inertia[massive] > 0)
+
+
+def test_only_feet_and_torso_collide(model):
+    robot_geoms = set(robot.robot_geom_ids(model).tolist())
+    colliders = {g for g in robot_geoms if model.geom_contype[g] or model.geom_conaffinity[g]}
+    assert {model.geom(g).name for g in colliders} == {*C.FOOT_GEOMS, C.TORSO_GEOM}
+    for g in colliders:
+        assert mujoco.mjtGeom(model.geom_type[g]) in (mujoco.mjtGeom.mjGEOM_SPHERE,
+                                                      mujoco.mjtGeom.mjGEOM_CAPSULE,
+                                                      mujoco.mjtGeom.mjGEOM_BOX)
+
+
+def test_options_tuned_for_mjx(model):
+    assert model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
+    assert model.opt.iterations <= 8
+    assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+
+
+def sweep_femur(model, n_steps=1500):
+    """Drive the femur slowly through its range with gravity off; record foot path and loops."""
+    m = mujoco.MjModel.from_xml_path(str(C.ROBOT_XML))
+    m.opt.gravity[:] = 0
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(C.HOME_KEY).id)
+    lo, hi = m.jnt_range[m.joint(C.FEMUR).id]
+    qadr, dadr = m.jnt_qposadr[m.joint(C.FEMUR).id], m.jnt_dofadr[m.joint(C.FEMUR).id]
+    torso = m.body(C.TORSO).id
+    foot, residuals = [], []
+    for i in range(n_steps):
+        goal = lo + (hi - lo) * min(1.0, i / (0.9 * n_steps))
+        d.ctrl[C.HIND_ACTUATOR_ID] = np.clip(20 * (goal - d.qpos[qadr]) - 0.5 * d.qvel[dadr], -1, 1)
+        mujoco.mj_step(m, d)
+        rot = d.xmat[torso].reshape(3, 3)
+        foot.append(rot.T @ (d.site(C.HIND_FOOT_SITES[0]).xpos - d.xpos[torso]))
+        residuals.append(robot.loop_residuals(m, d).max())
+    return np.array(foot), np.array(residuals), d.qpos[qadr], (lo, hi)
+
+
+@pytest.fixture(scope="module")
+def sweep(model):
+    return sweep_femur(model)
+
+
+def test_sweep_covers_the_range(sweep):
+    _, _, q_end, (lo, hi) = sweep
+    assert q_end == pytest.approx(hi, abs=0.03)
+
+
+def test_loop_closure_over_sweep(sweep):
+    _, residuals, _, _ = sweep
+    assert residuals.max() < 1e-3
+
+
+def test_foot_path_is_straight(sweep):
+    foot, _, _, _ = sweep
+    path = foot[:, [0, 2]]
+    assert np.linalg.norm(path[-1] - path[0]) > 0.06  # a real stroke
+    assert straightness(path) < 0.05
+
+
+def test_scripted_jump_reaches_80_cm(jump):
+    assert jump["distance"] >= 0.80
+
+
+def test_loop_closure_over_scripted_jump(jump):
+    assert jump["max_loop_residual"] < 1e-3
+
+
+def test_scripted_jump_power_is_plausible(model, jump):
+    """About 0.4 W/g: the peak mechanical power stays under 0.5 W per gram of robot."""
+    grams = robot.total_mass(model) * 1000
+    assert jump["peak_power"] / grams < 0.5
