@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
@@ -66,3 +68,35 @@ def loop_residuals(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         p2 = data.xpos[b2] + data.xmat[b2].reshape(3, 3) @ model.eq_data[eq, 3:6]
         out.append(np.linalg.norm(p1 - p2))
     return np.asarray(out)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A slow sweep of the femur through its range (gravity off, body floating)."""
+
+    femur: np.ndarray  # (T,) femur angle, rad
+    foot: np.ndarray  # (T, 3) left hind foot in the torso frame, m
+    loop_residual: np.ndarray  # (T,) largest loop-closure residual, m
+    femur_range: tuple[float, float]
+
+
+def sweep_femur(n_steps: int = 1500, path=C.ROBOT_XML) -> Sweep:
+    """Drive the femur by PD from its lower to its upper limit over ``n_steps`` physics steps."""
+    m = mujoco.MjModel.from_xml_path(str(path))
+    m.opt.gravity[:] = 0
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(C.HOME_KEY).id)
+    joint = m.joint(C.FEMUR).id
+    lo, hi = m.jnt_range[joint]
+    qadr, dadr = m.jnt_qposadr[joint], m.jnt_dofadr[joint]
+    torso = m.body(C.TORSO).id
+    femur, foot, residual = [], [], []
+    for i in range(n_steps):
+        goal = lo + (hi - lo) * min(1.0, i / (0.9 * n_steps))
+        d.ctrl[C.HIND_ACTUATOR_ID] = np.clip(20 * (goal - d.qpos[qadr]) - 0.02 * d.qvel[dadr], -1, 1)
+        mujoco.mj_step(m, d)
+        rot = d.xmat[torso].reshape(3, 3)
+        femur.append(d.qpos[qadr])
+        foot.append(rot.T @ (d.site(C.HIND_FOOT_SITES[0]).xpos - d.xpos[torso]))
+        residual.append(loop_residuals(m, d).max())
+    return Sweep(np.array(femur), np.array(foot), np.array(residual), (float(lo), float(hi)))

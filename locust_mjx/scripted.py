@@ -1,19 +1,24 @@
-"""Hand-written controllers that need no learning: a home-holding PD and an open-loop jump.
+"""Hand-written controllers that need no learning: a home-holding PD and a scripted jump.
 
 They show what the robot can do (docs/robot.md), and the tests use them as known inputs.
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from locust_mjx import constants as C
+from locust_mjx.robot import loop_residuals, total_mass
 
 HOLD_KP = np.array([4.0] * 8 + [8.0])  # action units per rad
-HOLD_KD = np.array([0.05] * 8 + [0.1])  # action units per rad/s
+# Damping gains stay well under 2 * inertia / timestep (about 0.1 here): an explicit PD on these
+# light joints with more damping than that oscillates step to step.
+HOLD_KD = np.array([0.02] * 8 + [0.02])  # action units per rad/s
 
-JUMP_PUSH_S = 0.06  # femur at full torque for this long
+JUMP_PUSH_S = 0.08  # the femur pushes for this long
 JUMP_TUCK = -0.4  # then pulls the hind legs back in, for the flight
+POWER_PER_GRAM = 0.4  # W/g: the motor power a robot of this kind carries
 
 
 def actuated_qpos_adr(model) -> np.ndarray:
@@ -29,10 +34,14 @@ def hold_action(q: np.ndarray, qd: np.ndarray, q_home: np.ndarray) -> np.ndarray
     return np.clip(HOLD_KP * (q_home - q) - HOLD_KD * qd, -1.0, 1.0)
 
 
-def jump_action(t: float) -> np.ndarray:
-    """Open-loop jump: hind legs at full torque for ``JUMP_PUSH_S``, then tucked; forelimbs idle."""
+def jump_action(t: float, femur_speed: float, max_torque: float, max_power: float) -> np.ndarray:
+    """Scripted jump: the femur pushes for ``JUMP_PUSH_S`` at full torque, capped so that its
+    power stays under ``max_power`` (a motor's torque-speed limit), then tucks; forelimbs idle."""
     action = np.zeros(C.NUM_ACTUATORS)
-    action[C.HIND_ACTUATOR_ID] = 1.0 if t < JUMP_PUSH_S else JUMP_TUCK
+    if t < JUMP_PUSH_S:
+        action[C.HIND_ACTUATOR_ID] = min(1.0, max_power / (max_torque * max(abs(femur_speed), 1e-6)))
+    else:
+        action[C.HIND_ACTUATOR_ID] = JUMP_TUCK
     return action
 
 
@@ -46,6 +55,13 @@ def feet_down(model, data) -> bool:
     return False
 
 
+def _step_or_raise(model, data) -> None:
+    """mj_step, but stop at a divergence instead of MuJoCo's silent reset to qpos0."""
+    mujoco.mj_step(model, data)
+    if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        raise FloatingPointError(f"the simulation diverged at t = {data.time:.4f} s")
+
+
 SETTLE_S = 0.2  # the robot first settles on its feet under the hold PD
 MIN_FLIGHT_S = 0.01  # contact-free this long counts as flight (feet flicker at push-off)
 
@@ -53,26 +69,25 @@ MIN_FLIGHT_S = 0.01  # contact-free this long counts as flight (feet flicker at 
 def run_scripted_jump(model, data, duration: float = 1.5) -> dict:
     """Settle in ``home``, play :func:`jump_action` in CPU MuJoCo, and measure the jump.
 
-    Returns the torso x at the first touch-down after a flight (``distance``), the flight time,
+    The femur's power is capped at ``POWER_PER_GRAM`` times the robot's mass. Returns the torso
+    x travelled at the first touch-down after a flight (``distance``), the flight time,
     the apex height, the peak total actuator power |tau * omega| (W) and the largest loop-closure
     residual (m) over the whole run.
     """
-    import mujoco  # noqa: PLC0415
-
-    from locust_mjx.robot import loop_residuals  # noqa: PLC0415
-
     mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
     qa, da = actuated_qpos_adr(model), actuated_dof_adr(model)
     q_home = data.qpos[qa].copy()
     while data.time < SETTLE_S:
         data.ctrl[:] = hold_action(data.qpos[qa], data.qvel[da], q_home)
-        mujoco.mj_step(model, data)
+        _step_or_raise(model, data)
     start_x, t0 = float(data.qpos[0]), data.time
+    max_torque = float(model.actuator_gear[C.HIND_ACTUATOR_ID, 0])
+    max_power = POWER_PER_GRAM * total_mass(model) * 1e3
     airborne_at = landed = clear_since = None
     peak_power = max_residual = apex = 0.0
     while data.time < t0 + duration:
-        data.ctrl[:] = jump_action(data.time - t0)
-        mujoco.mj_step(model, data)
+        data.ctrl[:] = jump_action(data.time - t0, data.qvel[da[-1]], max_torque, max_power)
+        _step_or_raise(model, data)
         peak_power = max(peak_power, float(np.abs(data.actuator_force * data.actuator_velocity).sum()))
         max_residual = max(max_residual, float(loop_residuals(model, data).max()))
         apex = max(apex, float(data.qpos[2]))

@@ -5,7 +5,9 @@ Both must be in place before JAX is imported anywhere, so they live at the top o
 
 import os
 
-from locust_mjx.runtime import configure_cpu_runtime
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from locust_mjx.runtime import configure_cpu_runtime  # noqa: E402
 
 configure_cpu_runtime()
-os.environ.setdefault("MPLBACKEND", "Agg")

@@ -27,8 +27,8 @@ def controls(n_steps):
     """A smooth open-loop sequence: forelimbs sway, the femur pushes gently then relaxes."""
     t = np.arange(n_steps)[:, None] * 0.001
     phase = np.arange(9)[None, :]
-    u = 0.3 * np.sin(2 * np.pi * 3 * t + phase)
-    u[:, 8] = 0.25 * np.sin(np.pi * t[:, 0] / 0.2)
+    u = 0.2 * np.sin(2 * np.pi * 3 * t + phase)
+    u[:, 8] = 0.1 * np.sin(np.pi * t[:, 0] / 0.2)
     return u
 
 

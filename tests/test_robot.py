@@ -86,44 +86,23 @@ def test_options_tuned_for_mjx(model):
     assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
 
 
-def sweep_femur(model, n_steps=1500):
-    """Drive the femur slowly through its range with gravity off; record foot path and loops."""
-    m = mujoco.MjModel.from_xml_path(str(C.ROBOT_XML))
-    m.opt.gravity[:] = 0
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(C.HOME_KEY).id)
-    lo, hi = m.jnt_range[m.joint(C.FEMUR).id]
-    qadr, dadr = m.jnt_qposadr[m.joint(C.FEMUR).id], m.jnt_dofadr[m.joint(C.FEMUR).id]
-    torso = m.body(C.TORSO).id
-    foot, residuals = [], []
-    for i in range(n_steps):
-        goal = lo + (hi - lo) * min(1.0, i / (0.9 * n_steps))
-        d.ctrl[C.HIND_ACTUATOR_ID] = np.clip(20 * (goal - d.qpos[qadr]) - 0.5 * d.qvel[dadr], -1, 1)
-        mujoco.mj_step(m, d)
-        rot = d.xmat[torso].reshape(3, 3)
-        foot.append(rot.T @ (d.site(C.HIND_FOOT_SITES[0]).xpos - d.xpos[torso]))
-        residuals.append(robot.loop_residuals(m, d).max())
-    return np.array(foot), np.array(residuals), d.qpos[qadr], (lo, hi)
-
-
 @pytest.fixture(scope="module")
-def sweep(model):
-    return sweep_femur(model)
+def sweep():
+    return robot.sweep_femur()
 
 
 def test_sweep_covers_the_range(sweep):
-    _, _, q_end, (lo, hi) = sweep
-    assert q_end == pytest.approx(hi, abs=0.03)
+    lo, hi = sweep.femur_range
+    assert sweep.femur[0] == pytest.approx(lo, abs=0.01)
+    assert sweep.femur[-1] == pytest.approx(hi, abs=0.03)
 
 
 def test_loop_closure_over_sweep(sweep):
-    _, residuals, _, _ = sweep
-    assert residuals.max() < 1e-3
+    assert sweep.loop_residual.max() < 1e-3
 
 
 def test_foot_path_is_straight(sweep):
-    foot, _, _, _ = sweep
-    path = foot[:, [0, 2]]
+    path = sweep.foot[:, [0, 2]]
     assert np.linalg.norm(path[-1] - path[0]) > 0.06  # a real stroke
     assert straightness(path) < 0.05
 
@@ -137,6 +116,6 @@ def test_loop_closure_over_scripted_jump(jump):
 
 
 def test_scripted_jump_power_is_plausible(model, jump):
-    """About 0.4 W/g: the peak mechanical power stays under 0.5 W per gram of robot."""
+    """The 80 cm jump needs no more than about 0.4 W per gram of robot (all motors together)."""
     grams = robot.total_mass(model) * 1000
-    assert jump["peak_power"] / grams < 0.5
+    assert jump["peak_power"] / grams < 0.42

@@ -38,7 +38,7 @@ FORE_FOOT_R = 0.005
 FORE_LINK_MASS = 0.003
 # --- actuators (Nm at |action| = 1) --------------------------------------------------------
 FORE_TORQUE = 0.3
-FEMUR_TORQUE = 1.0
+FEMUR_TORQUE = 1.5
 ARMATURE_MOTOR = 5e-5  # reflected rotor inertia of a geared micro motor (kg m^2)
 ARMATURE_PASSIVE = 1e-6
 
@@ -51,10 +51,15 @@ def xz(p, y=0.0):
     return (p[0], y, p[1])
 
 
-def capsule(name, frm, to, r, mass, cls="visual"):
+COLORS = {"fore": "0.85 0.6 0.25 1", "femur": "0.8 0.2 0.2 1", "extensor": "0.2 0.4 0.8 1",
+          "flexor": "0.3 0.75 0.8 1", "tibia": "0.55 0.3 0.7 1", "coxa": "0.85 0.75 0.2 1",
+          "foot": "0.15 0.15 0.15 1"}
+
+
+def capsule(name, frm, to, r, mass, part, cls="visual"):
     n = f' name="{name}"' if name else ""
     return (f'<geom{n} class="{cls}" type="capsule" fromto="{fmt(frm)} {fmt(to)}" size="{r}" '
-            f'mass="{mass:.6g}"/>')
+            f'mass="{mass:.6g}" rgba="{COLORS[part]}"/>')
 
 
 def leg_points():
@@ -67,9 +72,9 @@ def hind_side(p, s, y):
     """Bodies of one side hanging from the femur, and its flexor / coxa rockers on the torso."""
     a, b, c, d, e = (np.asarray(p[k]) for k in "ABCDE")
     m = HIND_MASS
-    ext = [capsule(None, xz((0, 0)), xz(b - a), HIND_R, m["extensor"] / 3),
-           capsule(None, xz((0, 0)), xz(c - a), HIND_R, m["extensor"] / 3),
-           capsule(None, xz(b - a), xz(c - a), HIND_R, m["extensor"] / 3)]
+    ext = [capsule(None, xz((0, 0)), xz(b - a), HIND_R, m["extensor"] / 3, "extensor"),
+           capsule(None, xz((0, 0)), xz(c - a), HIND_R, m["extensor"] / 3, "extensor"),
+           capsule(None, xz(b - a), xz(c - a), HIND_R, m["extensor"] / 3, "extensor")]
     heel, toe, pad_r = TARSUS
     chain = f"""
       <body name="extensor_{s}" pos="{fmt(xz(a, y))}">
@@ -77,10 +82,10 @@ def hind_side(p, s, y):
         {chr(10).join("        " + g for g in ext).strip()}
         <body name="tibia_{s}" pos="{fmt(xz(c - a))}">
           <joint name="tibia_{s}" class="passive"/>
-          {capsule(None, xz((0, 0)), xz(e - c), HIND_R, m["tibia"])}
+          {capsule(None, xz((0, 0)), xz(e - c), HIND_R, m["tibia"], "tibia")}
           <body name="tarsus_{s}" pos="{fmt(xz(e - c))}">
             <joint name="tarsus_{s}" class="tarsus"/>
-            {capsule(f"tarsus_{s}_foot", (heel, 0, 0), (toe, 0, 0), pad_r, m["tarsus"], "foot")}
+            {capsule(f"tarsus_{s}_foot", (heel, 0, 0), (toe, 0, 0), pad_r, m["tarsus"], "foot", "foot")}
             <site name="hind_foot_{s}" pos="0 0 0" size="0.004"/>
           </body>
         </body>
@@ -90,11 +95,11 @@ def hind_side(p, s, y):
     rockers = f"""
     <body name="flexor_{s}" pos="{fmt(xz(f + o4, y))}">
       <joint name="flexor_{s}" class="passive"/>
-      {capsule(None, xz((0, 0)), xz(b - o4), HIND_R * 0.8, m["flexor"])}
+      {capsule(None, xz((0, 0)), xz(b - o4), HIND_R * 0.8, m["flexor"], "flexor")}
     </body>
     <body name="coxa_{s}" pos="{fmt(xz(f + o6, y))}">
       <joint name="coxa_{s}" class="passive"/>
-      {capsule(None, xz((0, 0)), xz(d - o6), HIND_R * 0.8, m["coxa"])}
+      {capsule(None, xz((0, 0)), xz(d - o6), HIND_R * 0.8, m["coxa"], "coxa")}
     </body>"""
     loops = (f'<connect name="loop_b_{s}" body1="flexor_{s}" body2="extensor_{s}" '
              f'anchor="{fmt(xz(b - o4))}"/>\n    '
@@ -125,19 +130,21 @@ def build():
         fore.append(f"""
     <body name="{name}_l1" pos="{fmt((x, y, FORE_MOUNT_Z))}">
       <joint name="{name}_l1" class="fore_l1"/>
-      {capsule(None, (0, 0, 0), xz(v1), FORE_R, FORE_LINK_MASS)}
+      {capsule(None, (0, 0, 0), xz(v1), FORE_R, FORE_LINK_MASS, "fore")}
       <body name="{name}_l2" pos="{fmt(xz(v1))}">
         <joint name="{name}_l2" class="fore_l2"/>
-        {capsule(None, (0, 0, 0), xz(v2), FORE_R, FORE_LINK_MASS * 0.8)}
+        {capsule(None, (0, 0, 0), xz(v2), FORE_R, FORE_LINK_MASS * 0.8, "fore")}
         <geom name="{name}_foot" class="foot" type="sphere" pos="{fmt(xz(v2))}" size="{FORE_FOOT_R}" mass="{FORE_LINK_MASS * 0.2:.6g}"/>
         <site name="fore_foot_{i}" pos="{fmt(xz(v2))}" size="0.004"/>
       </body>
     </body>""")
     a = np.asarray(p["A"])
-    femur_geoms = [capsule(None, (0, -HIND_Y, 0), (0, HIND_Y, 0), HIND_R, HIND_MASS["femur"] / 3)]
+    femur_geoms = [capsule(None, (0, -HIND_Y, 0), (0, HIND_Y, 0), HIND_R, HIND_MASS["femur"] / 3,
+                           "femur")]
     chains, rockers, loops = [], [], []
     for s, y in (("l", HIND_Y), ("r", -HIND_Y)):
-        femur_geoms.append(capsule(None, (0, y, 0), xz(a, y), HIND_R, HIND_MASS["femur"] / 3))
+        femur_geoms.append(capsule(None, (0, y, 0), xz(a, y), HIND_R, HIND_MASS["femur"] / 3,
+                                   "femur"))
         c, r, lp = hind_side(p, s, y)
         chains.append(c)
         rockers.append(r)
@@ -158,14 +165,14 @@ def build():
     <flag eulerdamp="disable"/>
   </option>
   <default>
-    <geom contype="0" conaffinity="0" rgba="0.75 0.55 0.2 1"/>
+    <geom contype="0" conaffinity="0"/>
     <!-- stiff limits and loop closures: the light links have little inertia, so MuJoCo's
          default (solref 0.02) lets 1 N m push a limit by 0.6 rad; 0.002 s = 2 timesteps -->
     <joint type="hinge" axis="0 -1 0" solreflimit="0.002 1"/>
     <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
     <default class="visual"><geom group="1"/></default>
     <default class="foot">
-      <geom contype="1" conaffinity="0" group="3" friction="0.9 0.01 0.001" rgba="0.2 0.2 0.2 1"/>
+      <geom contype="1" conaffinity="0" group="0" friction="0.9 0.01 0.001" rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="passive"><joint damping="0.001" armature="{ARMATURE_PASSIVE}"/></default>
     <default class="tarsus">

@@ -10,14 +10,14 @@
     <flag eulerdamp="disable"/>
   </option>
   <default>
-    <geom contype="0" conaffinity="0" rgba="0.75 0.55 0.2 1"/>
+    <geom contype="0" conaffinity="0"/>
     <!-- stiff limits and loop closures: the light links have little inertia, so MuJoCo's
          default (solref 0.02) lets 1 N m push a limit by 0.6 rad; 0.002 s = 2 timesteps -->
     <joint type="hinge" axis="0 -1 0" solreflimit="0.002 1"/>
     <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
     <default class="visual"><geom group="1"/></default>
     <default class="foot">
-      <geom contype="1" conaffinity="0" group="3" friction="0.9 0.01 0.001" rgba="0.2 0.2 0.2 1"/>
+      <geom contype="1" conaffinity="0" group="0" friction="0.9 0.01 0.001" rgba="0.15 0.15 0.15 1"/>
     </default>
     <default class="passive"><joint damping="0.001" armature="1e-06"/></default>
     <default class="tarsus">
@@ -41,75 +41,75 @@
       <site name="imu" pos="0 0 0" size="0.005"/>
       <body name="fore0_l1" pos="0.045 0.03 -0.005">
       <joint name="fore0_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore0_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore0_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore0_foot" class="foot" type="sphere" pos="-0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_0" pos="-0.025394 0 -0.0309054" size="0.004"/>
       </body>
     </body>
     <body name="fore1_l1" pos="0.045 -0.03 -0.005">
       <joint name="fore1_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore1_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore1_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore1_foot" class="foot" type="sphere" pos="-0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_1" pos="-0.025394 0 -0.0309054" size="0.004"/>
       </body>
     </body>
     <body name="fore2_l1" pos="0.005 0.03 -0.005">
       <joint name="fore2_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore2_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore2_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore2_foot" class="foot" type="sphere" pos="0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_2" pos="0.025394 0 -0.0309054" size="0.004"/>
       </body>
     </body>
     <body name="fore3_l1" pos="0.005 -0.03 -0.005">
       <joint name="fore3_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore3_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore3_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore3_foot" class="foot" type="sphere" pos="0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_3" pos="0.025394 0 -0.0309054" size="0.004"/>
       </body>
     </body>
       <body name="femur" pos="-0.02 0 -0.013">
         <joint name="femur" class="femur"/>
-        <geom class="visual" type="capsule" fromto="0 -0.035 0 0 0.035 0" size="0.0045" mass="0.002"/>
-        <geom class="visual" type="capsule" fromto="0 0.035 0 -0.0262389 0.035 -0.0102896" size="0.0045" mass="0.002"/>
-        <geom class="visual" type="capsule" fromto="0 -0.035 0 -0.0262389 -0.035 -0.0102896" size="0.0045" mass="0.002"/>
+        <geom class="visual" type="capsule" fromto="0 -0.035 0 0 0.035 0" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
+        <geom class="visual" type="capsule" fromto="0 0.035 0 -0.0262389 0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
+        <geom class="visual" type="capsule" fromto="0 -0.035 0 -0.0262389 -0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
         <body name="extensor_l" pos="-0.0262389 0.035 -0.0102896">
         <joint name="extensor_l" class="passive"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333"/>
-        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
         <body name="tibia_l" pos="-0.0570629 0 0.0241186">
           <joint name="tibia_l" class="passive"/>
-          <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004"/>
+          <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
           <body name="tarsus_l" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_l" class="tarsus"/>
-            <geom name="tarsus_l_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001"/>
+            <geom name="tarsus_l_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001" rgba="0.15 0.15 0.15 1"/>
             <site name="hind_foot_l" pos="0 0 0" size="0.004"/>
           </body>
         </body>
       </body>
       <body name="extensor_r" pos="-0.0262389 -0.035 -0.0102896">
         <joint name="extensor_r" class="passive"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333"/>
-        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
         <body name="tibia_r" pos="-0.0570629 0 0.0241186">
           <joint name="tibia_r" class="passive"/>
-          <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004"/>
+          <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
           <body name="tarsus_r" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_r" class="tarsus"/>
-            <geom name="tarsus_r_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001"/>
+            <geom name="tarsus_r_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001" rgba="0.15 0.15 0.15 1"/>
             <site name="hind_foot_r" pos="0 0 0" size="0.004"/>
           </body>
         </body>
@@ -117,19 +117,19 @@
       </body>
       <body name="flexor_l" pos="-0.019327 0.035 0.0107352">
       <joint name="flexor_l" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
     </body>
     <body name="coxa_l" pos="-0.0150825 0.035 -0.0197969">
       <joint name="coxa_l" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
     </body>
     <body name="flexor_r" pos="-0.019327 -0.035 0.0107352">
       <joint name="flexor_r" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
     </body>
     <body name="coxa_r" pos="-0.0150825 -0.035 -0.0197969">
       <joint name="coxa_r" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002"/>
+      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
     </body>
     </body>
   </worldbody>
@@ -148,7 +148,7 @@
     <motor name="fore2_l2" joint="fore2_l2" gear="0.3" ctrlrange="-1 1"/>
     <motor name="fore3_l1" joint="fore3_l1" gear="0.3" ctrlrange="-1 1"/>
     <motor name="fore3_l2" joint="fore3_l2" gear="0.3" ctrlrange="-1 1"/>
-    <motor name="femur" joint="femur" gear="1.0" ctrlrange="-1 1"/>
+    <motor name="femur" joint="femur" gear="1.5" ctrlrange="-1 1"/>
   </actuator>
   <keyframe>
     <key name="home" qpos="0 0 0.06548 1 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>

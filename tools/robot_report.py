@@ -1,0 +1,50 @@
+"""Measure the robot for docs/robot.md: size, mass, torques, foot-path straightness, loop
+closure, the scripted jump and a timestep study. Run: ``python tools/robot_report.py``."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+
+from locust_mjx import constants as C
+from locust_mjx import robot, scene, scripted
+from locust_mjx.linkage import straightness
+
+
+def jump_at_timestep(dt: float) -> dict:
+    model = scene.load_model()
+    model.opt.timestep = dt
+    # refsafe keeps constraint time constants >= 2 dt; keep them at 2 dt as in the XML
+    model.eq_solref[:, 0] = max(2 * dt, 0.002)
+    model.jnt_solref[:, 0] = np.where(model.jnt_limited, max(2 * dt, 0.002), model.jnt_solref[:, 0])
+    try:
+        return scripted.run_scripted_jump(model, mujoco.MjData(model))
+    except FloatingPointError as err:
+        return {"diverged": str(err)}
+
+
+def main():
+    model = scene.load_model()
+    sweep = robot.sweep_femur()
+    path = sweep.foot[:, [0, 2]]
+    chord = path[-1] - path[0]
+    report = {
+        "size_m": robot.overall_size(model, model.key(C.HOME_KEY).qpos).round(4).tolist(),
+        "mass_kg": round(robot.total_mass(model), 4),
+        "torque_limits_Nm": {n: float(model.actuator_gear[i, 0]) for i, n in enumerate(C.ACTUATORS)},
+        "femur_range_rad": sweep.femur_range,
+        "foot_stroke_m": round(float(np.linalg.norm(chord)), 4),
+        "foot_chord_angle_deg": round(float(np.degrees(np.arctan2(chord[1], chord[0]))), 1),
+        "straightness": round(straightness(path), 5),
+        "sweep_max_loop_residual_m": float(sweep.loop_residual.max()),
+        "scripted_jump": scripted.run_scripted_jump(model, mujoco.MjData(model)),
+        "timestep_study": {str(dt): jump_at_timestep(dt) for dt in (0.0005, 0.001, 0.002)},
+    }
+    report["peak_power_W_per_g"] = report["scripted_jump"]["peak_power"] / (report["mass_kg"] * 1e3)
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
