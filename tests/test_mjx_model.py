@@ -86,10 +86,12 @@ def test_put_model_and_batch_is_finite(mjx_qpos):
 
 
 def test_each_env_sees_its_own_obstacle(mjx_qpos):
-    """Robots started on platforms of different heights stay on them: per-env geometry works."""
-    for i, task in enumerate(TASKS):
-        start_z = task[2] if task[0] == scene.DOWN else 0.0
-        assert mjx_qpos[i, -1, 2] == pytest.approx(0.0655 + start_z, abs=0.01)
+    """Robots started on platforms of different heights stay on them, and the same controls
+    lift each by the same amount above its own surface: per-env geometry works in one batch."""
+    start_z = np.where(TASKS[:, 0] == scene.DOWN, TASKS[:, 2], 0.0)
+    rise = mjx_qpos[:, -1, 2] - start_z
+    assert np.ptp(rise) < 0.005, rise
+    assert rise.min() > 0.04  # standing on its feet, not fallen through
 
 
 def test_mjx_agrees_with_cpu(model, mjx_qpos):

@@ -8,15 +8,14 @@ frame sits on its joint with the torso's orientation, so the loops are assembled
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from locust_mjx.linkage import SixBar, solve
+from locust_mjx.linkage import solve
+from locust_mjx.robot_design import DESIGN, design_leg
 
 ROOT = Path(__file__).resolve().parents[1]
-DESIGN = json.loads((ROOT / "tools" / "hindleg_design.json").read_text())
 OUT = ROOT / "xml" / "locust.xml"
 
 # --- body and limbs (metres, kilograms) ---------------------------------------------------
@@ -63,9 +62,7 @@ def capsule(name, frm, to, r, mass, part, cls="visual"):
 
 
 def leg_points():
-    leg = SixBar(**{k: tuple(v) if isinstance(v, list) else v for k, v in DESIGN["leg"].items()})
-    p = {k: v[0] for k, v in solve(leg, np.array([DESIGN["theta0"]])).items()}
-    return p
+    return {k: v[0] for k, v in solve(design_leg(), np.array([DESIGN["theta0"]])).items()}
 
 
 def hind_side(p, s, y):

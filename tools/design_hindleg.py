@@ -4,7 +4,7 @@ Run: ``python tools/design_hindleg.py`` (about 6 minutes on 2 cores). Prints the
 its straightness and saves it to ``tools/hindleg_design.json``; ``tools/build_robot_xml.py`` turns
 that into ``xml/locust.xml``; ``docs/robot.md`` documents the result.
 
-Requirements encoded as penalties: the foot chord points backward and down at about 50 degrees
+Requirements encoded as penalties: the foot chord points backward and down at about 60 degrees
 (so the thrust line passes near the centre of mass), the stroke is at least 7 cm, every pivot on
 the torso lies inside the torso, every link is 1-9 cm, the foot advances monotonically, and both
 closing joints keep a transmission angle away from the dead-centre positions.
@@ -22,7 +22,7 @@ from scipy.optimize import differential_evolution
 from locust_mjx.linkage import SixBar, solve, straightness
 
 DESIGN_JSON = Path(__file__).with_name("hindleg_design.json")
-CHORD_ANGLE = np.deg2rad(-130.0)  # backward and down, 50 deg below horizontal
+CHORD_ANGLE = np.deg2rad(-120.0)  # backward and down, 60 deg below horizontal
 MIN_STROKE = 0.075
 BOUNDS = [
     (0.025, 0.06),  # femur

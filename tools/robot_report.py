@@ -10,7 +10,8 @@ import numpy as np
 
 from locust_mjx import constants as C
 from locust_mjx import robot, scene, scripted
-from locust_mjx.linkage import straightness
+from locust_mjx.linkage import solve, straightness
+from locust_mjx.robot_design import DESIGN, design_leg
 
 
 def jump_at_timestep(dt: float) -> dict:
@@ -23,6 +24,16 @@ def jump_at_timestep(dt: float) -> dict:
         return scripted.run_scripted_jump(model, mujoco.MjData(model))
     except FloatingPointError as err:
         return {"diverged": str(err)}
+
+
+def link_lengths_mm() -> dict:
+    """Pivot-to-pivot lengths of the six-bar at the crouch, from the design geometry."""
+    pts = {k: v[0] for k, v in solve(design_leg(), np.array([DESIGN["theta0"]])).items()}
+    pairs = {"femur F-A": "FA", "extensor A-B": "AB", "extensor A-C": "AC", "extensor B-C": "BC",
+             "flexor O4-B": ("O4", "B"), "tibia C-D": "CD", "tibia C-E (foot)": "CE",
+             "coxa O6-D": ("O6", "D"), "torso F-O4": ("F", "O4"), "torso F-O6": ("F", "O6")}
+    return {name: round(float(np.linalg.norm(pts[a] - pts[b])) * 1e3, 1)
+            for name, (a, b) in pairs.items()}
 
 
 def main():
@@ -38,6 +49,8 @@ def main():
         "foot_stroke_m": round(float(np.linalg.norm(chord)), 4),
         "foot_chord_angle_deg": round(float(np.degrees(np.arctan2(chord[1], chord[0]))), 1),
         "straightness": round(straightness(path), 5),
+        "design_straightness": round(DESIGN["straightness"], 5),
+        "links_mm": link_lengths_mm(),
         "sweep_max_loop_residual_m": float(sweep.loop_residual.max()),
         "scripted_jump": scripted.run_scripted_jump(model, mujoco.MjData(model)),
         "timestep_study": {str(dt): jump_at_timestep(dt) for dt in (0.0005, 0.001, 0.002)},
