@@ -18,11 +18,11 @@ array operators and ``where``, selected through the ``xp`` argument.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
+from flax import struct
 
 from locust_mjx import constants as C
 
@@ -34,7 +34,7 @@ OBSTACLE_HALF_WIDTH = 0.3  # along y: wide enough that the robot cannot go round
 PARKED_Z = -1.0  # where the box waits, under the floor, when the task has none
 
 
-@dataclass(frozen=True)
+@struct.dataclass
 class Layout:
     """Scene fields for one task (arrays of NumPy or JAX, batched or not)."""
 
@@ -88,7 +88,7 @@ def apply_layout_cpu(model: mujoco.MjModel, data: mujoco.MjData, lay: Layout,
 
 def check_box_fits(half: np.ndarray, limit: np.ndarray) -> None:
     """Raise if a box is larger than the compiled one (collision culling would miss it)."""
-    if np.any(np.asarray(half) > limit + 1e-9):
+    if np.any(np.asarray(half) > limit + 1e-6):  # float32 sizes may round up
         raise ValueError(f"obstacle half sizes {np.round(half, 4).tolist()} exceed the compiled "
                          f"maximum {limit.tolist()} of geom '{C.OBSTACLE_GEOM}' in scene.xml")
 

@@ -1,0 +1,130 @@
+"""Typed configuration of the environment (training configs join it in their own issue).
+
+Every field has a docstring; ``validate`` raises an error that names a bad value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from locust_mjx.tasks import FixedTask, TaskRanges
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the reward terms; each weighted term is logged as ``reward/<name>``."""
+
+    track: float = 1.0
+    """(a) target tracking, every stage: exp(-horizontal distance / ``track_scale``)"""
+    cooperation: float = 0.5
+    """(b) take-off: penalty on the mismatch of fore- and hind-limb joint rates"""
+    posture: float = 0.05
+    """(c) every stage: penalty on squared roll, pitch and yaw rates (rad/s)^2 / 100"""
+    recontract: float = 0.5
+    """(d) soaring and landing, above ``recontract_height``: penalty on hind extension"""
+    settle: float = 50.0
+    """terminal: bonus on settling upright, times exp(-landing error / ``settle_scale``)"""
+    flip: float = 20.0
+    """terminal: penalty on flipping over"""
+    hit: float = 1.0
+    """per step: penalty while the torso touches the obstacle"""
+    energy: float = 0.0
+    """per step: penalty per joule of actuator work (used by the walking task)"""
+    flight: float = 0.0
+    """per step: penalty while no foot touches the ground (the walking task: no jumping)"""
+    progress: float = 0.0
+    """per step: reward per metre of progress toward the target (the walking task)"""
+
+
+SIM_TERMS = ("cooperation", "posture", "recontract")
+
+
+@dataclass(frozen=True)
+class InitNoise:
+    """Uniform noise on the initial state, each a half-width."""
+
+    joint: float = 0.05
+    """forelimb joint angles (rad); the hind six-bar starts assembled at its crouch"""
+    position: float = 0.01
+    """torso x and y (m)"""
+    yaw: float = 0.05
+    """torso heading (rad)"""
+    tilt: float = 0.02
+    """torso roll and pitch (rad)"""
+    lin_vel: float = 0.05
+    """torso linear velocity (m/s)"""
+    ang_vel: float = 0.1
+    """torso angular velocity (rad/s)"""
+    joint_vel: float = 0.1
+    """forelimb joint velocities (rad/s)"""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The jumping (or walking) environment."""
+
+    mode: str = "jump"
+    """``jump`` or ``walk`` (flat ground, no flight, energy penalised)"""
+    sim: bool = True
+    """the stage incentive mechanism; False gives JCA* (tracking and terminal terms only)"""
+    control_dt: float = 0.01
+    """seconds per action; physics substeps = control_dt / model timestep (1 ms)"""
+    episode_seconds: float = 1.5
+    """time limit (a truncation, not a termination)"""
+    tasks: TaskRanges = field(default_factory=TaskRanges)
+    """what episodes are sampled from"""
+    fixed_task: FixedTask | None = None
+    """when set, every episode uses this task (evaluation)"""
+    noise: InitNoise = field(default_factory=InitNoise)
+    """initial-state noise"""
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    """reward weights"""
+    track_scale: float = 0.2
+    """m: length scale of the tracking reward"""
+    settle_scale: float = 0.03
+    """m: length scale of the settle bonus"""
+    recontract_height: float = 0.12
+    """m above the start surface where re-contraction is asked for"""
+    fore_rate_scale: float = 10.0
+    """rad/s that count as 'full rate' for the forelimbs in the cooperation term"""
+    hind_rate_scale: float = 20.0
+    """rad/s that count as 'full rate' for the femur in the cooperation term"""
+    flip_up_z: float = 0.2
+    """terminate when the torso's up vector has a z component below this"""
+    settle_speed: float = 0.05
+    """m/s: after landing, slower than this (and < 10x in rad/s) counts as still"""
+    settle_steps: int = 10
+    """control steps still in a row that end the episode as settled"""
+    bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
+    """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
+
+    def __post_init__(self):
+        if self.mode not in ("jump", "walk"):
+            raise ValueError(f"EnvConfig.mode = {self.mode!r}: choose 'jump' or 'walk'")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"EnvConfig.{f.name} = {value} is not finite")
+        for name in ("control_dt", "episode_seconds", "track_scale", "settle_scale",
+                     "fore_rate_scale", "hind_rate_scale", "settle_speed"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"EnvConfig.{name} = {getattr(self, name)} must be positive")
+        if self.settle_steps < 1:
+            raise ValueError(f"EnvConfig.settle_steps = {self.settle_steps} must be >= 1")
+        if not -1.0 <= self.flip_up_z < 1.0:
+            raise ValueError(f"EnvConfig.flip_up_z = {self.flip_up_z} must lie in [-1, 1)")
+        for f in fields(self.noise):
+            if getattr(self.noise, f.name) < 0:
+                raise ValueError(f"InitNoise.{f.name} = {getattr(self.noise, f.name)} must be >= 0")
+
+    def episode_steps(self) -> int:
+        return int(round(self.episode_seconds / self.control_dt))
+
+
+def walk_config(**overrides) -> EnvConfig:
+    """The walking task: flat ground, 3x longer episodes, no flight, energy and progress terms."""
+    base = dict(mode="walk", episode_seconds=6.0, tasks=TaskRanges(types=("flat",)),
+                weights=RewardWeights(settle=50.0, flight=1.0, energy=0.5, progress=20.0))
+    base.update(overrides)
+    return EnvConfig(**base)

@@ -1,0 +1,124 @@
+"""The CPU MuJoCo twin of :class:`locust_mjx.env.LocustEnv`, and a gymnasium wrapper.
+
+Same XML, same task sampling and initial state (the same JAX functions, evaluated once per
+reset), and the same observation, stage, reward and termination code (``xp=numpy``); only the
+physics is ``mujoco.mj_step`` on an ``MjData``. eval.py replays policies here.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import jax
+import mujoco
+import numpy as np
+
+from locust_mjx import constants as C
+from locust_mjx import episode, scene
+from locust_mjx import features as F
+from locust_mjx.config import EnvConfig
+from locust_mjx.env import substeps
+
+
+def _to_numpy(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+class CpuLocustEnv:
+    """One robot in CPU MuJoCo. ``reset(key)`` and ``step(action)`` mirror the MJX env."""
+
+    def __init__(self, config: EnvConfig | None = None, scene_xml=C.SCENE_XML):
+        self.cfg = config or EnvConfig()
+        self.model = scene.load_model(scene_xml)
+        self.data = mujoco.MjData(self.model)
+        self.frame = F.Frame.from_model(self.model)
+        self.n_substeps = substeps(self.cfg, self.model)
+        self._box_limit = scene.max_box_half(self.model)
+        self._home_qpos = scene.home_qpos(self.model)
+        self._reset_fn = jax.jit(self._initial)
+        self.info: dict = {}
+        self.steps = 0
+
+    def _initial(self, key):
+        k_task, k_init, k_next = jax.random.split(key, 3)
+        task = episode.choose_task(k_task, self.cfg)
+        qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
+                                                self._home_qpos, self.model.nv)
+        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos)
+
+    def reset(self, key) -> np.ndarray:
+        qpos, qvel, lay, info = _to_numpy(self._reset_fn(key))
+        mujoco.mj_resetData(self.model, self.data)
+        scene.apply_layout_cpu(self.model, self.data, lay, self._box_limit)
+        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
+        mujoco.mj_forward(self.model, self.data)
+        self.info, self.steps = info, 0
+        snap = self._snapshot()
+        snap = snap.replace(feet=np.ones(6, np.float32), torso_ground=np.float32(0),
+                            torso_obstacle=np.float32(0))  # as the MJX env: at rest on its feet
+        return episode.observe(snap, self.info, self.frame, np)
+
+    def _snapshot(self) -> F.Snapshot:
+        d = self.data
+        return F.snapshot(d.qpos.copy(), d.qvel.copy(), d.contact.geom.copy(), d.contact.dist.copy(),
+                          self.frame, np)
+
+    def step(self, action):
+        """Returns (obs, reward, terminated, truncated, metrics)."""
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        self.data.ctrl[:] = action
+        energy = 0.0
+        good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
+        for _ in range(self.n_substeps):
+            mujoco.mj_step(self.model, self.data)
+            energy += F.actuator_power(self.data.qvel, self.data.actuator_force, self.frame,
+                                       np).sum() * self.frame.timestep
+        finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+                      and not self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        if not finite:  # MuJoCo may have reset itself: put back the last good state
+            self.data.qpos[:], self.data.qvel[:], self.data.time = good
+            mujoco.mj_forward(self.model, self.data)
+        snap = self._snapshot()
+        reward, terminated, metrics, self.info = episode.transition(
+            snap, self.info, action, np.float32(energy), self.frame, self.cfg, np)
+        obs = episode.observe(snap, self.info, self.frame, np)
+        self.steps += 1
+        metrics = {k: float(v) for k, v in metrics.items()}
+        metrics["nonfinite"] = float(not finite)
+        if not finite:
+            reward, terminated = 0.0, 1.0
+            metrics = {k: (0.0 if k.startswith("reward/") else v) for k, v in metrics.items()}
+        truncated = (not terminated) and self.steps >= self.cfg.episode_steps()
+        return obs, float(reward), bool(terminated), bool(truncated), metrics
+
+
+class LocustGymEnv(gym.Env):
+    """gymnasium.Env over the CPU twin (observation and action spaces as float32 boxes)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None):
+        self.twin = CpuLocustEnv(config)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (F.OBS_SIZE,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self.twin.model.nu,), np.float32)
+        self.render_mode = render_mode
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options=None):
+        super().reset(seed=seed)
+        key = jax.random.PRNGKey(int(self.np_random.integers(2**31)))
+        return self.twin.reset(key), {}
+
+    def step(self, action):
+        obs, reward, terminated, truncated, metrics = self.twin.step(action)
+        return obs, reward, terminated, truncated, metrics
+
+    def render(self):
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.twin.model, 240, 320)
+        self._renderer.update_scene(self.twin.data, camera="side")
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

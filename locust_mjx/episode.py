@@ -1,0 +1,107 @@
+"""Episode logic shared by the MJX env and the CPU twin: initial state, and what one control
+step means (stage, reward, termination, metrics) once the physics has been stepped."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from locust_mjx import features as F
+from locust_mjx import rewards, scene
+from locust_mjx.config import EnvConfig
+from locust_mjx.tasks import Task, sample_task
+
+
+def choose_task(key, cfg: EnvConfig) -> Task:
+    return cfg.fixed_task.to_task() if cfg.fixed_task is not None else sample_task(key, cfg.tasks)
+
+
+def _quat_from_euler(roll, pitch, yaw):
+    cr, sr = jnp.cos(roll / 2), jnp.sin(roll / 2)
+    cp, sp = jnp.cos(pitch / 2), jnp.sin(pitch / 2)
+    cy, sy = jnp.cos(yaw / 2), jnp.sin(yaw / 2)
+    return jnp.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
+    """(qpos, qvel, layout) at the start of an episode, with the configured noise (JAX)."""
+    lay = scene.layout(task.kind, task.distance, task.height, task.depth, task.obstacle_x, xp=jnp)
+    n = cfg.noise
+    k = jax.random.split(key, 7)
+
+    def u(key, half, shape=()):
+        return jax.random.uniform(key, shape, minval=-half, maxval=half)
+
+    roll, pitch = u(k[0], n.tilt), u(k[1], n.tilt)
+    qpos = jnp.asarray(home_qpos, dtype=jnp.float32)
+    qpos = qpos.at[0:2].add(u(k[2], n.position, (2,)))
+    # lift by what the tilt could push the feet into the ground (feet are within 10 cm of centre)
+    qpos = qpos.at[2].add(lay.start_z + 0.1 * n.tilt)
+    qpos = qpos.at[3:7].set(_quat_from_euler(roll, pitch, u(k[3], n.yaw)))
+    fore_q = jnp.asarray(frame.act_qadr[:8])
+    qpos = qpos.at[fore_q].add(u(k[4], n.joint, (8,)))
+    qvel = jnp.zeros(nv, dtype=jnp.float32)
+    qvel = qvel.at[0:3].set(u(k[5], n.lin_vel, (3,)))
+    k6a, k6b = jax.random.split(k[6])
+    qvel = qvel.at[3:6].set(u(k6a, n.ang_vel, (3,)))
+    qvel = qvel.at[jnp.asarray(frame.act_dadr[:8])].set(u(k6b, n.joint_vel, (8,)))
+    return qpos, qvel, lay
+
+
+def initial_info(key, task: Task, lay: scene.Layout, qpos) -> dict:
+    """The per-episode bookkeeping that ``step`` reads and updates."""
+    return {
+        "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
+        "target_pos": lay.target_pos, "start_pos": jnp.stack([qpos[0], qpos[1], lay.start_z]),
+        "stage": jnp.int32(F.TAKEOFF), "prev_action": jnp.zeros(9, jnp.float32),
+        "still_steps": jnp.int32(0),
+        "prev_dist": rewards.horizontal_distance(qpos[0:3], lay.target_pos, jnp),
+    }
+
+
+ENV_INFO_KEYS = ("rng", "task", "box_pos", "box_half", "target_pos", "start_pos", "stage",
+                 "prev_action", "still_steps", "prev_dist")
+
+
+def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
+    return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],
+                         info["box_pos"], info["box_half"], info["stage"], info["prev_action"], xp)
+
+
+def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame, cfg: EnvConfig,
+               xp):
+    """Stage, reward, termination and metrics after one control step.
+
+    Returns (reward, terminated, metrics, info) with ``info`` updated (stage, counters, action).
+    """
+    start_z = info["start_pos"][2]
+    stage = F.next_stage(info["stage"], snap, start_z, frame, xp)
+    target = info["target_pos"]
+    dist = rewards.horizontal_distance(snap.pos, target, xp)
+    flipped = (F.up_z(snap.quat, xp) < cfg.flip_up_z).astype(xp.float32)
+    x_lo, x_hi, y_hi = cfg.bounds
+    out = ((snap.pos[0] < x_lo) | (snap.pos[0] > x_hi) | (xp.abs(snap.pos[1]) > y_hi)
+           | (snap.pos[2] < start_z - 0.5) | (snap.pos[2] > 3.0))
+    slow = ((xp.sqrt(xp.sum(snap.lin_vel**2)) < cfg.settle_speed)
+            & (xp.sqrt(xp.sum(snap.ang_vel**2)) < 10 * cfg.settle_speed))
+    ready = (stage == F.LANDING) if cfg.mode == "jump" else (dist < 0.05)
+    still_steps = xp.where(slow & ready, info["still_steps"] + 1, 0)
+    settled = ((still_steps >= cfg.settle_steps) & (flipped == 0)).astype(xp.float32)
+    terms = rewards.weighted_terms(snap, stage, frame, cfg, target_pos=target, start_z=start_z,
+                                   settled=settled, flipped=flipped, step_energy=step_energy,
+                                   prev_dist=info["prev_dist"], xp=xp)
+    reward = sum(terms.values())
+    terminated = ((flipped > 0) | out | (settled > 0)).astype(xp.float32)
+    rpy = F.roll_pitch_yaw(snap.quat, xp)
+    metrics = {
+        **terms, "stage": stage.astype(xp.float32), "energy": step_energy, "distance": dist,
+        "height": snap.pos[2] - start_z, "roll": rpy[0], "pitch": rpy[1],
+        "flipped": flipped, "out_of_bounds": out.astype(xp.float32), "settled": settled,
+        "obstacle_hit": snap.torso_obstacle,
+        "took_off": ((info["stage"] == F.TAKEOFF) & (stage == F.SOARING)).astype(xp.float32),
+        "touched_down": ((info["stage"] == F.SOARING) & (stage == F.LANDING)).astype(xp.float32),
+    }
+    info = {**info, "stage": stage, "prev_action": xp.asarray(action, dtype=xp.float32),
+            "still_steps": still_steps, "prev_dist": dist}
+    return reward, terminated, metrics, info

@@ -1,0 +1,150 @@
+"""What the env reads off the physics state, shared by the MJX env and the CPU twin.
+
+Every function takes ``xp`` (``jax.numpy`` or ``numpy``) so that one code path serves both.
+:class:`Snapshot` holds the few quantities the observation, stages and rewards need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from flax import struct
+
+from locust_mjx import constants as C
+
+CONTACT_DIST = 1e-3  # m: a geom this close to the world counts as touching
+LIFT = 0.01  # m: the torso must rise this much above its standing height to be airborne
+
+
+@dataclass(frozen=True)
+class Frame:
+    """Indices and constants read once from the compiled model."""
+
+    act_qadr: np.ndarray  # qpos address of each actuated joint, in actuator order
+    act_dadr: np.ndarray  # qvel address of each actuated joint
+    gear: np.ndarray  # torque per unit action
+    q_home: np.ndarray  # actuated joint angles in ``home``
+    home_z: float  # torso height standing in ``home``
+    femur_max: float  # femur angle at full extension
+    foot_geoms: np.ndarray
+    torso_geom: int
+    floor_geom: int
+    obstacle_geom: int
+    timestep: float
+
+    @classmethod
+    def from_model(cls, m: mujoco.MjModel) -> Frame:
+        joints = [m.joint(j).id for j in C.ACTUATED_JOINTS]
+        qadr = np.array([m.jnt_qposadr[j] for j in joints])
+        key = m.key(C.HOME_KEY)
+        return cls(
+            act_qadr=qadr, act_dadr=np.array([m.jnt_dofadr[j] for j in joints]),
+            gear=m.actuator_gear[:, 0].copy(), q_home=key.qpos[qadr].copy(),
+            home_z=float(key.qpos[2]), femur_max=float(m.jnt_range[m.joint(C.FEMUR).id, 1]),
+            foot_geoms=np.array([m.geom(g).id for g in C.FOOT_GEOMS]),
+            torso_geom=m.geom(C.TORSO_GEOM).id, floor_geom=m.geom(C.FLOOR_GEOM).id,
+            obstacle_geom=m.geom(C.OBSTACLE_GEOM).id, timestep=float(m.opt.timestep))
+
+
+@struct.dataclass
+class Snapshot:
+    pos: Any  # (3,) torso position, world
+    quat: Any  # (4,) torso orientation (w, x, y, z)
+    lin_vel: Any  # (3,) torso linear velocity, world
+    ang_vel: Any  # (3,) torso angular velocity, body frame
+    q: Any  # (9,) actuated joint angles
+    qd: Any  # (9,) actuated joint velocities
+    feet: Any  # (6,) 1.0 where a foot touches the world
+    torso_ground: Any  # () 1.0 where the torso touches the floor
+    torso_obstacle: Any  # () 1.0 where the torso touches the obstacle
+
+
+def _touching(geom, dist, a, b_set, xp):
+    """1.0 where geom ``a`` touches any geom in ``b_set`` (contact arrays of any length)."""
+    g0, g1 = geom[:, 0], geom[:, 1]
+    near = dist < CONTACT_DIST
+    hit = xp.zeros_like(near)
+    for b in b_set:
+        hit = hit | (((g0 == a) & (g1 == b)) | ((g0 == b) & (g1 == a)))
+    return xp.any(hit & near).astype(xp.float32)
+
+
+def snapshot(qpos, qvel, contact_geom, contact_dist, frame: Frame, xp) -> Snapshot:
+    world = (frame.floor_geom, frame.obstacle_geom)
+    feet = xp.stack([_touching(contact_geom, contact_dist, int(f), world, xp)
+                     for f in frame.foot_geoms])
+    return Snapshot(
+        pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
+        q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr], feet=feet,
+        torso_ground=_touching(contact_geom, contact_dist, frame.torso_geom, (frame.floor_geom,), xp),
+        torso_obstacle=_touching(contact_geom, contact_dist, frame.torso_geom,
+                                 (frame.obstacle_geom,), xp))
+
+
+def up_z(quat, xp):
+    """z component of the torso's up vector (1 upright, -1 upside down)."""
+    return 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2)
+
+
+def roll_pitch_yaw(quat, xp):
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    roll = xp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = xp.arcsin(xp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return xp.stack([roll, pitch, yaw])
+
+
+def actuator_power(qvel, actuator_force, frame: Frame, xp):
+    """|torque x joint speed| per actuator (W)."""
+    return xp.abs(actuator_force * frame.gear * qvel[frame.act_dadr])
+
+
+# --- stages ------------------------------------------------------------------------------------
+TAKEOFF, SOARING, LANDING = 0, 1, 2
+STAGES = ("takeoff", "soaring", "landing")
+
+
+def next_stage(stage, snap: Snapshot, start_z, frame: Frame, xp):
+    """Take-off until every foot has left the ground (and the torso has risen), soaring while
+    nothing touches, landing from the first touch-down. Never goes back."""
+    touching = (xp.sum(snap.feet) + snap.torso_ground + snap.torso_obstacle) > 0
+    risen = snap.pos[2] - start_z > frame.home_z + LIFT
+    stage = xp.where((stage == TAKEOFF) & ~touching & risen, SOARING, stage)
+    return xp.where((stage == SOARING) & touching, LANDING, stage)
+
+
+# --- observation -------------------------------------------------------------------------------
+OBS_SLOTS = (  # name, size, scale; the observation is the concatenation, each slot times scale
+    ("position", 3, 1.0),  # torso - start point (x, y, z - start surface), m
+    ("quat", 4, 1.0),  # torso orientation, w >= 0
+    ("lin_vel", 3, 0.3),  # torso velocity, world frame, m/s
+    ("ang_vel", 3, 0.1),  # torso angular velocity, body frame, rad/s
+    ("joint_pos", 9, 1.0),  # actuated joint angles - home angles, rad
+    ("joint_vel", 9, 0.05),  # actuated joint velocities, rad/s
+    ("target", 3, 1.0),  # target - torso, world frame, m
+    ("obstacle_pos", 3, 1.0),  # obstacle box centre - torso, m
+    ("obstacle_size", 3, 1.0),  # obstacle box half sizes, m
+    ("stage", 3, 1.0),  # one-hot take-off / soaring / landing
+    ("prev_action", 9, 1.0),  # the previous action
+    ("task_type", 4, 1.0),  # one-hot flat / over / down / up
+    ("feet", 6, 1.0),  # foot contacts (fore 0-3, hind l, r)
+)
+OBS_SIZE = sum(size for _, size, _ in OBS_SLOTS)
+
+
+def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_pos, box_half,
+                stage, prev_action, xp):
+    quat = snap.quat * xp.where(snap.quat[0] < 0, -1.0, 1.0)
+    parts = {
+        "position": snap.pos - start_pos, "quat": quat, "lin_vel": snap.lin_vel,
+        "ang_vel": snap.ang_vel, "joint_pos": snap.q - frame.q_home, "joint_vel": snap.qd,
+        "target": target_pos - snap.pos, "obstacle_pos": box_pos - snap.pos,
+        "obstacle_size": box_half, "stage": (xp.arange(3) == stage).astype(xp.float32),
+        "prev_action": prev_action, "task_type": (xp.arange(4) == kind).astype(xp.float32),
+        "feet": snap.feet,
+    }
+    return xp.concatenate([xp.asarray(parts[name], dtype=xp.float32).reshape(size) * scale
+                           for name, size, scale in OBS_SLOTS])

@@ -1,0 +1,50 @@
+"""Training wrappers: batch, time limit (truncation) and an auto-reset that draws a NEW task.
+
+brax's own ``AutoResetWrapper`` restores the first state it cached, so every episode of an env
+would repeat one task; here a finished env is reset with a fresh key, so it starts a fresh random
+task and initial state. ``wrap_for_training`` has the signature brax's trainers expect for
+``wrap_env_fn``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, Wrapper
+from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
+
+from locust_mjx.episode import ENV_INFO_KEYS
+
+
+class FreshResetWrapper(Wrapper):
+    """Resets finished envs with a new random key (a batch of envs under the hood)."""
+
+    def step(self, state, action):
+        if "steps" in state.info:  # the episode counter restarts after a done, as in brax
+            state.info["steps"] = jnp.where(state.done, 0, state.info["steps"])
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = self.env.step(state, action)
+        keys = jax.vmap(jax.random.split)(state.info["rng"])
+        fresh = self.env.reset(keys[:, 1])
+        done = state.done
+
+        def pick(new, old):
+            mask = jnp.reshape(done, done.shape + (1,) * (new.ndim - done.ndim))
+            return jnp.where(mask, new, old)
+
+        info = dict(state.info)
+        for key in ENV_INFO_KEYS:
+            info[key] = jax.tree.map(pick, fresh.info[key], state.info[key])
+        info["rng"] = jnp.where(done[:, None], fresh.info["rng"], keys[:, 0])
+        return state.replace(data=jax.tree.map(pick, fresh.data, state.data),
+                             obs=pick(fresh.obs, state.obs), info=info)
+
+
+def wrap_for_training(env: Env, episode_length: int, action_repeat: int = 1,
+                      randomization_fn=None) -> Wrapper:
+    """Vmap, time limit as truncation (``info['truncation']``), fresh-task auto-reset."""
+    if randomization_fn is not None:
+        raise ValueError("locust_mjx samples tasks itself; randomization_fn is not supported")
+    env = VmapWrapper(env)
+    env = EpisodeWrapper(env, episode_length, action_repeat)
+    return FreshResetWrapper(env)
