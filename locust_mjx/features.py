@@ -15,7 +15,7 @@ from flax import struct
 
 from locust_mjx import constants as C
 
-CONTACT_DIST = 1e-3  # m: a geom this close to the world counts as touching
+CONTACT_DIST = 0.0  # m: touching = penetrating; CPU MuJoCo only lists contacts within margin (0)
 LIFT = 0.01  # m: the torso must rise this much above its standing height to be airborne
 
 

@@ -26,7 +26,11 @@ HIND_Y = 0.035  # plane of each hind linkage
 HIND_R = 0.0045  # radius of the hind links
 HIND_MASS = {"femur": 0.006, "extensor": 0.004, "flexor": 0.002, "tibia": 0.004, "coxa": 0.002,
              "tarsus": 0.001}
-TARSUS = (-0.004, 0.012, 0.003)  # heel, toe (x along the ground) and radius of the tarsus pad
+# heel and toe (x along the ground) of the tarsus, and the radius of its contact sphere at the
+# heel, which sits on the six-bar's foot point E. A sphere, not a capsule: MJX and CPU MuJoCo
+# resolve sphere-box contacts alike, capsule-box contacts differently (a platform take-off
+# diverged between the two within 30 ms with capsule feet).
+TARSUS = (-0.004, 0.012, 0.004)
 FORE_MOUNTS = {"fore0": (0.045, 0.030), "fore1": (0.045, -0.030), "fore2": (0.005, 0.030),
                "fore3": (0.005, -0.030)}  # (x, y) in the torso frame, at torso centre height - 5 mm
 FORE_MOUNT_Z = -0.005
@@ -82,7 +86,8 @@ def hind_side(p, s, y):
           {capsule(None, xz((0, 0)), xz(e - c), HIND_R, m["tibia"], "tibia")}
           <body name="tarsus_{s}" pos="{fmt(xz(e - c))}">
             <joint name="tarsus_{s}" class="tarsus"/>
-            {capsule(f"tarsus_{s}_foot", (heel, 0, 0), (toe, 0, 0), pad_r, m["tarsus"], "foot", "foot")}
+            {capsule(None, (heel, 0, 0), (toe, 0, 0), pad_r * 0.75, m["tarsus"] * 0.8, "foot")}
+            <geom name="tarsus_{s}_foot" class="foot" type="sphere" size="{pad_r}" mass="{m["tarsus"] * 0.2:.6g}"/>
             <site name="hind_foot_{s}" pos="0 0 0" size="0.004"/>
           </body>
         </body>

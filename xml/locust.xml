@@ -34,7 +34,7 @@
     </default>
   </default>
   <worldbody>
-    <body name="torso" pos="0 0 0.06548">
+    <body name="torso" pos="0 0 0.06648">
       <freejoint name="root"/>
       <geom name="torso_box" class="foot" type="box" size="0.062 0.025 0.016" mass="0.1"
             rgba="0.35 0.45 0.3 1"/>
@@ -44,9 +44,9 @@
       <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore0_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore0_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
-        <geom name="fore0_foot" class="foot" type="sphere" pos="-0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
-        <site name="fore_foot_0" pos="-0.025394 0 -0.0309054" size="0.004"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom name="fore0_foot" class="foot" type="sphere" pos="-0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
+        <site name="fore_foot_0" pos="-0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore1_l1" pos="0.045 -0.03 -0.005">
@@ -54,9 +54,9 @@
       <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore1_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore1_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
-        <geom name="fore1_foot" class="foot" type="sphere" pos="-0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
-        <site name="fore_foot_1" pos="-0.025394 0 -0.0309054" size="0.004"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom name="fore1_foot" class="foot" type="sphere" pos="-0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
+        <site name="fore_foot_1" pos="-0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore2_l1" pos="0.005 0.03 -0.005">
@@ -64,9 +64,9 @@
       <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore2_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore2_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
-        <geom name="fore2_foot" class="foot" type="sphere" pos="0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
-        <site name="fore_foot_2" pos="0.025394 0 -0.0309054" size="0.004"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom name="fore2_foot" class="foot" type="sphere" pos="0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
+        <site name="fore_foot_2" pos="0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore3_l1" pos="0.005 -0.03 -0.005">
@@ -74,9 +74,9 @@
       <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore3_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore3_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.025394 0 -0.0309054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
-        <geom name="fore3_foot" class="foot" type="sphere" pos="0.025394 0 -0.0309054" size="0.005" mass="0.0006"/>
-        <site name="fore_foot_3" pos="0.025394 0 -0.0309054" size="0.004"/>
+        <geom class="visual" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom name="fore3_foot" class="foot" type="sphere" pos="0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
+        <site name="fore_foot_3" pos="0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
       <body name="femur" pos="-0.02 0 -0.013">
@@ -94,7 +94,8 @@
           <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
           <body name="tarsus_l" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_l" class="tarsus"/>
-            <geom name="tarsus_l_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001" rgba="0.15 0.15 0.15 1"/>
+            <geom class="visual" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.0008" rgba="0.15 0.15 0.15 1"/>
+            <geom name="tarsus_l_foot" class="foot" type="sphere" size="0.004" mass="0.0002"/>
             <site name="hind_foot_l" pos="0 0 0" size="0.004"/>
           </body>
         </body>
@@ -109,7 +110,8 @@
           <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
           <body name="tarsus_r" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_r" class="tarsus"/>
-            <geom name="tarsus_r_foot" class="foot" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.001" rgba="0.15 0.15 0.15 1"/>
+            <geom class="visual" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.0008" rgba="0.15 0.15 0.15 1"/>
+            <geom name="tarsus_r_foot" class="foot" type="sphere" size="0.004" mass="0.0002"/>
             <site name="hind_foot_r" pos="0 0 0" size="0.004"/>
           </body>
         </body>
@@ -151,6 +153,6 @@
     <motor name="femur" joint="femur" gear="1.5" ctrlrange="-1 1"/>
   </actuator>
   <keyframe>
-    <key name="home" qpos="0 0 0.06548 1 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
+    <key name="home" qpos="0 0 0.06648 1 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>
