@@ -114,6 +114,9 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.settle_steps = {self.settle_steps} must be >= 1")
         if not -1.0 <= self.flip_up_z < 1.0:
             raise ValueError(f"EnvConfig.flip_up_z = {self.flip_up_z} must lie in [-1, 1)")
+        for f in fields(self.weights):
+            if not math.isfinite(getattr(self.weights, f.name)):
+                raise ValueError(f"RewardWeights.{f.name} = {getattr(self.weights, f.name)} is not finite")
         for f in fields(self.noise):
             if getattr(self.noise, f.name) < 0:
                 raise ValueError(f"InitNoise.{f.name} = {getattr(self.noise, f.name)} must be >= 0")

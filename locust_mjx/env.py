@@ -121,6 +121,8 @@ class LocustEnv(Env):
             snap, state.info, action, jnp.sum(energy), self.frame, self.cfg, jnp)
         obs = episode.observe(snap, info, self.frame, jnp)
         bad = 1.0 - finite.astype(jnp.float32)
-        metrics = {**jax.tree.map(lambda x: jnp.where(finite, x, 0.0), metrics), "nonfinite": bad}
+        # keep any metric a wrapper added (brax's EvalWrapper adds 'reward')
+        metrics = {**state.metrics, **jax.tree.map(lambda x: jnp.where(finite, x, 0.0), metrics),
+                   "nonfinite": bad}
         return state.replace(data=data, obs=obs, reward=jnp.where(finite, reward, 0.0),
                              done=jnp.maximum(terminated, bad), metrics=metrics, info=info)

@@ -13,7 +13,10 @@ import jax.numpy as jnp
 from brax.envs.base import Env, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
+from locust_mjx.compat import ensure_device_put_replicated
 from locust_mjx.episode import ENV_INFO_KEYS
+
+ensure_device_put_replicated()  # brax's trainers, which take these wrappers, need it on JAX 0.10
 
 
 class FreshResetWrapper(Wrapper):

@@ -1,0 +1,79 @@
+"""The env with the outside world: brax's PPO, gymnasium's checker, auto-reset, bad configs."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from locust_mjx.config import EnvConfig, InitNoise, RewardWeights, walk_config
+from locust_mjx.cpu_env import CpuLocustEnv, LocustGymEnv
+from locust_mjx.env import LocustEnv
+from locust_mjx.tasks import FixedTask, TaskRanges
+from locust_mjx.wrappers import wrap_for_training
+
+
+@pytest.mark.timeout(900)
+def test_brax_ppo_trains_on_the_env():
+    from brax.training.agents.ppo import train as ppo
+
+    env = LocustEnv(EnvConfig(episode_seconds=0.2))
+    make_policy, params, metrics = ppo.train(
+        environment=env, num_timesteps=2048, episode_length=20, num_envs=8, num_eval_envs=8,
+        batch_size=8, num_minibatches=2, unroll_length=8, num_updates_per_batch=1, num_evals=2,
+        wrap_env_fn=wrap_for_training, seed=0)
+    assert np.isfinite(metrics["eval/episode_reward"])
+    assert metrics["eval/episode_reward"] != 0.0
+
+
+def test_gymnasium_env_checker_passes_on_the_twin():
+    env = LocustGymEnv(EnvConfig(episode_seconds=0.1))
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+
+
+def test_auto_reset_starts_a_fresh_task():
+    env = wrap_for_training(LocustEnv(EnvConfig(episode_seconds=0.02)), episode_length=2)
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    state = reset(jax.random.split(jax.random.PRNGKey(0), 4))
+    first = np.asarray(state.info["task"].distance)
+    for _ in range(2):
+        state = step(state, jnp.zeros((4, 9)))
+    assert np.all(np.asarray(state.info["truncation"]) == 1.0)  # the time limit is a truncation
+    state = step(state, jnp.zeros((4, 9)))
+    after = np.asarray(state.info["task"].distance)
+    assert np.all(after != first)  # every env drew a new task, none replayed its first one
+    assert np.all(np.asarray(state.info["steps"]) == 1)
+
+
+def test_walking_task_runs_on_flat_ground():
+    twin = CpuLocustEnv(walk_config(noise=InitNoise(0, 0, 0, 0, 0, 0, 0)))
+    twin.reset(jax.random.PRNGKey(0))
+    assert int(twin.info["task"].kind) == 0 and twin.cfg.episode_steps() == 600
+    _, reward, *_, metrics = twin.step(np.zeros(9))
+    assert metrics["reward/flight"] == 0.0 and np.isfinite(reward)
+    _, _, _, _, metrics = twin.step(np.r_[np.zeros(8), 1.0])  # a hind push is penalised energy
+    assert metrics["reward/energy"] < 0
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: EnvConfig(mode="swim"), "mode = 'swim'"),
+    (lambda: EnvConfig(control_dt=-0.01), "control_dt = -0.01"),
+    (lambda: LocustEnv(EnvConfig(control_dt=0.0105)), "control_dt = 0.0105"),
+    (lambda: EnvConfig(flip_up_z=2.0), "flip_up_z = 2.0"),
+    (lambda: EnvConfig(noise=InitNoise(joint=-1.0)), "InitNoise.joint = -1.0"),
+    (lambda: EnvConfig(episode_seconds=float("nan")), "episode_seconds = nan"),
+    (lambda: TaskRanges(types=("over", "sideways")), "sideways"),
+    (lambda: TaskRanges(distance=(0.8, 0.4)), "distance = (0.8, 0.4)"),
+    (lambda: TaskRanges(height=(0.0, 0.5)), "height = (0.0, 0.5)"),
+    (lambda: FixedTask(kind="hop"), "unknown task type 'hop'"),
+    (lambda: FixedTask(kind="over", distance=0.3, obstacle_x=0.3), "not before the target"),
+    (lambda: FixedTask(kind="over", obstacle_x=0.05), "overlaps the robot"),
+    (lambda: FixedTask(kind="up", distance=0.5, obstacle_x=0.6), "platform edge at 0.6"),
+    (lambda: FixedTask(distance=3.0), "distance 3.0"),
+    (lambda: EnvConfig(weights=RewardWeights(track=float("inf"))), "RewardWeights.track = inf"),
+])
+def test_bad_values_raise_errors_that_name_them(make, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        make()
