@@ -73,16 +73,15 @@ SLOT_ATOL = {name: (0.15 if name in VELOCITY_SLOTS else 0.05 if name == "joint_p
 
 
 def test_mjx_and_cpu_twin_agree(mjx_rollout):
-    """MJX and the CPU twin, 12 control steps (0.12 s, through a full-power push-off and the hind
-    legs slamming into their limit) of the same actions on every task type.
+    """MJX and the CPU twin over 12 control steps (0.12 s, a 60% hind push-off, then a tuck)
+    of the same actions, on every task type.
 
-    Tolerances: position-like slots (torso position and attitude, target and obstacle) within
-    0.02; joint angles within 0.05 rad (the 3 g forelimb links swing freely); scaled velocity slots within 0.15 (3 rad/s of joint speed, of the
-    40 rad/s the femur reaches); rewards within 0.03 + 5% (the push-off penalties reach -1.4).
-    MJX runs float32 and CPU MuJoCo float64, with the same model and solver settings; the
-    femur's bounce off its limit is where they differ most (seen: positions within 3 mm, joint
-    angles within 0.04 rad, femur speed within 2.8 rad/s, rewards within 0.031 at -1.36). A wrong slot, sign, scale, stage or term is
-    off by far more.
+    Tolerances: torso position and attitude, target and obstacle slots within 0.02; joint angles
+    within 0.05 rad (the 3 g forelimb links swing freely); scaled velocity slots within 0.15
+    (3 rad/s of joint speed; the femur reaches 40 rad/s); rewards within 0.03 + 5% (push-off
+    penalties reach -1.4). MJX runs float32 and CPU MuJoCo float64 with the same model and
+    solver; contacts of the light links are where they differ most. A wrong slot, sign, scale,
+    stage or term is off by far more.
     """
     keys, _, out = mjx_rollout
     slots = np.concatenate([[name] * size for name, size, _ in F.OBS_SLOTS])
