@@ -1,6 +1,38 @@
-"""Train a jumping policy. Not implemented yet: the SAC issue builds it."""
+"""Train the jumping policy (SAC with the stage incentive mechanism).
+
+    python train.py                      # a preset chosen for this machine (cpu or gpu)
+    python train.py smoke                # CI-sized run: 8 envs, a few thousand steps
+    python train.py gpu --loop.num-envs 8192 --run-dir runs/big
+    python train.py gpu --resume runs/big     # continue from the latest checkpoint
+    python train.py --help               # every option, with its documentation
+"""
 
 import sys
 
+from locust_mjx.runtime import configure_cpu_runtime
+
+
+def default_preset() -> str:
+    import jax
+
+    return "cpu" if jax.default_backend() == "cpu" else "gpu"
+
+
+def main() -> None:
+    configure_cpu_runtime()
+    import tyro
+
+    from locust_mjx.run import Run
+    from locust_mjx.train_config import PRESETS
+
+    args = sys.argv[1:]
+    if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
+        args = [default_preset(), *args]
+    preset = args[0] if args and args[0] in PRESETS else "custom"
+    cfg = tyro.extras.overridable_config_cli(PRESETS, args=args)
+    run_dir = Run(cfg, preset).train()
+    print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
+
+
 if __name__ == "__main__":
-    sys.exit("train.py: not yet implemented (the on-device SAC is the next issue to land).")
+    main()

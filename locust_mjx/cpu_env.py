@@ -39,8 +39,9 @@ class CpuLocustEnv:
         self.steps = 0
 
     def _initial(self, key):
-        k_task, k_init, k_next = jax.random.split(key, 3)
+        k_task, k_rest = jax.random.split(key)
         task = episode.choose_task(k_task, self.cfg)
+        k_init, k_next = jax.random.split(k_rest)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.model.nv)
         return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos)

@@ -80,8 +80,12 @@ class LocustEnv(Env):
         return self.cfg.control_dt
 
     def reset(self, rng: jax.Array) -> State:
-        k_task, k_init, k_next = jax.random.split(rng, 3)
-        task = episode.choose_task(k_task, self.cfg)
+        k_task, k_rest = jax.random.split(rng)
+        return self.reset_with_task(k_rest, episode.choose_task(k_task, self.cfg))
+
+    def reset_with_task(self, rng: jax.Array, task) -> State:
+        """Start an episode of a given :class:`~locust_mjx.tasks.Task` (evaluation grids)."""
+        k_init, k_next = jax.random.split(rng)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.mj_model.nv)
         data = mjx.make_data(self.mjx_model)

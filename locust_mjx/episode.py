@@ -60,9 +60,6 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos) -> dict:
     }
 
 
-ENV_INFO_KEYS = ("rng", "task", "box_pos", "box_half", "target_pos", "start_pos", "stage",
-                 "prev_action", "still_steps", "prev_dist")
-
 
 def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
     return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],

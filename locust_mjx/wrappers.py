@@ -14,13 +14,25 @@ from brax.envs.base import Env, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
 from locust_mjx.compat import ensure_device_put_replicated
-from locust_mjx.episode import ENV_INFO_KEYS
 
 ensure_device_put_replicated()  # brax's trainers, which take these wrappers, need it on JAX 0.10
 
 
+EPISODE_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")  # EpisodeWrapper's
+
+
 class FreshResetWrapper(Wrapper):
-    """Resets finished envs with a new random key (a batch of envs under the hood)."""
+    """Resets finished envs with a new random key (a batch of envs under the hood).
+
+    The env's ``info['rng']`` carries each env's key. ``info['last_obs']`` keeps the observation
+    the step really ended in, before a reset replaced ``obs``: the bootstrap target of a
+    truncated transition needs it.
+    """
+
+    def reset(self, rng):
+        state = self.env.reset(rng)
+        state.info["last_obs"] = state.obs
+        return state
 
     def step(self, state, action):
         if "steps" in state.info:  # the episode counter restarts after a done, as in brax
@@ -36,9 +48,11 @@ class FreshResetWrapper(Wrapper):
             return jnp.where(mask, new, old)
 
         info = dict(state.info)
-        for key in ENV_INFO_KEYS:
-            info[key] = jax.tree.map(pick, fresh.info[key], state.info[key])
+        for key in state.info:
+            if key not in EPISODE_KEYS and key != "last_obs":
+                info[key] = jax.tree.map(pick, fresh.info[key], state.info[key])
         info["rng"] = jnp.where(done[:, None], fresh.info["rng"], keys[:, 0])
+        info["last_obs"] = state.obs
         return state.replace(data=jax.tree.map(pick, fresh.data, state.data),
                              obs=pick(fresh.obs, state.obs), info=info)
 

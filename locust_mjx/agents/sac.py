@@ -1,0 +1,164 @@
+"""The jumping control algorithm (JCA): Soft Actor-Critic with twin Q networks, a V network with
+a target V network, and entropy regularisation with a learned temperature.
+
+Losses are pure functions of (params, batch, key); :func:`update` applies one gradient step to
+every network through the one helper :func:`apply_gradients`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from locust_mjx.networks import Actor, NetworkConfig, TwinQ, VNet, sample_action
+from locust_mjx.normalizer import Normalizer
+from locust_mjx.replay import Transition
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Hyper-parameters of the update."""
+
+    discount: float = 0.99
+    """gamma"""
+    tau: float = 0.005
+    """Polyak rate of the target V network (used when hard_update_every is 0)"""
+    hard_update_every: int = 0
+    """copy V into the target V every this many gradient steps instead of Polyak (0: off)"""
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    init_alpha: float = 0.1
+    """initial temperature"""
+    learn_alpha: bool = True
+    """learn the temperature toward the target entropy; False keeps init_alpha"""
+    target_entropy: float | None = None
+    """target policy entropy; None: -action_size"""
+    reward_scale: float = 1.0
+    batch_size: int = 256
+    max_grad_norm: float = 10.0
+
+    def __post_init__(self):
+        if not 0.0 < self.discount <= 1.0:
+            raise ValueError(f"SACConfig.discount = {self.discount} must lie in (0, 1]")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"SACConfig.tau = {self.tau} must lie in (0, 1]")
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "batch_size"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"SACConfig.{name} = {getattr(self, name)} must be positive")
+
+
+@struct.dataclass
+class SACParams:
+    actor: dict
+    q: dict
+    v: dict
+    v_target: dict
+    log_alpha: jax.Array
+
+
+@struct.dataclass
+class SACState:
+    params: SACParams
+    opt: dict  # optimiser state per network: actor, q, v, alpha
+    normalizer: Normalizer
+    grad_steps: jax.Array
+
+
+class SAC:
+    """The networks, optimisers and update of one configuration (not a pytree: closed over)."""
+
+    def __init__(self, net: NetworkConfig, cfg: SACConfig):
+        self.net, self.cfg = net, cfg
+        self.actor = Actor(net.actor_hidden, net.action_size)
+        self.q = TwinQ(net.critic_hidden)
+        self.v = VNet(net.critic_hidden)
+        clip = optax.clip_by_global_norm(cfg.max_grad_norm)
+        self.tx = {"actor": optax.chain(clip, optax.adam(cfg.actor_lr)),
+                   "q": optax.chain(clip, optax.adam(cfg.critic_lr)),
+                   "v": optax.chain(clip, optax.adam(cfg.critic_lr)),
+                   "alpha": optax.adam(cfg.alpha_lr)}
+        self.target_entropy = (-float(net.action_size) if cfg.target_entropy is None
+                               else cfg.target_entropy)
+
+    def init(self, key) -> SACState:
+        obs = jnp.zeros((1, self.net.obs_size))
+        act = jnp.zeros((1, self.net.action_size))
+        k_a, k_q, k_v = jax.random.split(key, 3)
+        v = self.v.init(k_v, obs)
+        params = SACParams(actor=self.actor.init(k_a, obs), q=self.q.init(k_q, obs, act), v=v,
+                           v_target=v, log_alpha=jnp.log(jnp.float32(self.cfg.init_alpha)))
+        opt = {"actor": self.tx["actor"].init(params.actor), "q": self.tx["q"].init(params.q),
+               "v": self.tx["v"].init(params.v), "alpha": self.tx["alpha"].init(params.log_alpha)}
+        return SACState(params, opt, Normalizer.create(self.net.obs_size), jnp.int32(0))
+
+    # --- losses: pure functions of parameters, a (normalised) batch and a key ------------------
+    def v_loss(self, v_params, params: SACParams, batch: Transition, key):
+        mean, log_std = self.actor.apply(params.actor, batch.obs)
+        action, logp = sample_action(mean, log_std, key)
+        q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
+        target = jax.lax.stop_gradient(q - jnp.exp(params.log_alpha) * logp)
+        return 0.5 * jnp.mean((self.v.apply(v_params, batch.obs) - target) ** 2)
+
+    def q_loss(self, q_params, params: SACParams, batch: Transition):
+        v_next = self.v.apply(params.v_target, batch.next_obs)
+        target = jax.lax.stop_gradient(self.cfg.reward_scale * batch.reward
+                                       + self.cfg.discount * (1.0 - batch.terminated) * v_next)
+        q = self.q.apply(q_params, batch.obs, batch.action)
+        return 0.5 * jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))
+
+    def actor_loss(self, actor_params, params: SACParams, batch: Transition, key):
+        mean, log_std = self.actor.apply(actor_params, batch.obs)
+        action, logp = sample_action(mean, log_std, key)
+        q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
+        return jnp.mean(jnp.exp(params.log_alpha) * logp - q), logp
+
+    def alpha_loss(self, log_alpha, logp):
+        return -jnp.mean(log_alpha * jax.lax.stop_gradient(logp + self.target_entropy))
+
+    # --- the update ------------------------------------------------------------------------------
+    def update(self, state: SACState, batch: Transition, key) -> tuple[SACState, dict]:
+        """One gradient step of Q, V, actor and temperature on a raw batch."""
+        norm = state.normalizer
+        batch = batch.replace(obs=norm(batch.obs), next_obs=norm(batch.next_obs))
+        p, opt = state.params, dict(state.opt)
+        k_v, k_a = jax.random.split(key)
+        q_loss, g = jax.value_and_grad(self.q_loss)(p.q, p, batch)
+        q, opt["q"] = apply_gradients(self.tx["q"], p.q, opt["q"], g)
+        v_loss, g = jax.value_and_grad(self.v_loss)(p.v, p, batch, k_v)
+        v, opt["v"] = apply_gradients(self.tx["v"], p.v, opt["v"], g)
+        (a_loss, logp), g = jax.value_and_grad(self.actor_loss, has_aux=True)(p.actor, p, batch, k_a)
+        actor, opt["actor"] = apply_gradients(self.tx["actor"], p.actor, opt["actor"], g)
+        log_alpha = p.log_alpha
+        alpha_loss, g = jax.value_and_grad(self.alpha_loss)(log_alpha, logp)
+        if self.cfg.learn_alpha:
+            log_alpha, opt["alpha"] = apply_gradients(self.tx["alpha"], log_alpha, opt["alpha"], g)
+        steps = state.grad_steps + 1
+        v_target = self.next_target(p.v_target, v, steps)
+        params = SACParams(actor=actor, q=q, v=v, v_target=v_target, log_alpha=log_alpha)
+        metrics = {"loss/q": q_loss, "loss/v": v_loss, "loss/actor": a_loss,
+                   "loss/alpha": alpha_loss, "alpha": jnp.exp(log_alpha),
+                   "entropy": -jnp.mean(logp)}
+        return state.replace(params=params, opt=opt, grad_steps=steps), metrics
+
+    def next_target(self, target, v, steps):
+        if self.cfg.hard_update_every > 0:
+            copy = steps % self.cfg.hard_update_every == 0
+            return jax.tree.map(lambda t, s: jnp.where(copy, s, t), target, v)
+        return optax.incremental_update(v, target, self.cfg.tau)
+
+    def act(self, state: SACState, obs, key, deterministic: bool = False):
+        mean, log_std = self.actor.apply(state.params.actor, state.normalizer(obs))
+        if deterministic:
+            return jnp.tanh(mean)
+        return sample_action(mean, log_std, key)[0]
+
+
+def apply_gradients(tx: optax.GradientTransformation, params, opt_state, grads):
+    """The one optimiser step every network uses."""
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state

@@ -1,0 +1,93 @@
+"""Flax MLPs of the jumping control algorithm: a tanh-squashed Gaussian actor, twin Q, and V.
+
+Loaded by training and by exported-policy code alike, so it imports nothing from training.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Network shapes; saved with every exported policy."""
+
+    obs_size: int
+    action_size: int
+    actor_hidden: tuple[int, ...] = (256, 256)
+    """actor MLP widths"""
+    critic_hidden: tuple[int, ...] = (256, 256)
+    """Q and V MLP widths"""
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> NetworkConfig:
+        return cls(obs_size=int(d["obs_size"]), action_size=int(d["action_size"]),
+                   actor_hidden=tuple(d["actor_hidden"]), critic_hidden=tuple(d["critic_hidden"]))
+
+
+class MLP(nn.Module):
+    hidden: Sequence[int]
+    out: int
+
+    @nn.compact
+    def __call__(self, x):
+        for width in self.hidden:
+            x = nn.swish(nn.Dense(width)(x))
+        return nn.Dense(self.out)(x)
+
+
+class Actor(nn.Module):
+    """Mean and log-std of a Gaussian whose sample is squashed by tanh into [-1, 1]."""
+
+    hidden: Sequence[int]
+    action_size: int
+
+    @nn.compact
+    def __call__(self, obs):
+        out = MLP(self.hidden, 2 * self.action_size)(obs)
+        mean, log_std = jnp.split(out, 2, axis=-1)
+        return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
+
+
+class TwinQ(nn.Module):
+    """Two independent Q networks; returns shape (..., 2)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs, action):
+        x = jnp.concatenate([obs, action], axis=-1)
+        return jnp.concatenate([MLP(self.hidden, 1)(x), MLP(self.hidden, 1)(x)], axis=-1)
+
+
+class VNet(nn.Module):
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs):
+        return MLP(self.hidden, 1)(obs)[..., 0]
+
+
+def sample_action(mean, log_std, key):
+    """A tanh-squashed Gaussian sample and its log-probability (with the tanh correction)."""
+    std = jnp.exp(log_std)
+    pre = mean + std * jax.random.normal(key, mean.shape)
+    action = jnp.tanh(pre)
+    gauss = -0.5 * (((pre - mean) / std) ** 2 + 2 * log_std + jnp.log(2 * jnp.pi))
+    # log|d tanh(u)/du| = log(1 - tanh(u)^2), written stably
+    correction = 2.0 * (jnp.log(2.0) - pre - jax.nn.softplus(-2.0 * pre))
+    return action, jnp.sum(gauss - correction, axis=-1)
+
+
+def deterministic_action(mean):
+    return jnp.tanh(mean)

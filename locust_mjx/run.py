@@ -1,0 +1,133 @@
+"""A training run on disk: run directory, config.json, logs, checkpoints, exported policy."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tensorboardX import SummaryWriter
+from tqdm import tqdm
+
+from locust_mjx.agents.sac import SAC
+from locust_mjx.checkpoint import Checkpointer
+from locust_mjx.env import LocustEnv
+from locust_mjx.networks import NetworkConfig
+from locust_mjx.policy import export_policy
+from locust_mjx.train_config import TrainConfig, from_json, to_json
+from locust_mjx.training import Trainer, evaluate
+
+CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
+
+
+def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
+    """The run directory and the config in force. Never overwrites a run unless asked."""
+    if cfg.resume is not None:
+        run_dir = Path(cfg.resume)
+        config_path = run_dir / CONFIG_NAME
+        if not config_path.is_file():
+            raise FileNotFoundError(f"--resume {run_dir}: no {CONFIG_NAME} there (not a run dir)")
+        saved = from_json(TrainConfig, json.loads(config_path.read_text()))
+        # the saved run's settings win; only the step budget and the progress bar may change
+        return run_dir, dataclasses.replace(saved, total_env_steps=max(
+            saved.total_env_steps, cfg.total_env_steps), progress=cfg.progress, resume=run_dir)
+    run_dir = Path(cfg.run_dir or Path("runs") / f"{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
+    if run_dir.exists() and any(run_dir.iterdir()):
+        if not cfg.overwrite:
+            raise FileExistsError(f"run directory {run_dir} exists and is not empty: pass "
+                                  "--overwrite to replace it or --resume to continue it")
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cfg = dataclasses.replace(cfg, run_dir=run_dir)
+    (run_dir / CONFIG_NAME).write_text(json.dumps(to_json(cfg), indent=2))
+    return run_dir, cfg
+
+
+class Run:
+    def __init__(self, cfg: TrainConfig, preset: str = "custom"):
+        self.run_dir, self.cfg = prepare_run_dir(cfg, preset)
+        cfg = self.cfg
+        self.env = LocustEnv(cfg.env)
+        self.net = NetworkConfig(self.env.observation_size, self.env.action_size,
+                                 cfg.actor_hidden, cfg.critic_hidden)
+        self.sac = SAC(self.net, cfg.sac)
+        self.trainer = Trainer(self.env, cfg.env.episode_steps(), self.sac, cfg.loop)
+        self.checkpoints = Checkpointer(self.run_dir / "checkpoints")
+        self.eval_tasks = jax.tree.map(lambda *x: jnp.stack(x), *[
+            t.to_task() for t in cfg.eval_tasks for _ in range(cfg.eval_seeds)])
+        self._evaluate = jax.jit(lambda state, key: evaluate(
+            self.env, self.sac, state, self.eval_tasks, key, cfg.env.episode_steps()))
+
+    def _start(self):
+        carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))
+        latest = self.checkpoints.latest_step()
+        if latest is not None:
+            if self.cfg.resume is None:
+                raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
+            return self.checkpoints.restore(carry, latest), latest
+        return self.trainer.prefill(carry), 0
+
+    def evaluate(self, carry) -> dict:
+        out = jax.device_get(self._evaluate(carry.sac, jax.random.PRNGKey(self.cfg.seed + 1)))
+        dist = np.asarray(out["distance"])
+        return {"eval/return": float(np.mean(out["return"])),
+                "eval/landing_error_cm": float(np.mean(dist) * 100),
+                "eval/max_landing_error_cm": float(np.max(dist) * 100),
+                "eval/flips": float(np.sum(out["flipped"])),
+                "eval/settled": float(np.mean(out["settled"]))}
+
+    def train(self) -> Path:
+        cfg, t_start = self.cfg, time.perf_counter()
+        carry, epoch = self._start()
+        epochs = cfg.epochs()
+        writer = SummaryWriter(str(self.run_dir / "tb"))
+        log = (self.run_dir / METRICS_NAME).open("a")
+        bar = tqdm(total=epochs, initial=epoch, disable=not cfg.progress, unit="epoch",
+                   dynamic_ncols=True)
+        try:
+            while epoch < epochs:
+                t0 = time.perf_counter()
+                carry, metrics = self.trainer.epoch(carry)
+                metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+                epoch += 1
+                dt = time.perf_counter() - t0
+                per_epoch = cfg.loop.num_envs * cfg.loop.steps_per_epoch
+                metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
+                                "env_steps_per_s": per_epoch / dt,
+                                "grad_steps_per_s": cfg.loop.steps_per_epoch
+                                * cfg.loop.updates_per_step / dt,
+                                "wall_s": time.perf_counter() - t_start})
+                last = epoch == epochs
+                if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
+                    metrics.update(self.evaluate(carry))
+                if epoch % cfg.checkpoint_every == 0 or last:
+                    self.checkpoints.save(epoch, carry)
+                    self.export(carry)
+                self._log(writer, log, metrics)
+                bar.set_postfix(steps=metrics["env_steps"], sps=f"{metrics['env_steps_per_s']:.0f}",
+                                ret=f"{metrics.get('episode/return', float('nan')):.1f}",
+                                err_cm=f"{100 * metrics.get('episode/distance', float('nan')):.1f}")
+                bar.update(1)
+        finally:
+            bar.close()
+            log.close()
+            writer.close()
+            self.checkpoints.close()
+        return self.run_dir
+
+    def export(self, carry) -> Path:
+        return export_policy(self.run_dir / "policy", carry.sac.params.actor, carry.sac.normalizer,
+                             self.net, to_json(self.cfg.env))
+
+    def _log(self, writer, log, metrics: dict) -> None:
+        step = metrics["env_steps"]
+        for k, v in metrics.items():
+            if isinstance(v, float) and np.isfinite(v):
+                writer.add_scalar(k, v, step)
+        log.write(json.dumps(metrics) + "\n")
+        log.flush()

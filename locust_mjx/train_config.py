@@ -1,0 +1,132 @@
+"""Typed training configuration, its presets, and JSON round trips of configs."""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from locust_mjx.agents.sac import SACConfig
+from locust_mjx.config import EnvConfig, walk_config
+from locust_mjx.tasks import FixedTask, TaskRanges
+from locust_mjx.training import LoopConfig
+
+DEFAULT_EVAL_TASKS = (FixedTask("over", 0.5, 0.06, 0.06, 0.2), FixedTask("down", 0.5, 0.06),
+                      FixedTask("up", 0.5, 0.06, 0.06, 0.3))
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    total_env_steps: int = 20_000
+    """stop after this many transitions (all envs together)"""
+    seed: int = 0
+    """random seed of the run"""
+    run_dir: Path | None = None
+    """where outputs go; default runs/<preset>-<time>"""
+    overwrite: bool = False
+    """allow writing into an existing run directory (its old files are replaced)"""
+    resume: Path | None = None
+    """continue the run in this directory from its latest checkpoint (uses its config.json)"""
+    eval_every: int = 10
+    """epochs between evaluations on the fixed eval tasks (0: only at the end)"""
+    eval_seeds: int = 2
+    """noisy initial states per eval task"""
+    eval_tasks: tuple[FixedTask, ...] = DEFAULT_EVAL_TASKS
+    """the fixed tasks of evaluation"""
+    checkpoint_every: int = 10
+    """epochs between checkpoints (and one at the end)"""
+    actor_hidden: tuple[int, ...] = (256, 256)
+    critic_hidden: tuple[int, ...] = (256, 256)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    progress: bool = True
+    """show a live progress bar"""
+
+    def __post_init__(self):
+        if self.total_env_steps < 1:
+            raise ValueError(f"TrainConfig.total_env_steps = {self.total_env_steps} must be >= 1")
+        if self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0:
+            raise ValueError("TrainConfig: eval_seeds and checkpoint_every must be >= 1, "
+                             f"eval_every >= 0 (got {self.eval_seeds}, {self.checkpoint_every}, "
+                             f"{self.eval_every})")
+
+    def epochs(self) -> int:
+        per_epoch = self.loop.num_envs * self.loop.steps_per_epoch
+        return max(1, -(-(self.total_env_steps - self.loop.num_envs * self.loop.prefill_steps)
+                        // per_epoch))
+
+
+def _jump(types_: tuple[str, ...]) -> EnvConfig:
+    return EnvConfig(tasks=TaskRanges(types=types_))
+
+
+SMOKE = TrainConfig(
+    total_env_steps=4000, eval_every=0, eval_seeds=1, checkpoint_every=5,
+    actor_hidden=(32, 32), critic_hidden=(32, 32), eval_tasks=DEFAULT_EVAL_TASKS[:1],
+    loop=LoopConfig(num_envs=8, steps_per_epoch=50, updates_per_step=1, prefill_steps=50,
+                    replay_capacity=10_000), sac=SACConfig(batch_size=64))
+CPU = TrainConfig(
+    total_env_steps=400_000, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
+    critic_hidden=(128, 128),
+    loop=LoopConfig(num_envs=32, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
+                    replay_capacity=300_000), sac=SACConfig(batch_size=256))
+GPU = TrainConfig(
+    total_env_steps=50_000_000, eval_every=10, checkpoint_every=10,
+    loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
+                    replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
+                                                               critic_lr=1e-3))
+
+PRESETS: dict[str, tuple[str, TrainConfig]] = {
+    "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
+    "cpu": ("32 envs, a laptop-sized run", CPU),
+    "gpu": ("4096 envs on one accelerator, every jump type", GPU),
+    "over": ("gpu, jump-over tasks only", dataclasses.replace(GPU, env=_jump(("over",)))),
+    "down": ("gpu, jump-down tasks only", dataclasses.replace(GPU, env=_jump(("down",)))),
+    "up": ("gpu, jump-up tasks only", dataclasses.replace(GPU, env=_jump(("up",)))),
+    "all": ("gpu, every type including flat", dataclasses.replace(GPU, env=_jump(
+        ("over", "down", "up", "flat")))),
+    "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(),
+                                                          eval_tasks=(FixedTask("flat", 0.5),))),
+}
+
+
+def to_json(obj):
+    """A config as plain JSON data."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_json(x) for x in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def from_json(cls, data):
+    """Rebuild a (nested) config dataclass from :func:`to_json` output; names a bad key."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown field(s) {sorted(unknown)}")
+    return cls(**{k: _value(hints[k], v) for k, v in data.items()})
+
+
+def _value(tp, v):
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if v is None:
+        return None
+    if origin in (typing.Union, types.UnionType):
+        return _value(next(a for a in args if a is not type(None)), v)
+    if dataclasses.is_dataclass(tp):
+        return from_json(tp, v)
+    if origin is tuple:
+        inner = args[0] if args else None
+        return tuple(_value(inner, x) if inner not in (None, Ellipsis) else x for x in v)
+    if tp is Path:
+        return Path(v)
+    return v

@@ -1,0 +1,156 @@
+"""The SAC training loop: one jitted, buffer-donating epoch = ``lax.scan`` over (a vmapped env
+step of every env, a replay insert, K gradient steps). Python is re-entered once per epoch."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from locust_mjx.agents.sac import SAC, SACState
+from locust_mjx.replay import ReplayBuffer, Transition
+from locust_mjx.wrappers import wrap_for_training
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How experience is gathered and replayed."""
+
+    num_envs: int = 8
+    """parallel environments"""
+    steps_per_epoch: int = 50
+    """vectorised env steps per epoch (each is num_envs transitions)"""
+    updates_per_step: int = 1
+    """gradient steps after each vectorised env step (replay ratio = this * batch / num_envs)"""
+    prefill_steps: int = 100
+    """vectorised env steps of uniform random actions before learning"""
+    replay_capacity: int = 100_000
+    """transitions the ring buffer holds"""
+
+    def __post_init__(self):
+        for name in ("num_envs", "steps_per_epoch", "updates_per_step", "replay_capacity"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"LoopConfig.{name} = {getattr(self, name)} must be >= 1")
+        if self.prefill_steps < 0:
+            raise ValueError(f"LoopConfig.prefill_steps = {self.prefill_steps} must be >= 0")
+        if self.num_envs > self.replay_capacity:
+            raise ValueError(f"LoopConfig.replay_capacity = {self.replay_capacity} is smaller "
+                             f"than one step of num_envs = {self.num_envs}")
+
+
+@struct.dataclass
+class Carry:
+    """Everything a run needs to continue exactly: the unit of checkpointing."""
+
+    sac: SACState
+    buffer: ReplayBuffer
+    env_state: Any
+    key: jax.Array
+    env_steps: jax.Array  # transitions collected so far
+
+
+class Trainer:
+    def __init__(self, env, episode_length: int, sac: SAC, loop: LoopConfig):
+        self.env = wrap_for_training(env, episode_length)
+        self.sac, self.loop = sac, loop
+        self.init = jax.jit(self._init)
+        self.prefill = jax.jit(self._prefill, donate_argnums=0)
+        self.epoch = jax.jit(self._epoch, donate_argnums=0)
+
+    def _init(self, key) -> Carry:
+        k_sac, k_env, k_run = jax.random.split(key, 3)
+        env_state = self.env.reset(jax.random.split(k_env, self.loop.num_envs))
+        example = Transition(obs=env_state.obs[0], action=jnp.zeros(self.sac.net.action_size),
+                             reward=jnp.float32(0), next_obs=env_state.obs[0],
+                             terminated=jnp.float32(0), truncated=jnp.float32(0))
+        return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
+                     env_state, k_run, jnp.int32(0))
+
+    def _collect(self, carry: Carry, explore_uniform: bool):
+        key, k_act = jax.random.split(carry.key)
+        state = carry.env_state
+        shape = (self.loop.num_envs, self.sac.net.action_size)
+        if explore_uniform:
+            action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
+        else:
+            action = self.sac.act(carry.sac, state.obs, k_act)
+        nstate = self.env.step(state, action)
+        trunc = nstate.info["truncation"]
+        tr = Transition(obs=state.obs, action=action, reward=nstate.reward,
+                        next_obs=nstate.info["last_obs"], terminated=nstate.done * (1.0 - trunc),
+                        truncated=trunc)
+        sac = carry.sac.replace(normalizer=carry.sac.normalizer.update(state.obs))
+        stats = {"done": nstate.done, "return": nstate.info["episode_metrics"]["sum_reward"],
+                 "reward": nstate.reward}
+        for name in ("distance", "flipped", "settled"):
+            if name in nstate.metrics:
+                stats[name] = nstate.metrics[name]
+        carry = carry.replace(sac=sac, buffer=carry.buffer.insert(tr), env_state=nstate, key=key,
+                              env_steps=carry.env_steps + self.loop.num_envs)
+        return carry, stats
+
+    def _prefill(self, carry: Carry) -> Carry:
+        def body(c, _):
+            return self._collect(c, explore_uniform=True)[0], ()
+
+        return jax.lax.scan(body, carry, None, length=self.loop.prefill_steps)[0]
+
+    def _learn(self, carry: Carry):
+        def body(sac, key):
+            k_batch, k_update = jax.random.split(key)
+            batch = carry.buffer.sample(k_batch, self.sac.cfg.batch_size)
+            return self.sac.update(sac, batch, k_update)
+
+        key, *keys = jax.random.split(carry.key, self.loop.updates_per_step + 1)
+        sac, metrics = jax.lax.scan(body, carry.sac, jnp.stack(keys))
+        return carry.replace(sac=sac, key=key), jax.tree.map(jnp.mean, metrics)
+
+    def _epoch(self, carry: Carry):
+        def body(c, _):
+            c, stats = self._collect(c, explore_uniform=False)
+            c, losses = self._learn(c)
+            return c, (stats, losses)
+
+        carry, (stats, losses) = jax.lax.scan(body, carry, None, length=self.loop.steps_per_epoch)
+        return carry, summarize(stats, losses)
+
+
+def summarize(stats: dict, losses: dict) -> dict:
+    """Epoch means: losses, reward per step, and per finished episode its return and end state."""
+    done = stats["done"]
+    n = jnp.sum(done)
+    out = {k: jnp.mean(v) for k, v in losses.items()}
+    out["reward_per_step"] = jnp.mean(stats["reward"])
+    out["episodes"] = n
+    for name in ("return", "distance", "flipped", "settled"):
+        if name in stats:
+            out[f"episode/{name}"] = jnp.where(n > 0, jnp.sum(stats[name] * done) / jnp.maximum(n, 1),
+                                               jnp.nan)
+    return out
+
+
+def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) -> dict:
+    """Deterministic episodes of a batch of tasks (a batched :class:`Task`) in the MJX env.
+
+    Per task: return, and at the episode's end (its first done, or the time limit) the distance
+    to the target, flipped and settled.
+    """
+    n = tasks.kind.shape[0]
+    s0 = jax.vmap(env.reset_with_task)(jax.random.split(key, n), tasks)
+
+    def body(carry, _):
+        s, ret, alive, final = carry
+        s = jax.vmap(env.step)(s, sac.act(state, s.obs, None, deterministic=True))
+        ret = ret + alive * s.reward
+        end = {k: s.metrics[k] for k in ("distance", "flipped", "settled")}
+        final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, end)
+        return (s, ret, alive * (1.0 - s.done), final), ()
+
+    zeros = jnp.zeros(n)
+    final = {"distance": zeros, "flipped": zeros, "settled": zeros}
+    (_, ret, _, final), _ = jax.lax.scan(body, (s0, zeros, jnp.ones(n), final), None,
+                                         length=episode_length)
+    return {"return": ret, **final}
