@@ -125,8 +125,9 @@ def test_sac_finds_the_bandit_optimum():
 @pytest.mark.timeout(600)
 def test_sac_drives_the_point_mass_to_its_goal():
     env = PointMass()
-    sac, carry, metrics = train(env, 20, 40, LoopConfig(num_envs=16, steps_per_epoch=20,
-                                                        prefill_steps=20, replay_capacity=20000),
+    sac, carry, metrics = train(env, 20, 50, LoopConfig(num_envs=16, steps_per_epoch=20,
+                                                        updates_per_step=2, prefill_steps=20,
+                                                        replay_capacity=20000),
                                 discount=0.9, actor_lr=1e-3, critic_lr=1e-3)
     starts = jnp.linspace(-1.0, 1.0, 9)
     returns = []
@@ -139,4 +140,6 @@ def test_sac_drives_the_point_mass_to_its_goal():
         returns.append((total, env.optimal_return(float(x0))))
         assert float(s.metrics["distance"]) < 0.05
     learned, best = np.array(returns).T
-    assert np.all(learned >= best - 0.3)  # within 0.3 of the optimal return of about -1 to -6
+    # within 15% (+0.3) of the optimal return: -10.5 from x = -1 (standing still there: -30),
+    # 0 from the goal. The entropy bonus keeps tanh(mean) just short of full speed.
+    assert np.all(learned >= 1.15 * best - 0.3), (learned, best)

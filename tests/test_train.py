@@ -1,0 +1,98 @@
+"""train.py end to end, exact resume from a checkpoint, and the run directory's safety rules."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from locust_mjx.policy import Policy, PolicyError
+from locust_mjx.run import Run, prepare_run_dir
+from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiny(run_dir, epochs, **kw):
+    steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + epochs * 10)
+    loop = dataclasses.replace(SMOKE.loop, steps_per_epoch=10)
+    return dataclasses.replace(SMOKE, run_dir=run_dir, total_env_steps=steps, loop=loop,
+                               checkpoint_every=1, progress=False, **kw)
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("smoke") / "run"
+    proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
+                           "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir
+
+
+@pytest.mark.timeout(900)
+def test_smoke_preset_end_to_end(smoke_run):
+    for name in ("config.json", "metrics.jsonl", "policy/policy.json", "policy/policy.msgpack"):
+        assert (smoke_run / name).is_file(), name
+    assert any((smoke_run / "checkpoints").iterdir())
+    assert any((smoke_run / "tb").iterdir())
+    rows = [json.loads(line) for line in (smoke_run / "metrics.jsonl").read_text().splitlines()]
+    assert rows[-1]["env_steps"] >= SMOKE.total_env_steps and "eval/landing_error_cm" in rows[-1]
+    saved = from_json(TrainConfig, json.loads((smoke_run / "config.json").read_text()))
+    assert saved.loop == SMOKE.loop and saved.env == SMOKE.env
+    policy = Policy(smoke_run)  # a run directory loads its exported policy
+    action = policy(np.zeros((3, 62), np.float32))
+    assert action.shape == (3, 9) and np.all(np.abs(action) <= 1)
+
+
+@pytest.mark.timeout(900)
+def test_resume_continues_exactly(tmp_path):
+    straight = Run(tiny(tmp_path / "a", 3))
+    straight.train()
+    resumed = Run(tiny(tmp_path / "b", 2))
+    resumed.train()
+    Run(dataclasses.replace(tiny(None, 3), resume=tmp_path / "b")).train()
+    a = straight.checkpoints.restore(straight.trainer.init(jax.random.PRNGKey(0)))
+    b_ckpt = Run.__new__(Run)  # read b's final checkpoint without building another run
+    from locust_mjx.checkpoint import Checkpointer
+
+    b_ckpt = Checkpointer(tmp_path / "b" / "checkpoints")
+    b = b_ckpt.restore(straight.trainer.init(jax.random.PRNGKey(0)))
+    assert b_ckpt.latest_step() == 3
+    for x, y in zip(jax.tree.leaves(a.sac), jax.tree.leaves(b.sac), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    np.testing.assert_array_equal(np.asarray(a.buffer.data.obs), np.asarray(b.buffer.data.obs))
+
+
+def test_existing_run_dir_is_not_overwritten(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "keep.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        prepare_run_dir(tiny(run_dir, 1), "smoke")
+    assert (run_dir / "keep.txt").read_text() == "mine"
+    with pytest.raises(FileNotFoundError, match="not a run dir"):
+        prepare_run_dir(dataclasses.replace(tiny(None, 1), resume=tmp_path / "nothing"), "smoke")
+
+
+def test_config_round_trips_through_json():
+    cfg = tiny(Path("runs/x"), 2)
+    assert from_json(TrainConfig, json.loads(json.dumps(to_json(cfg)))) == cfg
+    with pytest.raises(ValueError, match="unknown field"):
+        from_json(TrainConfig, {**to_json(cfg), "learning_rat": 1})
+
+
+def test_bad_policy_directories_are_named(tmp_path, smoke_run):
+    with pytest.raises(PolicyError, match="is missing"):
+        Policy(tmp_path)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "policy.json").write_text((smoke_run / "policy" / "policy.json").read_text())
+    (broken / "policy.msgpack").write_bytes(b"not msgpack")
+    with pytest.raises(PolicyError, match="corrupt"):
+        Policy(broken)
+    with pytest.raises(PolicyError, match="size 5"):
+        Policy(smoke_run)(np.zeros((1, 5)))
