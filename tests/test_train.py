@@ -10,6 +10,7 @@ import jax
 import numpy as np
 import pytest
 
+from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.run import Run, prepare_run_dir
 from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
@@ -55,13 +56,11 @@ def test_resume_continues_exactly(tmp_path):
     resumed = Run(tiny(tmp_path / "b", 2))
     resumed.train()
     Run(dataclasses.replace(tiny(None, 3), resume=tmp_path / "b")).train()
-    a = straight.checkpoints.restore(straight.trainer.init(jax.random.PRNGKey(0)))
-    b_ckpt = Run.__new__(Run)  # read b's final checkpoint without building another run
-    from locust_mjx.checkpoint import Checkpointer
-
-    b_ckpt = Checkpointer(tmp_path / "b" / "checkpoints")
-    b = b_ckpt.restore(straight.trainer.init(jax.random.PRNGKey(0)))
-    assert b_ckpt.latest_step() == 3
+    like = straight.trainer.init(jax.random.PRNGKey(0))
+    a = Checkpointer(tmp_path / "a" / "checkpoints").restore(like)
+    b_checkpoints = Checkpointer(tmp_path / "b" / "checkpoints")
+    assert b_checkpoints.latest_step() == 3
+    b = b_checkpoints.restore(like)
     for x, y in zip(jax.tree.leaves(a.sac), jax.tree.leaves(b.sac), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     np.testing.assert_array_equal(np.asarray(a.buffer.data.obs), np.asarray(b.buffer.data.obs))
