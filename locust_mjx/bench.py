@@ -11,6 +11,7 @@ by default); the MJX env runs with the training wrappers (time limit, fresh-task
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from dataclasses import dataclass, field
@@ -82,14 +83,24 @@ def cpu_twin_rate(seconds: float) -> dict:
     return {"env_steps_per_s": rate, "physics_steps_per_s": rate * twin.n_substeps}
 
 
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()} x {os.cpu_count()}"
+    except OSError:
+        pass
+    return f"{platform.processor() or platform.machine()} x {os.cpu_count()}"
+
+
 def main(cfg: BenchConfig) -> dict:
     env = LocustEnv(EnvConfig())
     device = jax.devices()[0]
-    result = {"device": f"{device.platform}: {device.device_kind}", "cpu": platform.processor() or
-              platform.machine(), "jax": jax.__version__, "cpu_twin": cpu_twin_rate(cfg.cpu_seconds),
+    result = {"device": f"{device.platform}: {device.device_kind}", "cpu": cpu_name(),
+              "jax": jax.__version__, "cpu_twin": cpu_twin_rate(cfg.cpu_seconds),
               "mjx": [mjx_rate(env, n, cfg.steps, cfg.repeats) for n in cfg.envs]}
     twin = result["cpu_twin"]["env_steps_per_s"]
-    print(f"device {result['device']}, jax {result['jax']}")
+    print(f"device {result['device']}, CPU {result['cpu']}, jax {result['jax']}")
     print(f"CPU MuJoCo twin (1 thread): {twin:10.0f} env steps/s "
           f"({result['cpu_twin']['physics_steps_per_s']:.0f} physics steps/s)")
     print(f"{'envs':>7} {'env steps/s':>12} {'physics/s':>12} {'x twin':>8} {'1st call s':>10}")
