@@ -1,6 +1,26 @@
-"""Replay a policy in CPU MuJoCo and measure the jump. Not implemented yet: the eval issue."""
+"""Replay a trained policy in CPU MuJoCo and measure the jump.
+
+    python eval.py RUN_OR_POLICY_DIR                            # over, 50 cm, 3 seeds
+    python eval.py POLICY --types over down up --distances 0.4 0.5 0.6 0.7 --seeds 10 \\
+        --json results.json
+    python eval.py POLICY --help                                # every option
+
+Prints a table per (type, distance); --json writes every episode and the summary.
+"""
 
 import sys
 
+from locust_mjx.runtime import configure_cpu_runtime
+
+
+def main() -> None:
+    configure_cpu_runtime()
+    import tyro
+
+    from locust_mjx.eval_cli import EvalConfig, run
+
+    sys.exit(run(tyro.cli(EvalConfig)))
+
+
 if __name__ == "__main__":
-    sys.exit("eval.py: not yet implemented (it needs a trained policy from train.py).")
+    main()

@@ -34,20 +34,26 @@ class CpuLocustEnv:
         self.n_substeps = substeps(self.cfg, self.model)
         self._box_limit = scene.max_box_half(self.model)
         self._home_qpos = scene.home_qpos(self.model)
-        self._reset_fn = jax.jit(self._initial)
+        self._reset_sampled = jax.jit(self._initial)
+        self._reset_given = jax.jit(self._initial_with_task)
         self.info: dict = {}
         self.steps = 0
 
     def _initial(self, key):
         k_task, k_rest = jax.random.split(key)
-        task = episode.choose_task(k_task, self.cfg)
-        k_init, k_next = jax.random.split(k_rest)
+        return self._initial_with_task(k_rest, episode.choose_task(k_task, self.cfg))
+
+    def _initial_with_task(self, key, task):
+        k_init, k_next = jax.random.split(key)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.model.nv)
         return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos)
 
-    def reset(self, key) -> np.ndarray:
-        qpos, qvel, lay, info = _to_numpy(self._reset_fn(key))
+    def reset(self, key, task=None) -> np.ndarray:
+        """Start an episode: a sampled task (as the MJX env's ``reset``), or a given ``Task``
+        (as its ``reset_with_task``, with the same key)."""
+        out = self._reset_sampled(key) if task is None else self._reset_given(key, task)
+        qpos, qvel, lay, info = _to_numpy(out)
         mujoco.mj_resetData(self.model, self.data)
         scene.apply_layout_cpu(self.model, self.data, lay, self._box_limit)
         self.data.qpos[:], self.data.qvel[:] = qpos, qvel

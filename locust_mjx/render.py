@@ -37,3 +37,21 @@ def render_sequence(model, qpos_seq, camera, width=480, height=320, mocap_pos=No
             renderer.update_scene(data, camera=camera)
             frames.append(renderer.render().copy())
     return frames
+
+
+def view_sequence(model, qpos_seq, mocap_pos, dt: float) -> None:
+    """Replay a motion in the interactive viewer (a display is needed)."""
+    import time
+
+    import mujoco.viewer
+
+    data = mujoco.MjData(model)
+    data.mocap_pos[:] = mocap_pos
+    with mujoco.viewer.launch_passive(model, data) as viewer:
+        for qpos in qpos_seq:
+            if not viewer.is_running():
+                break
+            data.qpos[:] = qpos
+            mujoco.mj_forward(model, data)
+            viewer.sync()
+            time.sleep(dt)

@@ -1,0 +1,118 @@
+"""The command line of eval.py: options, the table, and the output files."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from locust_mjx.evaluation import grid_tasks, run_grid, summarize
+from locust_mjx.policy import Policy, PolicyError
+
+
+@dataclass
+class EvalConfig:
+    path: Annotated[Path, tyro.conf.Positional]
+    """a run directory or an exported policy directory"""
+    types: tuple[str, ...] = ("over",)
+    """task types: flat, over, down, up"""
+    distances: tuple[float, ...] = (0.5,)
+    """target distances, m"""
+    heights: tuple[float, ...] = (0.06,)
+    """obstacle / platform heights, m"""
+    depths: tuple[float, ...] = (0.06,)
+    """obstacle depths along x, m (over)"""
+    obstacle_xs: tuple[float, ...] = (0.2,)
+    """obstacle centre (over) or platform near edge (up), m"""
+    seeds: int = 3
+    """noisy initial states per task"""
+    json: Path | None = None
+    """write every episode and the summary here"""
+    overwrite: bool = False
+    """allow replacing existing output files"""
+    video: Path | None = None
+    """write a GIF of the first episode here (rendered offscreen)"""
+    plots: Path | None = None
+    """write PNGs of each task's first episode here: x-z path, torques, roll and pitch"""
+    csv: Path | None = None
+    """write each episode's trajectory and torques as CSV files here"""
+    viewer: bool = False
+    """replay the first episode in the interactive MuJoCo viewer (needs a display)"""
+
+
+def run(cfg: EvalConfig) -> int:
+    for out in (cfg.json, cfg.video):
+        if out is not None and out.exists() and not cfg.overwrite:
+            print(f"eval.py: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+            return 2
+    try:
+        policy = Policy(cfg.path)
+        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs)
+        if not tasks:
+            raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
+        episodes = run_grid(policy, tasks, cfg.seeds)
+    except (PolicyError, ValueError) as err:
+        print(f"eval.py: {err}", file=sys.stderr)
+        return 2
+    summary = summarize(episodes)
+    print(f"{'type':<6} {'dist m':>6} {'n':>3} {'mean cm':>8} {'max cm':>7} {'mean %':>7} "
+          f"{'success':>7} {'flips':>5} {'hits':>4}")
+    for r in summary:
+        print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['episodes']:>3} {r['mean_error_cm']:>8.2f} "
+              f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['success_rate']:>7.2f} "
+              f"{r['flips']:>5} {r['hits']:>4}")
+    write_outputs(cfg, episodes)
+    if cfg.json is not None:
+        cfg.json.parent.mkdir(parents=True, exist_ok=True)
+        cfg.json.write_text(json.dumps({"policy": str(cfg.path), "summary": summary,
+                                        "episodes": [e.to_dict() for e in episodes]}, indent=2))
+    return 0
+
+
+def episode_name(ep) -> str:
+    t = ep.task
+    return f"{t.kind}_d{t.distance:.2f}_h{t.height:.2f}_s{ep.seed}"
+
+
+def write_outputs(cfg: EvalConfig, episodes) -> None:
+    from locust_mjx import plots, render, scene
+
+    if cfg.plots is not None:
+        seen = set()
+        for ep in episodes:
+            if ep.task not in seen:
+                seen.add(ep.task)
+                plots.save_episode_plots(cfg.plots, episode_name(ep), ep.trajectory, ep.layout,
+                                         ep.layout.target_pos)
+    if cfg.csv is not None:
+        for ep in episodes:
+            plots.save_csv(cfg.csv / f"{episode_name(ep)}.csv", ep.trajectory)
+    if cfg.video is not None or cfg.viewer:
+        ep = episodes[0]
+        model = scene.load_model()
+        data_mocap = _mocap(model, ep.layout)
+        model.geom_size[scene.obstacle_geom_id(model)] = ep.layout.box_half
+        if cfg.video is not None:
+            import imageio.v3 as iio
+
+            frames = render.render_sequence(model, ep.trajectory["qpos"][::3], "side",
+                                            mocap_pos=data_mocap)
+            cfg.video.parent.mkdir(parents=True, exist_ok=True)
+            iio.imwrite(cfg.video, frames, duration=30, loop=0)
+        if cfg.viewer:
+            render.view_sequence(model, ep.trajectory["qpos"], data_mocap, dt=0.01)
+
+
+def _mocap(model, lay):
+    import numpy as np
+
+    from locust_mjx import scene
+
+    mocap = np.zeros((model.nmocap, 3))
+    obstacle, target = scene.mocap_ids(model)
+    mocap[obstacle], mocap[target] = lay.box_pos, lay.target_pos
+    return mocap

@@ -1,0 +1,99 @@
+"""Replay a policy deterministically in the CPU MuJoCo twin, on one task or a grid."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+
+from locust_mjx import features as F
+from locust_mjx import scene
+from locust_mjx.config import EnvConfig
+from locust_mjx.cpu_env import CpuLocustEnv
+from locust_mjx.metrics import JumpMetrics, jump_metrics
+from locust_mjx.tasks import FixedTask
+
+
+@dataclass
+class Episode:
+    task: FixedTask
+    seed: int
+    metrics: JumpMetrics
+    trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torque,
+    # joint_pos, qpos
+    layout: scene.Layout  # the obstacle and target of the episode
+
+    def to_dict(self) -> dict:
+        return {"task": dataclasses.asdict(self.task), "seed": self.seed, **self.metrics.to_dict()}
+
+
+def env_config_of(policy) -> EnvConfig:
+    from locust_mjx.train_config import from_json
+
+    return from_json(EnvConfig, policy.env_config)
+
+
+def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episode:
+    obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
+    if obs.shape[-1] != policy.net.obs_size:
+        from locust_mjx.policy import PolicyError
+
+        raise PolicyError(f"the environment gives observations of size {obs.shape[-1]}, the "
+                          f"policy expects {policy.net.obs_size}")
+    info = twin.info
+    rows = []
+    for step in range(twin.cfg.episode_steps()):
+        action = policy(obs)
+        obs, _, terminated, truncated, m = twin.step(action)
+        rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
+                     "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
+                     "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
+                     "torque": np.asarray(action) * twin.frame.gear,
+                     "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
+                     "qpos": twin.data.qpos.copy()})
+        if terminated or truncated:
+            break
+    traj = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
+                           traj["obstacle_hit"], info["target_pos"], info["start_pos"],
+                           float(info["start_pos"][2]))
+    lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
+                       target_pos=info["target_pos"], start_z=info["start_pos"][2])
+    return Episode(task, seed, metrics, traj, lay)
+
+
+def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask]:
+    """Every combination; a combination that is not a valid task (an obstacle that does not fit
+    before the target, say) is skipped."""
+    tasks = []
+    for kind, d, h, depth, x in itertools.product(types, distances, heights, depths, obstacle_xs):
+        try:
+            tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x))
+        except ValueError:
+            continue
+    return list(dict.fromkeys(tasks))
+
+
+def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None):
+    twin = CpuLocustEnv(env_cfg or env_config_of(policy))
+    return [run_episode(twin, policy, task, seed) for task in tasks for seed in range(seeds)]
+
+
+def summarize(episodes: list[Episode]) -> list[dict]:
+    """Per (type, distance): mean and max landing error, success rate, flips, hits."""
+    groups: dict[tuple, list[Episode]] = {}
+    for ep in episodes:
+        groups.setdefault((ep.task.kind, ep.task.distance), []).append(ep)
+    rows = []
+    for (kind, dist), eps in sorted(groups.items()):
+        err = np.array([e.metrics.error_cm for e in eps])
+        rows.append({"type": kind, "distance_m": dist, "episodes": len(eps),
+                     "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
+                     "mean_error_pct": float(np.mean([e.metrics.error_pct for e in eps])),
+                     "success_rate": float(np.mean([e.metrics.success for e in eps])),
+                     "flips": int(sum(e.metrics.flipped for e in eps)),
+                     "hits": int(sum(e.metrics.obstacle_hit for e in eps))})
+    return rows

@@ -1,0 +1,79 @@
+"""Jump metrics from a recorded trajectory: pure functions of NumPy arrays.
+
+A trajectory is sampled once per control step: ``t`` (s), torso ``pos`` (T, 3), ``rpy`` (T, 3)
+roll/pitch/yaw (rad), ``stage`` (T,), ``energy`` (T,) J per step, ``obstacle_hit`` (T,).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from locust_mjx.features import LANDING, SOARING
+
+SUCCESS_ERROR = 0.03  # landing error below 3% of the target distance
+FLIP_ANGLE = np.pi / 2  # |roll| or |pitch| past 90 degrees is a flip
+
+
+@dataclass(frozen=True)
+class JumpMetrics:
+    target_x: float
+    landing_x: float  # torso x where the body comes to rest (the last sample)
+    landing_y: float
+    error_cm: float  # horizontal distance from the rest point to the target
+    error_pct: float  # of the target distance
+    max_roll_deg: float
+    max_pitch_deg: float
+    flipped: bool
+    obstacle_hit: bool
+    takeoff_s: float  # time all feet left the ground (nan: never)
+    flight_s: float  # soaring duration (nan: never airborne)
+    touchdown_s: float  # time of the first touch-down after the flight (nan: never)
+    peak_height: float  # highest torso height above the start surface, m
+    energy_j: float
+    travelled_m: float  # start to rest, horizontally
+    energy_per_10cm_j: float
+    success: bool
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def first_time(t: np.ndarray, mask: np.ndarray) -> float:
+    idx = np.flatnonzero(mask)
+    return float(t[idx[0]]) if idx.size else float("nan")
+
+
+def landing_error(rest_xy, target_xy) -> float:
+    return float(np.linalg.norm(np.asarray(rest_xy) - np.asarray(target_xy)))
+
+
+def flipped(rpy: np.ndarray) -> bool:
+    return bool(np.max(np.abs(rpy[:, 0])) > FLIP_ANGLE or np.max(np.abs(rpy[:, 1])) > FLIP_ANGLE)
+
+
+def energy_per_10cm(energy_j: float, travelled_m: float) -> float:
+    return energy_j / (travelled_m / 0.1) if travelled_m > 1e-6 else float("nan")
+
+
+def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_z) -> JumpMetrics:
+    """Every per-episode metric of eval.py (docs/eval.md defines each)."""
+    t, pos, rpy, stage = (np.asarray(x, float) for x in (t, pos, rpy, stage))
+    target, start = np.asarray(target, float), np.asarray(start, float)
+    distance = float(np.linalg.norm(target[:2] - start[:2]))
+    error = landing_error(pos[-1, :2], target[:2])
+    takeoff = first_time(t, stage >= SOARING)
+    touchdown = first_time(t, stage >= LANDING)
+    travelled = float(np.linalg.norm(pos[-1, :2] - start[:2]))
+    total = float(np.sum(energy))
+    flip, hit = flipped(rpy), bool(np.any(np.asarray(obstacle_hit) > 0))
+    return JumpMetrics(
+        target_x=float(target[0]), landing_x=float(pos[-1, 0]), landing_y=float(pos[-1, 1]),
+        error_cm=100 * error, error_pct=100 * error / distance,
+        max_roll_deg=float(np.degrees(np.max(np.abs(rpy[:, 0])))),
+        max_pitch_deg=float(np.degrees(np.max(np.abs(rpy[:, 1])))), flipped=flip,
+        obstacle_hit=hit, takeoff_s=takeoff, flight_s=touchdown - takeoff, touchdown_s=touchdown,
+        peak_height=float(np.max(pos[:, 2]) - start_z), energy_j=total, travelled_m=travelled,
+        energy_per_10cm_j=energy_per_10cm(total, travelled),
+        success=bool(error < SUCCESS_ERROR * distance and not flip and not hit))
