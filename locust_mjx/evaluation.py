@@ -68,6 +68,9 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episo
 def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask]:
     """Every combination; a combination that is not a valid task (an obstacle that does not fit
     before the target, say) is skipped."""
+    unknown = [k for k in types if k not in scene.TASK_TYPES]
+    if unknown:
+        raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
     tasks = []
     for kind, d, h, depth, x in itertools.product(types, distances, heights, depths, obstacle_xs):
         try:

@@ -1,0 +1,129 @@
+"""eval.py on the smoke-run policy, and the metric computations on hand-made trajectories."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from locust_mjx import metrics as M
+from locust_mjx.features import LANDING, SOARING, TAKEOFF
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def hand_trajectory(final_x=0.52, flip=False, hit=False):
+    """A 1 s jump sampled at 10 ms: take-off at 0.10 s, flight to 0.50 s, then still."""
+    t = np.arange(1, 101) * 0.01
+    x = np.clip((t - 0.1) / 0.4, 0, 1) * final_x
+    z = 0.065 + np.where((t > 0.1) & (t < 0.5), 1.6 * (t - 0.1) * (0.5 - t), 0.0)
+    pos = np.stack([x, np.zeros_like(t), z], axis=1)
+    rpy = np.zeros((t.size, 3))
+    if flip:
+        rpy[60:, 1] = np.deg2rad(120)
+    i = np.arange(t.size)  # sample i is at t = (i + 1) * 10 ms
+    stage = np.where(i < 9, TAKEOFF, np.where(i < 49, SOARING, LANDING))
+    energy = np.where(i < 10, 0.05, 0.0)  # 0.5 J in the push
+    obstacle = np.zeros_like(t)
+    if hit:
+        obstacle[30] = 1.0
+    return t, pos, rpy, stage, energy, obstacle
+
+
+def metrics_of(**kw):
+    t, pos, rpy, stage, energy, obstacle = hand_trajectory(**kw)
+    return M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
+                          start=[0, 0, 0], start_z=0.0)
+
+
+def test_known_landing_point():
+    m = metrics_of()
+    assert m.landing_x == pytest.approx(0.52)
+    assert m.error_cm == pytest.approx(2.0) and m.error_pct == pytest.approx(4.0)
+    assert not m.success  # 4% > 3%
+    assert metrics_of(final_x=0.51).success  # 2% < 3%
+
+
+def test_known_stage_timings_and_height():
+    m = metrics_of()
+    assert m.takeoff_s == pytest.approx(0.10) and m.touchdown_s == pytest.approx(0.50)
+    assert m.flight_s == pytest.approx(0.40)
+    assert m.peak_height == pytest.approx(0.065 + 1.6 * 0.2 * 0.2, abs=1e-3)
+
+
+def test_known_flip_and_hit():
+    flipped = metrics_of(flip=True, final_x=0.5)
+    assert flipped.flipped and flipped.max_pitch_deg == pytest.approx(120) and not flipped.success
+    hit = metrics_of(hit=True, final_x=0.5)
+    assert hit.obstacle_hit and not hit.success
+    assert not metrics_of().flipped
+
+
+def test_known_energy():
+    m = metrics_of()
+    assert m.energy_j == pytest.approx(0.5)
+    assert m.travelled_m == pytest.approx(0.52)
+    assert m.energy_per_10cm_j == pytest.approx(0.5 / 5.2)
+    assert math.isnan(M.energy_per_10cm(1.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def smoke_policy(tmp_path_factory):
+    """The policy of a short smoke run (train.py, as in CI)."""
+    run_dir = tmp_path_factory.mktemp("evalsmoke") / "run"
+    proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
+                           "--no-progress", "--total-env-steps", "800"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir / "policy"
+
+
+def run_eval(*args):
+    return subprocess.run([sys.executable, "eval.py", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+
+
+@pytest.mark.timeout(900)
+def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
+    out = tmp_path / "out"
+    proc = run_eval(smoke_policy, "--types", "over", "up", "--seeds", "1", "--json",
+                    out / "eval.json", "--video", out / "jump.gif", "--plots", out / "plots",
+                    "--csv", out / "csv")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "mean cm" in proc.stdout
+    report = json.loads((out / "eval.json").read_text())
+    assert {r["type"] for r in report["summary"]} == {"over", "up"}
+    assert len(report["episodes"]) == 2
+    for key in ("error_cm", "error_pct", "flipped", "obstacle_hit", "takeoff_s", "flight_s",
+                "peak_height", "energy_j", "energy_per_10cm_j", "success"):
+        assert key in report["episodes"][0]
+    assert (out / "jump.gif").stat().st_size > 10_000
+    assert len(list((out / "plots").glob("*.png"))) == 6
+    assert len(list((out / "csv").glob("*.csv"))) == 2
+    # an existing output is not overwritten without --overwrite
+    again = run_eval(smoke_policy, "--seeds", "1", "--json", out / "eval.json")
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+
+
+def test_eval_errors_name_the_problem(smoke_policy, tmp_path):
+    missing = run_eval(tmp_path / "nope")
+    assert missing.returncode == 2 and "is missing" in missing.stderr
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "policy.json").write_text((smoke_policy / "policy.json").read_text())
+    (corrupt / "policy.msgpack").write_bytes(b"\x00\x01garbage")
+    bad = run_eval(corrupt)
+    assert bad.returncode == 2 and "corrupt" in bad.stderr
+    wrong = tmp_path / "wrong"
+    wrong.mkdir()
+    meta = json.loads((smoke_policy / "policy.json").read_text())
+    meta["network"]["obs_size"] = 40
+    (wrong / "policy.json").write_text(json.dumps(meta))
+    (wrong / "policy.msgpack").write_bytes((smoke_policy / "policy.msgpack").read_bytes())
+    mismatch = run_eval(wrong)
+    assert mismatch.returncode == 2
+    unknown = run_eval(smoke_policy, "--types", "sideways")
+    assert unknown.returncode == 2 and "sideways" in unknown.stderr
