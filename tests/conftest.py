@@ -11,3 +11,23 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from locust_mjx.runtime import configure_cpu_runtime  # noqa: E402
 
 configure_cpu_runtime()
+
+
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """One ``python train.py smoke`` run (CI's smoke run), shared by the tests that need a
+    trained policy or a run directory."""
+    run_dir = tmp_path_factory.mktemp("smoke") / "run"
+    proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
+                           "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir

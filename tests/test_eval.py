@@ -71,14 +71,8 @@ def test_known_energy():
 
 
 @pytest.fixture(scope="module")
-def smoke_policy(tmp_path_factory):
-    """The policy of a short smoke run (train.py, as in CI)."""
-    run_dir = tmp_path_factory.mktemp("evalsmoke") / "run"
-    proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
-                           "--no-progress", "--total-env-steps", "800"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return run_dir / "policy"
+def smoke_policy(smoke_run):
+    return smoke_run / "policy"
 
 
 def run_eval(*args):

@@ -2,8 +2,6 @@
 
 import dataclasses
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import jax
@@ -15,23 +13,12 @@ from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.run import Run, prepare_run_dir
 from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def tiny(run_dir, epochs, **kw):
     steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + epochs * 10)
     loop = dataclasses.replace(SMOKE.loop, steps_per_epoch=10)
     return dataclasses.replace(SMOKE, run_dir=run_dir, total_env_steps=steps, loop=loop,
                                checkpoint_every=1, progress=False, **kw)
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("smoke") / "run"
-    proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
-                           "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return run_dir
 
 
 @pytest.mark.timeout(900)
