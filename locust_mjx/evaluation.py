@@ -14,6 +14,7 @@ from locust_mjx import scene
 from locust_mjx.config import EnvConfig
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.metrics import JumpMetrics, jump_metrics
+from locust_mjx.serialize import from_json
 from locust_mjx.tasks import FixedTask
 
 
@@ -31,8 +32,6 @@ class Episode:
 
 
 def env_config_of(policy) -> EnvConfig:
-    from locust_mjx.train_config import from_json
-
     return from_json(EnvConfig, policy.env_config)
 
 

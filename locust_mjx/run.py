@@ -19,7 +19,8 @@ from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.env import LocustEnv
 from locust_mjx.networks import NetworkConfig
 from locust_mjx.policy import export_policy
-from locust_mjx.train_config import TrainConfig, from_json, to_json
+from locust_mjx.serialize import from_json, to_json
+from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
 CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"

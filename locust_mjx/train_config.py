@@ -1,15 +1,14 @@
-"""Typed training configuration, its presets, and JSON round trips of configs."""
+"""Typed training configuration and its presets."""
 
 from __future__ import annotations
 
 import dataclasses
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from locust_mjx.agents.sac import SACConfig
 from locust_mjx.config import EnvConfig, walk_config
+from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
 from locust_mjx.tasks import FixedTask, TaskRanges
 from locust_mjx.training import LoopConfig
 
@@ -93,40 +92,3 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(),
                                                           eval_tasks=(FixedTask("flat", 0.5),))),
 }
-
-
-def to_json(obj):
-    """A config as plain JSON data."""
-    if dataclasses.is_dataclass(obj):
-        return {f.name: to_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (tuple, list)):
-        return [to_json(x) for x in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def from_json(cls, data):
-    """Rebuild a (nested) config dataclass from :func:`to_json` output; names a bad key."""
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ValueError(f"{cls.__name__}: unknown field(s) {sorted(unknown)}")
-    return cls(**{k: _value(hints[k], v) for k, v in data.items()})
-
-
-def _value(tp, v):
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if v is None:
-        return None
-    if origin in (typing.Union, types.UnionType):
-        return _value(next(a for a in args if a is not type(None)), v)
-    if dataclasses.is_dataclass(tp):
-        return from_json(tp, v)
-    if origin is tuple:
-        inner = args[0] if args else None
-        return tuple(_value(inner, x) if inner not in (None, Ellipsis) else x for x in v)
-    if tp is Path:
-        return Path(v)
-    return v

@@ -121,3 +121,13 @@ def test_eval_errors_name_the_problem(smoke_policy, tmp_path):
     assert mismatch.returncode == 2
     unknown = run_eval(smoke_policy, "--types", "sideways")
     assert unknown.returncode == 2 and "sideways" in unknown.stderr
+
+
+def test_eval_path_loads_no_training_code():
+    code = ("import sys, eval, locust_mjx.eval_cli, locust_mjx.policy; "
+            "training = {'locust_mjx.training', 'locust_mjx.agents', 'locust_mjx.agents.sac', "
+            "'locust_mjx.replay', 'locust_mjx.run', 'locust_mjx.train_config'}; "
+            "bad = sorted(training & set(sys.modules)); "
+            "print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
