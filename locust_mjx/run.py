@@ -36,7 +36,8 @@ def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
         saved = from_json(TrainConfig, json.loads(config_path.read_text()))
         # the saved run's settings win; only the step budget and the progress bar may change
         return run_dir, dataclasses.replace(saved, total_env_steps=max(
-            saved.total_env_steps, cfg.total_env_steps), progress=cfg.progress, resume=run_dir)
+            saved.total_env_steps, cfg.total_env_steps), progress=cfg.progress, resume=run_dir,
+            time_limit_min=cfg.time_limit_min)
     run_dir = Path(cfg.run_dir or Path("runs") / f"{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
     if run_dir.exists() and any(run_dir.iterdir()):
         if not cfg.overwrite:
@@ -103,7 +104,9 @@ class Run:
                                 "grad_steps_per_s": cfg.loop.steps_per_epoch
                                 * cfg.loop.updates_per_step / dt,
                                 "wall_s": time.perf_counter() - t_start})
-                last = epoch == epochs
+                out_of_time = (cfg.time_limit_min is not None
+                               and time.perf_counter() - t_start > 60 * cfg.time_limit_min)
+                last = epoch == epochs or out_of_time
                 if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
                     metrics.update(self.evaluate(carry))
                 if epoch % cfg.checkpoint_every == 0 or last:
@@ -114,6 +117,8 @@ class Run:
                                 ret=f"{metrics.get('episode/return', float('nan')):.1f}",
                                 err_cm=f"{100 * metrics.get('episode/distance', float('nan')):.1f}")
                 bar.update(1)
+                if out_of_time:
+                    break
         finally:
             bar.close()
             log.close()

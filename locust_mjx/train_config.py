@@ -45,6 +45,9 @@ class TrainConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     progress: bool = True
     """show a live progress bar"""
+    time_limit_min: float | None = None
+    """stop after this many minutes of wall time (then evaluate, checkpoint and export as at
+    the end); resume later with --resume"""
 
     def __post_init__(self):
         if self.total_env_steps < 1:
@@ -84,9 +87,12 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "cpu": ("32 envs, a laptop-sized run", CPU),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
-    "over": ("gpu, jump-over tasks only", dataclasses.replace(GPU, env=_jump(("over",)))),
-    "down": ("gpu, jump-down tasks only", dataclasses.replace(GPU, env=_jump(("down",)))),
-    "up": ("gpu, jump-up tasks only", dataclasses.replace(GPU, env=_jump(("up",)))),
+    "over": ("gpu, jump-over tasks only", dataclasses.replace(
+        GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
+    "down": ("gpu, jump-down tasks only", dataclasses.replace(
+        GPU, env=_jump(("down",)), eval_tasks=DEFAULT_EVAL_TASKS[1:2])),
+    "up": ("gpu, jump-up tasks only", dataclasses.replace(
+        GPU, env=_jump(("up",)), eval_tasks=DEFAULT_EVAL_TASKS[2:3])),
     "all": ("gpu, every type including flat", dataclasses.replace(GPU, env=_jump(
         ("over", "down", "up", "flat")))),
     "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(),
