@@ -68,6 +68,6 @@ def save_csv(path: Path, traj: dict) -> Path:
     header = (["t", "x", "y", "z", "roll", "pitch", "yaw", "stage", "energy"]
               + [f"torque_{i}" for i in range(9)] + [f"q_{i}" for i in range(9)])
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, np.concatenate(cols, axis=1), delimiter=",", header=",".join(header),
+    np.savetxt(path, np.concatenate(cols, axis=1), delimiter=",", header=",".join(header), fmt="%.6g",
                comments="")
     return path

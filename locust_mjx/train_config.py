@@ -85,6 +85,8 @@ GPU = TrainConfig(
 
 PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
+    "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
+        SMOKE, env=walk_config(), eval_tasks=(FixedTask("flat", 0.5),))),
     "cpu": ("32 envs, a laptop-sized run", CPU),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(

@@ -1,0 +1,118 @@
+"""Loading and plotting what runs and evaluations wrote; the notebooks call only this."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from locust_mjx.metrics import SUCCESS_ERROR
+from locust_mjx.run import METRICS_NAME
+
+
+def load_metrics(run_dir) -> dict[str, np.ndarray]:
+    """A run's metrics.jsonl as arrays (NaN where an epoch lacks a key, e.g. eval/*)."""
+    rows = [json.loads(line) for line in (Path(run_dir) / METRICS_NAME).read_text().splitlines()]
+    keys = sorted({k for r in rows for k in r})
+    return {k: np.array([r.get(k, np.nan) for r in rows], dtype=float) for k in keys}
+
+
+def plot_learning_curves(runs: dict[str, str | Path], keys=("episode/return", "episode/distance"),
+                         x: str = "env_steps"):
+    """One panel per metric, one line per run (label -> run directory)."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.5), squeeze=False)
+    for label, run_dir in runs.items():
+        m = load_metrics(run_dir)
+        for ax, key in zip(axes[0], keys, strict=True):
+            ok = np.isfinite(m.get(key, np.array([])))
+            ax.plot(m[x][ok], m[key][ok], label=label)
+            ax.set(xlabel=x, ylabel=key)
+    axes[0, 0].legend()
+    fig.tight_layout()
+    return fig
+
+
+def load_eval(eval_json) -> dict:
+    return json.loads(Path(eval_json).read_text())
+
+
+def load_trajectory(csv_path) -> dict[str, np.ndarray]:
+    """A trajectory CSV written by ``eval.py --csv`` as named columns."""
+    data = np.genfromtxt(csv_path, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+def plot_trajectories(csv_paths, ax=None):
+    """x-z torso paths of several episodes."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3))
+    for path in csv_paths:
+        tr = load_trajectory(path)
+        ax.plot(tr["x"], tr["z"], label=Path(path).stem)
+    ax.set(xlabel="x (m)", ylabel="z (m)", aspect="equal")
+    ax.legend(fontsize=7)
+    return ax.figure
+
+
+def plot_takeoff_torques(csv_path, window: float = 0.15):
+    """Fore- and hind-limb torques in the first ``window`` seconds after the start."""
+    tr = load_trajectory(csv_path)
+    keep = tr["t"] <= window
+    fig, ax = plt.subplots(figsize=(7, 3))
+    fore = np.stack([tr[f"torque_{i}"] for i in range(8)], axis=1)
+    ax.plot(tr["t"][keep], fore[keep], color="tab:orange", lw=0.8)
+    ax.plot(tr["t"][keep], tr["torque_8"][keep], color="tab:red", lw=2, label="femur")
+    ax.set(xlabel="t (s)", ylabel="torque (N m)", title="take-off torques (orange: forelimbs)")
+    ax.legend()
+    return fig
+
+
+def plot_landing_errors(summary: list[dict]):
+    """Mean (bar) and max (tick) landing error per (type, distance), with the 3% line."""
+    fig, ax = plt.subplots(figsize=(max(5, 0.8 * len(summary)), 3.5))
+    labels = [f"{r['type']}\n{100 * r['distance_m']:.0f} cm" for r in summary]
+    x = np.arange(len(summary))
+    ax.bar(x, [r["mean_error_cm"] for r in summary], color="tab:blue", label="mean")
+    ax.plot(x, [r["max_error_cm"] for r in summary], "k_", ms=20, label="max")
+    ax.plot(x, [100 * SUCCESS_ERROR * r["distance_m"] for r in summary], "r--", label="3% of distance")
+    ax.set_xticks(x, labels)
+    ax.set(ylabel="landing error (cm)")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def plot_roll(csv_by_label: dict[str, str | Path]):
+    """Roll angle over the jump, one line per policy (e.g. JCA and JCA*)."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    for label, path in csv_by_label.items():
+        tr = load_trajectory(path)
+        ax.plot(tr["t"], np.degrees(tr["roll"]), label=label)
+    ax.set(xlabel="t (s)", ylabel="roll (deg)")
+    ax.legend()
+    return fig
+
+
+def energy_table(evals: dict[str, dict]) -> list[dict]:
+    """Mean energy total and per 10 cm travelled for each evaluation (label -> eval JSON data)."""
+    rows = []
+    for label, report in evals.items():
+        eps = report["episodes"]
+        rows.append({"policy": label, "episodes": len(eps),
+                     "energy_j": float(np.mean([e["energy_j"] for e in eps])),
+                     "travelled_m": float(np.mean([e["travelled_m"] for e in eps])),
+                     "energy_per_10cm_j": float(np.nanmean([e["energy_per_10cm_j"] for e in eps]))})
+    return rows
+
+
+def plot_energy(rows: list[dict]):
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3))
+    names = [r["policy"] for r in rows]
+    a.bar(names, [r["energy_j"] for r in rows])
+    a.set(ylabel="energy per episode (J)")
+    b.bar(names, [r["energy_per_10cm_j"] for r in rows], color="tab:green")
+    b.set(ylabel="energy per 10 cm (J)")
+    fig.tight_layout()
+    return fig

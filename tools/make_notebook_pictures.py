@@ -1,0 +1,27 @@
+"""Save one picture per analysis notebook (made by the same locust_mjx.analysis calls, on the
+results shipped in results/) for the README: ``python tools/make_notebook_pictures.py``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from locust_mjx import analysis
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS, OUT = ROOT / "results" / "smoke", ROOT / "docs" / "img"
+
+
+def main():
+    OUT.mkdir(parents=True, exist_ok=True)
+    analysis.plot_learning_curves({"JCA (smoke)": RESULTS / "run"}).savefig(
+        OUT / "nb_training.png", dpi=90)
+    report = analysis.load_eval(RESULTS / "eval" / "eval.json")
+    analysis.plot_landing_errors(report["summary"]).savefig(OUT / "nb_jumps.png", dpi=90)
+    rows = analysis.energy_table({"jump": report,
+                                  "walk": analysis.load_eval(RESULTS / "walk_eval" / "eval.json")})
+    analysis.plot_energy(rows).savefig(OUT / "nb_energy.png", dpi=90)
+    print("wrote", *sorted(p.name for p in OUT.glob("nb_*.png")))
+
+
+if __name__ == "__main__":
+    main()
