@@ -18,7 +18,8 @@ from locust_mjx import analysis"""
 
 NOTEBOOKS = {
     "training": ("# Training curves\n\nLearning curves of one or more runs (their `metrics.jsonl`)."
-                 " Give several run directories to compare algorithms.", """run_dirs = {"JCA (smoke)": "../results/smoke/run"}""", [
+                 " Give several run directories to compare algorithms.",
+                 """run_dirs = {"JCA (smoke)": "../results/smoke/run"}""", [
         """fig = analysis.plot_learning_curves(run_dirs, keys=("episode/return", "episode/distance"))""",
         """fig = analysis.plot_learning_curves(run_dirs, keys=("loss/q", "alpha", "env_steps_per_s"))""",
         """m = analysis.load_metrics(next(iter(run_dirs.values())))
