@@ -59,6 +59,10 @@ class Trainer:
         self.init = jax.jit(self._init)
         self.prefill = jax.jit(self._prefill, donate_argnums=0)
         self.epoch = jax.jit(self._epoch, donate_argnums=0)
+        # the same run for several seeds at once (a sweep): every leaf gains a leading seed axis
+        self.init_seeds = jax.jit(jax.vmap(self._init))
+        self.prefill_seeds = jax.jit(jax.vmap(self._prefill), donate_argnums=0)
+        self.epoch_seeds = jax.jit(jax.vmap(self._epoch), donate_argnums=0)
 
     def _init(self, key) -> Carry:
         k_sac, k_env, k_run = jax.random.split(key, 3)
@@ -82,7 +86,9 @@ class Trainer:
         tr = Transition(obs=state.obs, action=action, reward=nstate.reward,
                         next_obs=nstate.info["last_obs"], terminated=nstate.done * (1.0 - trunc),
                         truncated=trunc)
-        sac = carry.sac.replace(normalizer=carry.sac.normalizer.update(state.obs))
+        sac = carry.sac
+        if self.sac.cfg.normalize_obs:
+            sac = sac.replace(normalizer=sac.normalizer.update(state.obs))
         stats = {"done": nstate.done, "return": nstate.info["episode_metrics"]["sum_reward"],
                  "reward": nstate.reward}
         for name in ("distance", "flipped", "settled"):

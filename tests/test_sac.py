@@ -143,3 +143,31 @@ def test_sac_drives_the_point_mass_to_its_goal():
     # within 15% (+0.3) of the optimal return: -10.5 from x = -1 (standing still there: -30),
     # 0 from the goal. The entropy bonus keeps tanh(mean) just short of full speed.
     assert np.all(learned >= 1.15 * best - 0.3), (learned, best)
+
+
+@pytest.mark.timeout(600)
+def test_seeds_vmap_into_one_sweep():
+    """Two seeds trained in one vmapped call match the same seeds trained one at a time."""
+    env = Bandit()
+    sac = SAC(NetworkConfig(1, 1, (8,), (8,)), SACConfig(batch_size=16))
+    trainer = Trainer(env, 1, sac, LoopConfig(num_envs=4, steps_per_epoch=5, prefill_steps=4,
+                                              replay_capacity=256))
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+    swept, _ = trainer.epoch_seeds(trainer.prefill_seeds(trainer.init_seeds(keys)))
+    for i in range(2):
+        single, _ = trainer.epoch(trainer.prefill(trainer.init(keys[i])))
+        for a, b in zip(jax.tree.leaves(single.sac.params),
+                        jax.tree.leaves(jax.tree.map(lambda x, i=i: x[i], swept.sac.params)),
+                        strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
+    first = jax.tree.leaves(swept.sac.params.actor)[0]
+    assert not np.allclose(first[0], first[1])  # the seeds really differ
+
+
+def test_normalisation_can_be_switched_off():
+    env = Bandit()
+    sac = SAC(NetworkConfig(1, 1, (8,), (8,)), SACConfig(batch_size=16, normalize_obs=False))
+    trainer = Trainer(env, 1, sac, LoopConfig(num_envs=4, steps_per_epoch=2, prefill_steps=2,
+                                              replay_capacity=64))
+    carry = trainer.prefill(trainer.init(jax.random.PRNGKey(0)))
+    assert float(carry.sac.normalizer.count) == 0.0

@@ -41,6 +41,8 @@ class SACConfig:
     reward_scale: float = 1.0
     batch_size: int = 256
     max_grad_norm: float = 10.0
+    normalize_obs: bool = True
+    """running mean/variance normalisation of observations (saved with the policy)"""
 
     def __post_init__(self):
         if not 0.0 < self.discount <= 1.0:
