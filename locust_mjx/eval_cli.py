@@ -8,8 +8,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import tyro
 
+from locust_mjx import plots, render, scene
 from locust_mjx.evaluation import grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 
@@ -79,8 +81,6 @@ def episode_name(ep) -> str:
 
 
 def write_outputs(cfg: EvalConfig, episodes) -> None:
-    from locust_mjx import plots, render, scene
-
     if cfg.plots is not None:
         seen = set()
         for ep in episodes:
@@ -108,10 +108,6 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
 
 
 def _mocap(model, lay):
-    import numpy as np
-
-    from locust_mjx import scene
-
     mocap = np.zeros((model.nmocap, 3))
     obstacle, target = scene.mocap_ids(model)
     mocap[obstacle], mocap[target] = lay.box_pos, lay.target_pos
