@@ -59,9 +59,7 @@ class CpuLocustEnv:
         self.data.qpos[:], self.data.qvel[:] = qpos, qvel
         mujoco.mj_forward(self.model, self.data)
         self.info, self.steps = info, 0
-        snap = self._snapshot()
-        snap = snap.replace(feet=np.ones(6, np.float32), torso_ground=np.float32(0),
-                            torso_obstacle=np.float32(0))  # as the MJX env: at rest on its feet
+        snap = F.resting_snapshot(self.data.qpos.copy(), self.data.qvel.copy(), self.frame, np)
         return episode.observe(snap, self.info, self.frame, np)
 
     def _snapshot(self) -> F.Snapshot:

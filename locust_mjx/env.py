@@ -92,11 +92,7 @@ class LocustEnv(Env):
         data = data.replace(qpos=qpos, qvel=qvel,
                             mocap_pos=scene.place_mocap(data.mocap_pos, self._mocap, lay))
         info = episode.initial_info(k_next, task, lay, qpos)
-        # at rest on its feet: every foot touches, nothing else does
-        snap = F.Snapshot(pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
-                          q=qpos[self.frame.act_qadr], qd=qvel[self.frame.act_dadr],
-                          feet=jnp.ones(6), torso_ground=jnp.float32(0),
-                          torso_obstacle=jnp.float32(0))
+        snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
         obs = episode.observe(snap, info, self.frame, jnp)
         _, _, metrics, _ = episode.transition(snap, info, jnp.zeros(9), jnp.float32(0), self.frame,
                                               self.cfg, jnp)

@@ -84,6 +84,15 @@ def snapshot(qpos, qvel, contact_geom, contact_dist, frame: Frame, xp) -> Snapsh
                                  (frame.obstacle_geom,), xp))
 
 
+def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:
+    """The snapshot of an episode's first state: at rest on its feet, every foot touches and
+    nothing else does (both back ends start from it, before any contact is computed)."""
+    return Snapshot(pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
+                    q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr],
+                    feet=xp.ones(len(frame.foot_geoms), xp.float32),
+                    torso_ground=xp.float32(0), torso_obstacle=xp.float32(0))
+
+
 def up_z(quat, xp):
     """z component of the torso's up vector (1 upright, -1 upside down)."""
     return 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2)
