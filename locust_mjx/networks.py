@@ -12,6 +12,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from locust_mjx.agents.common import shard_normal
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
@@ -78,10 +80,13 @@ class VNet(nn.Module):
         return MLP(self.hidden, 1)(obs)[..., 0]
 
 
-def sample_action(mean, log_std, key):
-    """A tanh-squashed Gaussian sample and its log-probability (with the tanh correction)."""
+def sample_action(mean, log_std, key, axis_name: str | None = None):
+    """A tanh-squashed Gaussian sample and its log-probability (with the tanh correction).
+
+    With ``axis_name`` (inside a data-parallel ``shard_map``) the rows are this device's shard of
+    a global batch and get that batch's noise rows (:func:`agents.common.shard_normal`)."""
     std = jnp.exp(log_std)
-    pre = mean + std * jax.random.normal(key, mean.shape)
+    pre = mean + std * shard_normal(key, mean.shape, axis_name)
     action = jnp.tanh(pre)
     gauss = -0.5 * (((pre - mean) / std) ** 2 + 2 * log_std + jnp.log(2 * jnp.pi))
     # log|d tanh(u)/du| = log(1 - tanh(u)^2), written stably

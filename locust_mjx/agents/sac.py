@@ -2,7 +2,8 @@
 a target V network, and entropy regularisation with a learned temperature.
 
 Losses are pure functions of (params, batch, key); :func:`update` applies one gradient step to
-every network through the one helper :func:`apply_gradients`.
+every network through the one helper :func:`agents.common.apply_gradients`; built with
+``axis_name`` the same update runs data-parallel inside ``shard_map``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from locust_mjx.agents.common import apply_gradients, pmean
 from locust_mjx.networks import Actor, NetworkConfig, TwinQ, VNet, sample_action
 from locust_mjx.normalizer import Normalizer
 from locust_mjx.replay import Transition
@@ -74,8 +76,8 @@ class SACState:
 class SAC:
     """The networks, optimisers and update of one configuration (not a pytree: closed over)."""
 
-    def __init__(self, net: NetworkConfig, cfg: SACConfig):
-        self.net, self.cfg = net, cfg
+    def __init__(self, net: NetworkConfig, cfg: SACConfig, axis_name: str | None = None):
+        self.net, self.cfg, self.axis_name = net, cfg, axis_name
         self.actor = Actor(net.actor_hidden, net.action_size)
         self.q = TwinQ(net.critic_hidden)
         self.v = VNet(net.critic_hidden)
@@ -101,7 +103,7 @@ class SAC:
     # --- losses: pure functions of parameters, a (normalised) batch and a key ------------------
     def v_loss(self, v_params, params: SACParams, batch: Transition, key):
         mean, log_std = self.actor.apply(params.actor, batch.obs)
-        action, logp = sample_action(mean, log_std, key)
+        action, logp = sample_action(mean, log_std, key, self.axis_name)
         q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
         target = jax.lax.stop_gradient(q - jnp.exp(params.log_alpha) * logp)
         return 0.5 * jnp.mean((self.v.apply(v_params, batch.obs) - target) ** 2)
@@ -115,7 +117,7 @@ class SAC:
 
     def actor_loss(self, actor_params, params: SACParams, batch: Transition, key):
         mean, log_std = self.actor.apply(actor_params, batch.obs)
-        action, logp = sample_action(mean, log_std, key)
+        action, logp = sample_action(mean, log_std, key, self.axis_name)
         q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
         return jnp.mean(jnp.exp(params.log_alpha) * logp - q), logp
 
@@ -130,22 +132,24 @@ class SAC:
         p, opt = state.params, dict(state.opt)
         k_v, k_a = jax.random.split(key)
         q_loss, g = jax.value_and_grad(self.q_loss)(p.q, p, batch)
-        q, opt["q"] = apply_gradients(self.tx["q"], p.q, opt["q"], g)
+        q, opt["q"] = apply_gradients(self.tx["q"], p.q, opt["q"], g, self.axis_name)
         v_loss, g = jax.value_and_grad(self.v_loss)(p.v, p, batch, k_v)
-        v, opt["v"] = apply_gradients(self.tx["v"], p.v, opt["v"], g)
+        v, opt["v"] = apply_gradients(self.tx["v"], p.v, opt["v"], g, self.axis_name)
         (a_loss, logp), g = jax.value_and_grad(self.actor_loss, has_aux=True)(p.actor, p, batch, k_a)
-        actor, opt["actor"] = apply_gradients(self.tx["actor"], p.actor, opt["actor"], g)
+        actor, opt["actor"] = apply_gradients(self.tx["actor"], p.actor, opt["actor"], g,
+                                               self.axis_name)
         log_alpha = p.log_alpha
         alpha_loss, g = jax.value_and_grad(self.alpha_loss)(log_alpha, logp)
         if self.cfg.learn_alpha:
-            log_alpha, opt["alpha"] = apply_gradients(self.tx["alpha"], log_alpha, opt["alpha"], g)
+            log_alpha, opt["alpha"] = apply_gradients(self.tx["alpha"], log_alpha, opt["alpha"], g,
+                                                        self.axis_name)
         steps = state.grad_steps + 1
         v_target = self.next_target(p.v_target, v, steps)
         params = SACParams(actor=actor, q=q, v=v, v_target=v_target, log_alpha=log_alpha)
         metrics = {"loss/q": q_loss, "loss/v": v_loss, "loss/actor": a_loss,
                    "loss/alpha": alpha_loss, "alpha": jnp.exp(log_alpha),
                    "entropy": -jnp.mean(logp)}
-        return state.replace(params=params, opt=opt, grad_steps=steps), metrics
+        return state.replace(params=params, opt=opt, grad_steps=steps), pmean(metrics, self.axis_name)
 
     def next_target(self, target, v, steps):
         if self.cfg.hard_update_every > 0:
@@ -158,9 +162,3 @@ class SAC:
         if deterministic:
             return jnp.tanh(mean)
         return sample_action(mean, log_std, key)[0]
-
-
-def apply_gradients(tx: optax.GradientTransformation, params, opt_state, grads):
-    """The one optimiser step every network uses."""
-    updates, opt_state = tx.update(grads, opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
