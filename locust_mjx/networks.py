@@ -1,4 +1,4 @@
-"""Flax MLPs of the jumping control algorithm: a tanh-squashed Gaussian actor, twin Q, and V.
+"""Flax MLPs of the agents: a tanh-squashed Gaussian actor, twin Q, a single Q, and V.
 
 Loaded by training and by exported-policy code alike, so it imports nothing from training.
 """
@@ -70,6 +70,16 @@ class TwinQ(nn.Module):
     def __call__(self, obs, action):
         x = jnp.concatenate([obs, action], axis=-1)
         return jnp.concatenate([MLP(self.hidden, 1)(x), MLP(self.hidden, 1)(x)], axis=-1)
+
+
+class QNet(nn.Module):
+    """One Q network (DDPG's critic); returns shape (...)."""
+
+    hidden: Sequence[int]
+
+    @nn.compact
+    def __call__(self, obs, action):
+        return MLP(self.hidden, 1)(jnp.concatenate([obs, action], axis=-1))[..., 0]
 
 
 class VNet(nn.Module):
