@@ -4,6 +4,7 @@
     python train.py smoke                # CI-sized run: 8 envs, a few thousand steps
     python train.py gpu --loop.num-envs 8192 --run-dir runs/big
     python train.py gpu --resume runs/big     # continue from the latest checkpoint
+    python train.py smoke --algo ppo     # another learner: sac, jca-star, ddpg, a2c, ppo
     python train.py --help               # every option, with its documentation
 """
 
@@ -22,7 +23,7 @@ def main() -> None:
     configure_cpu_runtime()
     import tyro
 
-    from locust_mjx.run import Run
+    from locust_mjx.algos import make_run
     from locust_mjx.train_config import PRESETS
 
     args = sys.argv[1:]
@@ -30,7 +31,7 @@ def main() -> None:
         args = [default_preset(), *args]
     preset = args[0] if args and args[0] in PRESETS else "custom"
     cfg = tyro.extras.overridable_config_cli(PRESETS, args=args)
-    run_dir = Run(cfg, preset).train()
+    run_dir = make_run(cfg, preset).train()
     print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
 
 

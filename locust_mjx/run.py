@@ -98,11 +98,10 @@ class Run:
                 metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
                 epoch += 1
                 dt = time.perf_counter() - t0
-                per_epoch = cfg.loop.num_envs * cfg.loop.steps_per_epoch
+                per_epoch = cfg.env_steps_per_epoch()
                 metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
                                 "env_steps_per_s": per_epoch / dt,
-                                "grad_steps_per_s": cfg.loop.steps_per_epoch
-                                * cfg.loop.updates_per_step / dt,
+                                "grad_steps_per_s": cfg.grad_steps_per_epoch() / dt,
                                 "wall_s": time.perf_counter() - t_start})
                 out_of_time = (cfg.time_limit_min is not None
                                and time.perf_counter() - t_start > 60 * cfg.time_limit_min)

@@ -5,9 +5,14 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
+from locust_mjx.agents.a2c import A2CConfig
+from locust_mjx.agents.ddpg import DDPGConfig
+from locust_mjx.agents.ppo import PPOConfig
 from locust_mjx.agents.sac import SACConfig
 from locust_mjx.config import EnvConfig, walk_config
+from locust_mjx.onpolicy import OnPolicyConfig
 from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
 from locust_mjx.tasks import FixedTask, TaskRanges
 from locust_mjx.training import LoopConfig
@@ -43,6 +48,18 @@ class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     sac: SACConfig = field(default_factory=SACConfig)
+    algo: Literal["sac", "jca-star", "ddpg", "a2c", "ppo"] = "sac"
+    """the learner: sac (the jumping control algorithm, SAC with the stage incentive mechanism),
+    jca-star (the same SAC with env.sim off), ddpg (off-policy, the loop of sac), a2c
+    (on-policy, the onpolicy loop), ppo (brax's PPO); docs/training.md"""
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    """DDPG's update (algo ddpg; experience as set by loop)"""
+    a2c: A2CConfig = field(default_factory=A2CConfig)
+    """A2C's update (algo a2c)"""
+    onpolicy: OnPolicyConfig = field(default_factory=OnPolicyConfig)
+    """rollouts of the on-policy loop (algo a2c)"""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """brax PPO's settings (algo ppo)"""
     progress: bool = True
     """show a live progress bar"""
     time_limit_min: float | None = None
@@ -50,6 +67,10 @@ class TrainConfig:
     the end); resume later with --resume"""
 
     def __post_init__(self):
+        if self.algo == "jca-star" and self.env.sim:
+            # JCA* is defined by the env, so the saved config must say sim=False; setting it here
+            # (not in the CLI) keeps every way of building a config consistent
+            object.__setattr__(self, "env", dataclasses.replace(self.env, sim=False))
         if self.total_env_steps < 1:
             raise ValueError(f"TrainConfig.total_env_steps = {self.total_env_steps} must be >= 1")
         if self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0:
@@ -57,10 +78,19 @@ class TrainConfig:
                              f"eval_every >= 0 (got {self.eval_seeds}, {self.checkpoint_every}, "
                              f"{self.eval_every})")
 
+    def env_steps_per_epoch(self) -> int:
+        if self.algo == "a2c":
+            return self.onpolicy.env_steps_per_epoch()
+        return self.loop.num_envs * self.loop.steps_per_epoch
+
+    def grad_steps_per_epoch(self) -> int:
+        if self.algo == "a2c":
+            return self.onpolicy.rollouts_per_epoch
+        return self.loop.steps_per_epoch * self.loop.updates_per_step
+
     def epochs(self) -> int:
-        per_epoch = self.loop.num_envs * self.loop.steps_per_epoch
-        return max(1, -(-(self.total_env_steps - self.loop.num_envs * self.loop.prefill_steps)
-                        // per_epoch))
+        prefill = 0 if self.algo == "a2c" else self.loop.num_envs * self.loop.prefill_steps
+        return max(1, -(-(self.total_env_steps - prefill) // self.env_steps_per_epoch()))
 
 
 def _jump(types_: tuple[str, ...]) -> EnvConfig:
@@ -71,7 +101,9 @@ SMOKE = TrainConfig(
     total_env_steps=4000, eval_every=0, eval_seeds=1, checkpoint_every=5,
     actor_hidden=(32, 32), critic_hidden=(32, 32), eval_tasks=DEFAULT_EVAL_TASKS[:1],
     loop=LoopConfig(num_envs=8, steps_per_epoch=50, updates_per_step=1, prefill_steps=50,
-                    replay_capacity=10_000), sac=SACConfig(batch_size=64))
+                    replay_capacity=10_000), sac=SACConfig(batch_size=64),
+    ddpg=DDPGConfig(batch_size=64),
+    ppo=PPOConfig(unroll_length=8, batch_size=8, num_minibatches=4, num_evals=4))
 CPU = TrainConfig(
     total_env_steps=400_000, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
     critic_hidden=(128, 128),

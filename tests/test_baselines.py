@@ -1,0 +1,191 @@
+"""Baselines (issue 7): DDPG, A2C and brax's PPO learn probes with known answers; train.py runs
+every algorithm; the comparison command writes its summary and plot."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from locust_mjx.agents.a2c import A2C, A2CConfig, Rollout, gae
+from locust_mjx.agents.ddpg import DDPG, DDPGConfig
+from locust_mjx.agents.ppo import PPOConfig, PPOPolicy
+from locust_mjx.agents.ppo import train as train_ppo
+from locust_mjx.networks import NetworkConfig
+from locust_mjx.onpolicy import OnPolicyConfig, OnPolicyTrainer
+from locust_mjx.policy import Policy
+from locust_mjx.probes import Bandit, PointMass
+from locust_mjx.replay import Transition
+from locust_mjx.training import LoopConfig, Trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+ALGOS = ("sac", "jca-star", "ddpg", "a2c", "ppo")
+# a few epochs of 20-step episodes: enough to run every code path, small enough for CI's CPU
+TINY = ["--total-env-steps", "800", "--env.episode-seconds", "0.2", "--loop.prefill-steps", "10",
+        "--loop.steps-per-epoch", "20", "--onpolicy.rollouts-per-epoch", "2", "--ppo.num-evals", "2"]
+
+
+def small_batch():
+    rng = np.random.default_rng(0)
+    return Transition(obs=jnp.asarray(rng.normal(size=(4, 3)), jnp.float32),
+                      action=jnp.asarray(rng.uniform(-1, 1, (4, 2)), jnp.float32),
+                      reward=jnp.array([1.0, -0.5, 0.25, 2.0]),
+                      next_obs=jnp.asarray(rng.normal(size=(4, 3)), jnp.float32),
+                      terminated=jnp.array([0.0, 1.0, 0.0, 0.0]),
+                      truncated=jnp.array([0.0, 0.0, 1.0, 0.0]))
+
+
+def test_ddpg_losses_by_hand():
+    ddpg = DDPG(NetworkConfig(3, 2, (8,), (8,)), DDPGConfig(batch_size=4, discount=0.9,
+                                                            reward_scale=2.0))
+    p = ddpg.init(jax.random.PRNGKey(0)).params
+    b = small_batch()
+    next_a = np.tanh(np.asarray(ddpg.actor.apply(p.actor_target, b.next_obs)[0]))
+    q_next = np.asarray(ddpg.q.apply(p.q_target, b.next_obs, next_a))
+    target = 2.0 * np.asarray(b.reward) + 0.9 * np.array([1.0, 0.0, 1.0, 1.0]) * q_next
+    q = np.asarray(ddpg.q.apply(p.q, b.obs, b.action))
+    assert float(ddpg.q_loss(p.q, p, b)) == pytest.approx(0.5 * np.mean((q - target) ** 2), rel=1e-5)
+    a = np.tanh(np.asarray(ddpg.actor.apply(p.actor, b.obs)[0]))
+    assert float(ddpg.actor_loss(p.actor, p, b)) == pytest.approx(
+        -np.mean(np.asarray(ddpg.q.apply(p.q, b.obs, a))), rel=1e-5)
+
+
+def test_ddpg_config_names_bad_values():
+    with pytest.raises(ValueError, match="exploration_noise = -0.1"):
+        DDPGConfig(exploration_noise=-0.1)
+    with pytest.raises(ValueError, match="tau = 0.0"):
+        DDPGConfig(tau=0.0)
+    with pytest.raises(ValueError, match="gae_lambda = 1.5"):
+        A2CConfig(gae_lambda=1.5)
+    with pytest.raises(ValueError, match="num_envs = 3"):
+        PPOConfig(num_envs=3, batch_size=4, num_minibatches=1)
+
+
+def test_gae_by_hand():
+    """Termination stops bootstrapping, truncation bootstraps from the true last observation,
+    and both cut the recursion (the next row is a new episode)."""
+    a2c = A2C(NetworkConfig(1, 1, (4,), (4,)), A2CConfig(discount=0.5, gae_lambda=0.5))
+    v_params = a2c.init(jax.random.PRNGKey(0)).params.v
+    obs = jnp.arange(4.0).reshape(4, 1, 1)
+    nxt = obs + 10.0
+    ro = Rollout(obs=obs, pre_action=jnp.zeros((4, 1, 1)), reward=jnp.ones((4, 1)), next_obs=nxt,
+                 terminated=jnp.array([[0.0], [1.0], [0.0], [0.0]]),
+                 done=jnp.array([[0.0], [1.0], [1.0], [0.0]]))  # row 2: a truncation
+    adv, _ = a2c.advantages(v_params, ro)
+    v = np.asarray(a2c.v.apply(v_params, obs))[:, 0]
+    vn = np.asarray(a2c.v.apply(v_params, nxt))[:, 0]
+    delta = 1.0 + 0.5 * np.array([1, 0, 1, 1]) * vn - v
+    expected = [delta[0] + 0.25 * delta[1], delta[1], delta[2], delta[3]]
+    np.testing.assert_allclose(np.asarray(adv)[:, 0], expected, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(gae(jnp.ones((3, 1)), 0.5, jnp.zeros((3, 1))))[:, 0],
+                               [1.75, 1.5, 1.0])
+
+
+@pytest.mark.timeout(600)
+def test_ddpg_finds_the_bandit_optimum():
+    env = Bandit(optimum=0.5)
+    ddpg = DDPG(NetworkConfig(1, 1, (32, 32), (32, 32)),
+                DDPGConfig(batch_size=64, actor_lr=1e-3, critic_lr=1e-3, exploration_noise=0.2))
+    trainer = Trainer(env, 1, ddpg, LoopConfig(num_envs=16, steps_per_epoch=20, prefill_steps=10,
+                                               replay_capacity=4096))
+    carry = trainer.prefill(trainer.init(jax.random.PRNGKey(0)))
+    for _ in range(20):
+        carry, metrics = trainer.epoch(carry)
+    obs = jnp.ones((1, 1))
+    assert float(ddpg.act(carry.sac, obs, None, deterministic=True)[0, 0]) == pytest.approx(0.5, abs=0.1)
+    q = float(ddpg.q.apply(carry.sac.params.q, carry.sac.normalizer(obs), jnp.array([[0.5]]))[0])
+    assert q == pytest.approx(0.0, abs=0.05)  # Q(s, a*) = r(a*) = 0: the episode ends
+    assert np.isfinite(float(metrics["loss/q"]))
+
+
+@pytest.mark.timeout(600)
+def test_a2c_drives_the_point_mass_to_its_goal():
+    """20-step episodes end in a truncation: the returns must bootstrap there to learn."""
+    env = PointMass()
+    a2c = A2C(NetworkConfig(2, 1, (32, 32), (32, 32)),
+              A2CConfig(discount=0.9, actor_lr=1e-3, critic_lr=3e-3, entropy_cost=0.0))
+    trainer = OnPolicyTrainer(env, 20, a2c, OnPolicyConfig(num_envs=32, unroll_length=10,
+                                                           rollouts_per_epoch=20))
+    carry = trainer.init(jax.random.PRNGKey(0))
+    first = None
+    for _ in range(15):
+        carry, metrics = trainer.epoch(carry)
+        first = first if first is not None else float(metrics["episode/return"])
+    assert int(carry.env_steps) == 15 * 32 * 10 * 20
+    for x0 in np.linspace(-1.0, 1.0, 9):
+        s = env.reset(jax.random.PRNGKey(0)).replace(data=jnp.float32(x0), obs=env._obs(x0))
+        for _ in range(20):
+            s = env.step(s, a2c.act(carry.agent, s.obs[None], None, deterministic=True)[0])
+        assert float(s.metrics["distance"]) < 0.05, x0
+    assert float(metrics["episode/return"]) > first
+
+
+@pytest.mark.timeout(600)
+def test_brax_ppo_finds_the_bandit_optimum():
+    net = NetworkConfig(1, 1, (16, 16), (16, 16))
+    policy, actions = PPOPolicy(net), []
+    cfg = PPOConfig(num_envs=16, unroll_length=1, batch_size=16, num_minibatches=4, num_evals=4,
+                    learning_rate=3e-3, discounting=0.9)
+    final = train_ppo(Bandit(0.5), cfg, net, 1, 4 * cfg.env_steps_per_update() * 16, 0,
+                      lambda step, state: actions.append(
+                          float(policy.act(state, jnp.ones((1, 1)), None, deterministic=True)[0, 0])))
+    assert len(actions) == 5  # the initial policy and one per evaluation point
+    assert abs(actions[-1] - 0.5) < 0.1 < abs(actions[0] - 0.5)
+    assert float(policy.act(final, jnp.ones((1, 1)), None, deterministic=True)[0, 0]) == \
+        pytest.approx(actions[-1])
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """``train.py smoke --algo X`` at a tiny size, once per algorithm."""
+    base = tmp_path_factory.mktemp("algos")
+    runs = {}
+    for algo in ALGOS:
+        run_dir = base / algo
+        proc = subprocess.run([sys.executable, "train.py", "smoke", "--algo", algo, *TINY,
+                               "--run-dir", str(run_dir), "--no-progress"], cwd=ROOT,
+                              capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, (algo, proc.stderr[-3000:])
+        runs[algo] = run_dir
+    return runs
+
+
+@pytest.mark.timeout(3000)
+@pytest.mark.parametrize("algo", ALGOS)
+def test_train_py_runs_every_algo(tiny_runs, algo):
+    run_dir = tiny_runs[algo]
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["algo"] == algo
+    assert cfg["env"]["sim"] is (algo != "jca-star")  # JCA*: the same SAC without the SIM
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert rows[-1]["env_steps"] >= 800 and all("wall_s" in r for r in rows)
+    assert np.isfinite(rows[-1]["eval/landing_error_cm"])
+    if algo != "ppo":  # brax's loop reports no training episodes, and keeps no checkpoints
+        assert any((run_dir / "checkpoints").iterdir())
+        assert any(np.isfinite(r.get("episode/return", np.nan)) for r in rows)
+    action = Policy(run_dir)(np.zeros((2, 62), np.float32))
+    assert action.shape == (2, 9) and np.all(np.abs(action) <= 1)
+
+
+@pytest.mark.timeout(3000)
+def test_compare_writes_summary_and_plot(tmp_path, tiny_runs):
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "locust_mjx.compare", "--preset", "smoke", "--algos", "a2c", "ppo",
+           "--seeds", "2", "--out", str(out), "--", *TINY]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["algos"]) == {"a2c", "ppo"}
+    for s in summary["algos"].values():
+        assert s["final"]["seeds"] == 2 and len(s["runs"]) == 2
+        for axis in ("env_steps", "wall_s"):
+            curve = s[f"vs_{axis}"]
+            assert len(curve[axis]) == len(curve["return"]["mean"]) == len(curve["return"]["std"])
+            assert max(curve["landing_error_cm"]["n"]) == 2
+    assert (out / "comparison.png").stat().st_size > 10_000 and (out / "table.md").is_file()
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert again.returncode != 0 and "--overwrite" in again.stderr
