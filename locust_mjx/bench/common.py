@@ -1,0 +1,63 @@
+"""Timing and size helpers shared by the sections."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import numpy as np
+
+
+def aot_compile(jitted, *args) -> tuple[Callable, float]:
+    """The compiled executable and the seconds that lowering and compiling took."""
+    t0 = time.perf_counter()
+    compiled = jitted.lower(*args).compile()
+    return compiled, time.perf_counter() - t0
+
+
+def best_seconds(call: Callable[[], object], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls, each waited for on the device."""
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(call())
+        best = min(best, time.perf_counter() - t0)
+    return float(best)
+
+
+def bytes_in_use() -> int | None:
+    """Bytes the first device's allocator holds, where the backend reports it (GPU, not CPU)."""
+    stats = jax.devices()[0].memory_stats()
+    return None if not stats else int(stats.get("bytes_in_use", 0))
+
+
+def peak_bytes_in_use() -> int | None:
+    stats = jax.devices()[0].memory_stats()
+    return None if not stats or "peak_bytes_in_use" not in stats else int(stats["peak_bytes_in_use"])
+
+
+def tree_bytes(tree) -> int:
+    """Bytes of every array (or ShapeDtypeStruct) leaf of a pytree."""
+    return int(sum(np.prod(x.shape, dtype=np.int64) * np.dtype(x.dtype).itemsize
+                   for x in jax.tree.leaves(tree)))
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()} x {usable_cores()}"
+    except OSError:
+        pass
+    return f"{platform.processor() or platform.machine()} x {usable_cores()}"

@@ -1,0 +1,91 @@
+"""The benchmark's command line: which sections run, and at what size."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory"]
+SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory")
+
+
+@dataclass
+class SacBench:
+    """Training throughput of our SAC and of brax's SAC: a preset, with optional overrides
+    (None keeps the preset's value); both trainers get the same envs, batch and replay ratio."""
+
+    preset: str = "gpu"
+    """a train.py preset (locust_mjx.train_config.PRESETS)"""
+    num_envs: int | None = None
+    """parallel envs"""
+    steps_per_epoch: int | None = None
+    """vectorised env steps per epoch"""
+    updates_per_step: int | None = None
+    """gradient steps per vectorised env step"""
+    batch_size: int | None = None
+    """SGD batch"""
+    prefill_steps: int | None = None
+    """vectorised env steps of random actions before learning"""
+    replay_capacity: int | None = None
+    """transitions the replay buffer holds"""
+    hidden: tuple[int, ...] | None = None
+    """actor and critic widths"""
+    repeats: int = 2
+    """timed epochs after the first (compiling) one; the best is reported"""
+    brax_eval_envs: int = 16
+    """envs of the evaluation brax's trainer runs between epochs (not timed)"""
+
+
+@dataclass
+class Sb3Bench:
+    """Stable-Baselines3 SAC on the CPU twin's gymnasium env (one env): what a user would
+    otherwise pick. Skipped with a printed reason where stable_baselines3 does not import."""
+
+    steps: int = 2000
+    """timed env steps (one gradient step each)"""
+    learning_starts: int = 1000
+    """random-action steps before learning (an untimed warm-up call runs these)"""
+    warmup_steps: int = 100
+    """learning steps in the untimed warm-up call (first CUDA kernels, allocator)"""
+    batch_size: int = 256
+    """SGD batch"""
+    hidden: tuple[int, ...] = (256, 256)
+    """actor and critic widths (SB3's default)"""
+    device: str = "auto"
+    """torch device: auto picks CUDA where there is one, as a user's run would"""
+
+
+@dataclass
+class BenchConfig:
+    """One benchmark run on one machine; every ratio is between numbers of this run."""
+
+    sections: tuple[Section, ...] = SECTIONS
+    """sections to run: mjx (env rates, reset/step compile), cpu (mujoco.rollout, CPU twin), sac
+    (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory"""
+    skip: tuple[Section, ...] = ()
+    """sections to leave out (applied after --sections)"""
+    envs: list[int] = field(default_factory=lambda: [8, 64, 512])
+    """batch sizes of the MJX env"""
+    steps: int = 20
+    """control steps per timed MJX call (one jitted scan)"""
+    repeats: int = 3
+    """timed calls per measurement (after a warm-up call); the best is reported"""
+    cpu_seconds: float = 5.0
+    """how long to step the CPU twin env"""
+    rollout_steps: int = 50
+    """control steps per mujoco.rollout trajectory"""
+    rollouts_per_thread: int = 8
+    """trajectories per thread in one mujoco.rollout call (the one-thread run gets as many as the
+    all-core run, so both do the same work)"""
+    threads: int | None = None
+    """threads of the all-core mujoco.rollout; None: the cores this process may use"""
+    sac: SacBench = field(default_factory=SacBench)
+    sb3: Sb3Bench = field(default_factory=Sb3Bench)
+    compile_cache: bool = False
+    """use JAX's persistent compilation cache (compile times then measure cache loads)"""
+    json: Path | None = None
+    """write the results here"""
+
+    def selected(self) -> tuple[Section, ...]:
+        return tuple(s for s in SECTIONS if s in self.sections and s not in self.skip)

@@ -1,0 +1,112 @@
+"""Ratios between sections of one run, the printed table, and the JSON file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+
+def _get(result: dict, *path):
+    for key in path:
+        if not isinstance(result, dict) or key not in result:
+            return None
+        result = result[key]
+    return result
+
+
+def _ratio(num, den):
+    return None if num is None or not den else num / den
+
+
+def ratios(result: dict) -> dict:
+    best = max(result.get("mjx", []), key=lambda r: r["physics_steps_per_s"], default=None)
+    mjx_phys = None if best is None else best["physics_steps_per_s"]
+    mjx_env = None if best is None else best["env_steps_per_s"]
+    ours = _get(result, "sac", "env_steps_per_s")
+    return {
+        "mjx_best_envs": None if best is None else best["envs"],
+        "mjx_vs_cpu_all_cores": _ratio(mjx_phys, _get(result, "cpu", "rollout_all_cores",
+                                                      "physics_steps_per_s")),
+        "mjx_vs_cpu_one_thread": _ratio(mjx_phys, _get(result, "cpu", "rollout_one_thread",
+                                                       "physics_steps_per_s")),
+        "mjx_env_vs_cpu_twin": _ratio(mjx_env, _get(result, "cpu", "twin", "env_steps_per_s")),
+        "cpu_all_cores_vs_one_thread": _ratio(
+            _get(result, "cpu", "rollout_all_cores", "physics_steps_per_s"),
+            _get(result, "cpu", "rollout_one_thread", "physics_steps_per_s")),
+        "sac_vs_brax_sac": _ratio(ours, _get(result, "brax_sac", "env_steps_per_s")),
+        "sac_vs_sb3_sac": _ratio(ours, _get(result, "sb3_sac", "env_steps_per_s")),
+    }
+
+
+def compile_summary(result: dict) -> dict:
+    """(e): reset and step at the largest MJX batch, and the training epoch."""
+    last = result["mjx"][-1] if result.get("mjx") else {}
+    return {"envs": last.get("envs"), "reset_s": last.get("reset_compile_s"),
+            "step_s": last.get("step_compile_s"), "sac_epoch_s": _get(result, "sac", "epoch_compile_s"),
+            "sac_init_s": _get(result, "sac", "init_compile_s"),
+            "sac_prefill_s": _get(result, "sac", "prefill_compile_s")}
+
+
+def _fmt(x, spec=",.0f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def print_mjx(result: dict) -> None:
+    if not result.get("mjx"):
+        return
+    cpu_all = _get(result, "cpu", "rollout_all_cores", "physics_steps_per_s")
+    print(f"{'MJX envs':>9} {'env steps/s':>12} {'physics/s':>13} {'x CPU all':>9} "
+          f"{'reset c.s':>9} {'step c.s':>9} {'B/env':>9}")
+    for r in result["mjx"]:
+        print(f"{r['envs']:>9} {r['env_steps_per_s']:>12,.0f} {r['physics_steps_per_s']:>13,.0f} "
+              f"{_fmt(_ratio(r['physics_steps_per_s'], cpu_all), '.2f'):>9} "
+              f"{r['reset_compile_s']:>9.1f} {r['step_compile_s']:>9.1f} "
+              f"{_fmt(r['state_bytes_per_env_measured']):>9}")
+
+
+def print_rates(result: dict) -> None:
+    rows = [("CPU MuJoCo rollout, 1 thread", _get(result, "cpu", "rollout_one_thread")),
+            (f"CPU MuJoCo rollout, {_get(result, 'cpu', 'rollout_all_cores', 'threads')} threads",
+             _get(result, "cpu", "rollout_all_cores")),
+            ("CPU twin env (Python), 1 thread", _get(result, "cpu", "twin")),
+            ("our SAC (training)", result.get("sac")), ("brax SAC (training)", result.get("brax_sac")),
+            ("SB3 SAC (training, 1 env)", result.get("sb3_sac"))]
+    print(f"{'':<36} {'env steps/s':>12} {'physics/s':>13} {'grad steps/s':>12}")
+    for name, row in rows:
+        if row is None:
+            continue
+        if "skipped" in row:
+            print(f"{name:<36} skipped: {row['skipped']}")
+            continue
+        print(f"{name:<36} {_fmt(row.get('env_steps_per_s')):>12} "
+              f"{_fmt(row.get('physics_steps_per_s')):>13} {_fmt(row.get('grad_steps_per_s')):>12}")
+
+
+def print_report(result: dict) -> None:
+    m = result["machine"]
+    print(f"\ndevice {m['device']}, CPU {m['cpu']}, jax {m['jax']}, mujoco {m['mujoco']}")
+    print_mjx(result)
+    print_rates(result)
+    c = result["compile"]
+    print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items() if k != "envs")
+          + f" (reset/step at {c['envs']} envs)")
+    if "memory" in result:
+        print("memory B: " + ", ".join(f"{k} {_fmt(v)}" for k, v in result["memory"].items()))
+    print("ratios: " + ", ".join(f"{k} {_fmt(v, '.3g')}" for k, v in result["ratios"].items()))
+
+
+def finite_or_none(tree):
+    """JSON has no NaN or infinity: they become null."""
+    if isinstance(tree, dict):
+        return {k: finite_or_none(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return [finite_or_none(v) for v in tree]
+    if isinstance(tree, float) and not math.isfinite(tree):
+        return None
+    return tree
+
+
+def write_json(result: dict, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(finite_or_none(result), indent=2, default=str))

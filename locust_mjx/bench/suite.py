@@ -1,0 +1,68 @@
+"""Runs the selected sections in one process and assembles the result."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import mujoco
+
+from locust_mjx.bench import report
+from locust_mjx.bench.common import cpu_name, peak_bytes_in_use, usable_cores
+from locust_mjx.bench.config import BenchConfig
+from locust_mjx.config import EnvConfig
+
+
+def machine() -> dict:
+    device = jax.devices()[0]
+    return {"device": f"{device.platform}: {device.device_kind}", "device_count": jax.device_count(),
+            "cpu": cpu_name(), "cores": usable_cores(), "jax": jax.__version__,
+            "mujoco": mujoco.__version__}
+
+
+def run_sections(cfg: BenchConfig, result: dict) -> dict:
+    # imported here so that `--help` and a run of one section stay quick
+    from locust_mjx.bench.cpu_rates import cpu_section  # noqa: PLC0415
+    from locust_mjx.bench.env_rates import mjx_section  # noqa: PLC0415
+    from locust_mjx.bench.memory import memory_section  # noqa: PLC0415
+    from locust_mjx.bench.peers import brax_sac_section, sb3_sac_section  # noqa: PLC0415
+    from locust_mjx.bench.sac_rates import resolve, sac_section  # noqa: PLC0415
+    from locust_mjx.env import LocustEnv  # noqa: PLC0415
+
+    train = resolve(cfg.sac)
+    threads = cfg.threads or usable_cores()
+    # memory first: its measured replay buffer is freed before the training sections allocate
+    steps = {
+        "memory": lambda: memory_section(train),
+        "mjx": lambda: mjx_section(LocustEnv(EnvConfig()), cfg.envs, cfg.steps, cfg.repeats),
+        "cpu": lambda: cpu_section(threads, cfg.rollouts_per_thread, cfg.rollout_steps, cfg.repeats,
+                                   cfg.cpu_seconds),
+        "sac": lambda: sac_section(train, cfg.sac.repeats),
+        "brax": lambda: brax_sac_section(train, cfg.sac.repeats, cfg.sac.brax_eval_envs),
+        "sb3": lambda: sb3_sac_section(cfg.sb3),
+    }
+    names = {"brax": "brax_sac", "sb3": "sb3_sac"}
+    for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3"):
+        if section in cfg.selected():
+            print(f"[bench] {section} ...", flush=True)
+            result[names.get(section, section)] = steps[section]()
+            if cfg.json:  # a run cut short by a time limit still leaves the sections it finished
+                report.write_json(result, cfg.json)
+    return result
+
+
+def main(cfg: BenchConfig) -> dict:
+    if not cfg.compile_cache:
+        jax.config.update("jax_enable_compilation_cache", False)
+    result = {"machine": machine(), "config": dataclasses.asdict(cfg)}
+    run_sections(cfg, result)
+    if "memory" in result and result.get("mjx"):
+        result["memory"]["state_bytes_per_env_measured"] = result["mjx"][-1]["state_bytes_per_env_measured"]
+    if "memory" in result:
+        result["memory"]["peak_bytes_in_use"] = peak_bytes_in_use()
+    result["compile"] = report.compile_summary(result)
+    result["ratios"] = report.ratios(result)
+    report.print_report(result)
+    if cfg.json:
+        report.write_json(result, cfg.json)
+    return result
