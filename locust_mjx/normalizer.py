@@ -17,10 +17,20 @@ class Normalizer:
     def create(cls, size: int) -> Normalizer:
         return cls(jnp.zeros(size), jnp.ones(size), jnp.zeros(()))
 
-    def update(self, batch: jax.Array) -> Normalizer:
-        """Merge a batch (n, size) with the running statistics (Chan et al.'s parallel update)."""
+    def update(self, batch: jax.Array, axis_name: str | None = None) -> Normalizer:
+        """Merge a batch (n, size) with the running statistics (Chan et al.'s parallel update).
+
+        With ``axis_name`` the batch is one device's equal share of a global batch, and the
+        global batch's mean and variance are merged, so every device keeps the same statistics.
+        """
         n = batch.shape[0]
-        b_mean, b_var = jnp.mean(batch, axis=0), jnp.var(batch, axis=0)
+        b_mean = jnp.mean(batch, axis=0)
+        if axis_name is None:
+            b_var = jnp.var(batch, axis=0)
+        else:
+            b_mean = jax.lax.pmean(b_mean, axis_name)
+            b_var = jax.lax.pmean(jnp.mean((batch - b_mean) ** 2, axis=0), axis_name)
+            n = n * jax.lax.axis_size(axis_name)
         total = self.count + n
         delta = b_mean - self.mean
         mean = self.mean + delta * n / total

@@ -11,6 +11,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from tensorboardX import SummaryWriter
 from tqdm import tqdm
 
@@ -18,6 +19,7 @@ from locust_mjx.agents.sac import SAC
 from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.env import LocustEnv
 from locust_mjx.networks import NetworkConfig
+from locust_mjx.parallel import pick_devices
 from locust_mjx.policy import export_policy
 from locust_mjx.serialize import from_json, to_json
 from locust_mjx.train_config import TrainConfig
@@ -34,10 +36,19 @@ def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
         if not config_path.is_file():
             raise FileNotFoundError(f"--resume {run_dir}: no {CONFIG_NAME} there (not a run dir)")
         saved = from_json(TrainConfig, json.loads(config_path.read_text()))
-        # the saved run's settings win; only the step budget and the progress bar may change
+        # the saved run's settings win; only the step budget, the progress bar, the time limit
+        # and the devices may change (checkpoints do not depend on the device count)
         return run_dir, dataclasses.replace(saved, total_env_steps=max(
             saved.total_env_steps, cfg.total_env_steps), progress=cfg.progress, resume=run_dir,
-            time_limit_min=cfg.time_limit_min)
+            time_limit_min=cfg.time_limit_min, devices=cfg.devices, distributed=cfg.distributed)
+    if jax.process_count() > 1:
+        # every host runs the same command: the run directory must be named, and only the
+        # first host creates it (the others wait for its config.json)
+        return _shared_run_dir(cfg, preset)
+    return _new_run_dir(cfg, preset)
+
+
+def _new_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
     run_dir = Path(cfg.run_dir or Path("runs") / f"{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
     if run_dir.exists() and any(run_dir.iterdir()):
         if not cfg.overwrite:
@@ -50,6 +61,15 @@ def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
     return run_dir, cfg
 
 
+def _shared_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
+    if cfg.run_dir is None:
+        raise ValueError("a multi-host run needs --run-dir (the same path on every host)")
+    if jax.process_index() == 0:
+        _, cfg = _new_run_dir(cfg, preset)
+    multihost_utils.sync_global_devices("locust_mjx run directory ready")
+    return Path(cfg.run_dir), cfg
+
+
 class Run:
     def __init__(self, cfg: TrainConfig, preset: str = "custom"):
         self.run_dir, self.cfg = prepare_run_dir(cfg, preset)
@@ -58,7 +78,10 @@ class Run:
         self.net = NetworkConfig(self.env.observation_size, self.env.action_size,
                                  cfg.actor_hidden, cfg.critic_hidden)
         self.sac = SAC(self.net, cfg.sac)
-        self.trainer = Trainer(self.env, cfg.env.episode_steps(), self.sac, cfg.loop)
+        devices = pick_devices(cfg.devices)
+        self.trainer = Trainer(self.env, cfg.env.episode_steps(), self.sac, cfg.loop,
+                               devices=devices if len(devices) > 1 else None)
+        self.main_process = jax.process_index() == 0  # the one that writes logs and policies
         self.checkpoints = Checkpointer(self.run_dir / "checkpoints")
         self.eval_tasks = jax.tree.map(lambda *x: jnp.stack(x), *[
             t.to_task() for t in cfg.eval_tasks for _ in range(cfg.eval_seeds)])
@@ -71,11 +94,13 @@ class Run:
         if latest is not None:
             if self.cfg.resume is None:
                 raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
-            return self.checkpoints.restore(carry, latest), latest
+            return self.trainer.from_saved(self.checkpoints.restore(carry, latest)), latest
         return self.trainer.prefill(carry), 0
 
     def evaluate(self, carry) -> dict:
-        out = jax.device_get(self._evaluate(carry.sac, jax.random.PRNGKey(self.cfg.seed + 1)))
+        # evaluation is small: one local device runs it, whatever the training layout
+        sac = jax.device_put(carry.sac, jax.local_devices()[0])
+        out = jax.device_get(self._evaluate(sac, jax.random.PRNGKey(self.cfg.seed + 1)))
         dist = np.asarray(out["distance"])
         return {"eval/return": float(np.mean(out["return"])),
                 "eval/landing_error_cm": float(np.mean(dist) * 100),
@@ -87,9 +112,10 @@ class Run:
         cfg, t_start = self.cfg, time.perf_counter()
         carry, epoch = self._start()
         epochs = cfg.epochs()
-        writer = SummaryWriter(str(self.run_dir / "tb"))
-        log = (self.run_dir / METRICS_NAME).open("a")
-        bar = tqdm(total=epochs, initial=epoch, disable=not cfg.progress, unit="epoch",
+        log_here = self.main_process
+        writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
+        log = (self.run_dir / METRICS_NAME).open("a") if log_here else None
+        bar = tqdm(total=epochs, initial=epoch, disable=not (cfg.progress and log_here), unit="epoch",
                    dynamic_ncols=True)
         try:
             while epoch < epochs:
@@ -102,15 +128,19 @@ class Run:
                 metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
                                 "env_steps_per_s": per_epoch / dt,
                                 "grad_steps_per_s": cfg.grad_steps_per_epoch() / dt,
-                                "wall_s": time.perf_counter() - t_start})
+                                "wall_s": time.perf_counter() - t_start,
+                                "devices": self.trainer.n_devices})
                 out_of_time = (cfg.time_limit_min is not None
                                and time.perf_counter() - t_start > 60 * cfg.time_limit_min)
+                if jax.process_count() > 1:  # the hosts must stop at the same epoch
+                    out_of_time = bool(multihost_utils.broadcast_one_to_all(out_of_time))
                 last = epoch == epochs or out_of_time
                 if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
                     metrics.update(self.evaluate(carry))
                 if epoch % cfg.checkpoint_every == 0 or last:
-                    self.checkpoints.save(epoch, carry)
-                    self.export(carry)
+                    self.checkpoints.save(epoch, self.trainer.to_saved(carry))
+                    if self.main_process:
+                        self.export(carry)
                 self._log(writer, log, metrics)
                 bar.set_postfix(steps=metrics["env_steps"], sps=f"{metrics['env_steps_per_s']:.0f}",
                                 ret=f"{metrics.get('episode/return', float('nan')):.1f}",
@@ -120,8 +150,9 @@ class Run:
                     break
         finally:
             bar.close()
-            log.close()
-            writer.close()
+            if log_here:
+                log.close()
+                writer.close()
             self.checkpoints.close()
         return self.run_dir
 
@@ -130,6 +161,8 @@ class Run:
                              self.net, to_json(self.cfg.env))
 
     def _log(self, writer, log, metrics: dict) -> None:
+        if writer is None:
+            return
         step = metrics["env_steps"]
         for k, v in metrics.items():
             if isinstance(v, float) and np.isfinite(v):

@@ -62,6 +62,12 @@ class TrainConfig:
     """brax PPO's settings (algo ppo)"""
     progress: bool = True
     """show a live progress bar"""
+    devices: int | None = None
+    """devices to train on, data-parallel (envs, replay and batch split evenly; one set of
+    parameters); None: every device JAX sees (all hosts' under --distributed)"""
+    distributed: bool = False
+    """multi-host: call jax.distributed.initialize() first; every host runs the same command
+    with the same --run-dir on a shared filesystem (docs/scaling.md)"""
     time_limit_min: float | None = None
     """stop after this many minutes of wall time (then evaluate, checkpoint and export as at
     the end); resume later with --resume"""
@@ -73,6 +79,8 @@ class TrainConfig:
             object.__setattr__(self, "env", dataclasses.replace(self.env, sim=False))
         if self.total_env_steps < 1:
             raise ValueError(f"TrainConfig.total_env_steps = {self.total_env_steps} must be >= 1")
+        if self.devices is not None and self.devices < 1:
+            raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
         if self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0:
             raise ValueError("TrainConfig: eval_seeds and checkpoint_every must be >= 1, "
                              f"eval_every >= 0 (got {self.eval_seeds}, {self.checkpoint_every}, "

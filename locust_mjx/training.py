@@ -1,15 +1,23 @@
-"""The SAC training loop: one jitted, buffer-donating epoch = ``lax.scan`` over (a vmapped env
-step of every env, a replay insert, K gradient steps). Python is re-entered once per epoch."""
+"""The off-policy training loop: one jitted, buffer-donating epoch = ``lax.scan`` over (a vmapped
+env step of every env, a replay insert, K gradient steps). Python is re-entered once per epoch.
+
+On several devices the same epoch runs inside ``shard_map`` (see :mod:`locust_mjx.parallel`):
+each device steps its share of the envs into its share of the replay, samples its share of the
+batch, and the agent averages gradients over devices."""
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
+from locust_mjx import parallel
 from locust_mjx.agents.sac import SAC, SACState
 from locust_mjx.replay import ReplayBuffer, Transition
 from locust_mjx.wrappers import wrap_for_training
@@ -53,16 +61,63 @@ class Carry:
 
 
 class Trainer:
-    def __init__(self, env, episode_length: int, sac: SAC, loop: LoopConfig):
+    """Builds the jitted init / prefill / epoch of one configuration.
+
+    ``devices``: None or one device runs the plain single-device loop; several run it
+    data-parallel over a mesh of them (all of a multi-host runtime's devices included).
+    """
+
+    def __init__(self, env, episode_length: int, sac: SAC, loop: LoopConfig,
+                 devices: Sequence | None = None):
         self.env = wrap_for_training(env, episode_length)
         self.sac, self.loop = sac, loop
-        self.init = jax.jit(self._init)
-        self.prefill = jax.jit(self._prefill, donate_argnums=0)
-        self.epoch = jax.jit(self._epoch, donate_argnums=0)
+        self.n_devices = 1 if devices is None else len(devices)
+        if self.n_devices == 1:
+            self.init = jax.jit(self._init)
+            self.prefill = jax.jit(self._prefill, donate_argnums=0)
+            self.epoch = jax.jit(self._epoch, donate_argnums=0)
+        else:
+            self._build_sharded(devices)
         # the same run for several seeds at once (a sweep): every leaf gains a leading seed axis
         self.init_seeds = jax.jit(jax.vmap(self._init))
         self.prefill_seeds = jax.jit(jax.vmap(self._prefill), donate_argnums=0)
         self.epoch_seeds = jax.jit(jax.vmap(self._epoch), donate_argnums=0)
+
+    def _build_sharded(self, devices: Sequence) -> None:
+        n = self.n_devices
+        parallel.check_divisible(n, **{"loop.num_envs": self.loop.num_envs,
+                                       "loop.replay_capacity": self.loop.replay_capacity,
+                                       "sac.batch_size": self.sac.cfg.batch_size})
+        self.mesh = parallel.make_mesh(devices)
+        # the agent seen inside shard_map averages its gradients over the device axis
+        self.local_sac = copy.copy(self.sac)
+        self.local_sac.axis_name = parallel.AXIS
+        like = jax.eval_shape(self._init, jax.random.PRNGKey(0))
+        specs = parallel.carry_specs(like)
+        self.shardings = parallel.carry_shardings(self.mesh, like)
+        self.init = jax.jit(self._init, out_shardings=self.shardings)
+        shard = partial(jax.shard_map, mesh=self.mesh, check_vma=False)
+        self.prefill = jax.jit(shard(self._prefill_local, in_specs=(specs,), out_specs=specs),
+                               donate_argnums=0)
+        stats_spec = jax.sharding.PartitionSpec(None, parallel.AXIS)  # (steps, envs)
+        epoch = shard(self._epoch_local, in_specs=(specs,),
+                      out_specs=(specs, stats_spec, jax.sharding.PartitionSpec()))
+        self.epoch = jax.jit(lambda c: _summarized(*epoch(c)), donate_argnums=0)
+        self.to_saved = jax.jit(self._to_saved, out_shardings=self.shardings)
+        self.from_saved = jax.jit(self._from_saved, out_shardings=self.shardings)
+
+    # --- checkpoint layout: always the single-device ring order ------------------------------
+    def to_saved(self, carry: Carry) -> Carry:
+        return carry
+
+    def from_saved(self, carry: Carry) -> Carry:
+        return carry
+
+    def _to_saved(self, carry: Carry) -> Carry:
+        return carry.replace(buffer=parallel.buffer_to_canonical(carry.buffer, self.n_devices))
+
+    def _from_saved(self, carry: Carry) -> Carry:
+        return carry.replace(buffer=parallel.buffer_from_canonical(carry.buffer, self.n_devices))
 
     def _init(self, key) -> Carry:
         k_sac, k_env, k_run = jax.random.split(key, 3)
@@ -73,10 +128,12 @@ class Trainer:
         return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
                      env_state, k_run, jnp.int32(0))
 
-    def _collect(self, carry: Carry, explore_uniform: bool):
+    def _collect(self, carry: Carry, explore_uniform: bool, axis_name: str | None = None):
         key, k_act = jax.random.split(carry.key)
+        if axis_name is not None:  # the key is replicated: each device draws its own actions
+            k_act = jax.random.fold_in(k_act, jax.lax.axis_index(axis_name))
         state = carry.env_state
-        shape = (self.loop.num_envs, self.sac.net.action_size)
+        shape = (state.obs.shape[0], self.sac.net.action_size)
         if explore_uniform:
             action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
         else:
@@ -88,40 +145,66 @@ class Trainer:
                         truncated=trunc)
         sac = carry.sac
         if self.sac.cfg.normalize_obs:
-            sac = sac.replace(normalizer=sac.normalizer.update(state.obs))
+            sac = sac.replace(normalizer=sac.normalizer.update(state.obs, axis_name))
         stats = {"done": nstate.done, "return": nstate.info["episode_metrics"]["sum_reward"],
                  "reward": nstate.reward}
         for name in ("distance", "flipped", "settled"):
             if name in nstate.metrics:
                 stats[name] = nstate.metrics[name]
-        carry = carry.replace(sac=sac, buffer=carry.buffer.insert(tr), env_state=nstate, key=key,
+        buffer = carry.buffer
+        if axis_name is None:
+            buffer = buffer.insert(tr)
+        else:
+            local = parallel.local_buffer(buffer, self.n_devices).insert(tr)
+            buffer = parallel.global_buffer(local, self.n_devices)
+        carry = carry.replace(sac=sac, buffer=buffer, env_state=nstate, key=key,
                               env_steps=carry.env_steps + self.loop.num_envs)
         return carry, stats
 
-    def _prefill(self, carry: Carry) -> Carry:
+    def _prefill(self, carry: Carry, axis_name: str | None = None) -> Carry:
         def body(c, _):
-            return self._collect(c, explore_uniform=True)[0], ()
+            return self._collect(c, explore_uniform=True, axis_name=axis_name)[0], ()
 
         return jax.lax.scan(body, carry, None, length=self.loop.prefill_steps)[0]
 
-    def _learn(self, carry: Carry):
-        def body(sac, key):
+    def _learn(self, carry: Carry, sac: SAC, axis_name: str | None = None):
+        buffer = carry.buffer
+        batch_size = self.sac.cfg.batch_size
+        if axis_name is not None:
+            buffer = parallel.local_buffer(buffer, self.n_devices)
+            batch_size //= self.n_devices
+
+        def body(state, key):
             k_batch, k_update = jax.random.split(key)
-            batch = carry.buffer.sample(k_batch, self.sac.cfg.batch_size)
-            return self.sac.update(sac, batch, k_update)
+            if axis_name is not None:  # each device samples its own shard of the batch
+                k_batch = jax.random.fold_in(k_batch, jax.lax.axis_index(axis_name))
+            return sac.update(state, buffer.sample(k_batch, batch_size), k_update)
 
         key, *keys = jax.random.split(carry.key, self.loop.updates_per_step + 1)
-        sac, metrics = jax.lax.scan(body, carry.sac, jnp.stack(keys))
-        return carry.replace(sac=sac, key=key), jax.tree.map(jnp.mean, metrics)
+        state, metrics = jax.lax.scan(body, carry.sac, jnp.stack(keys))
+        return carry.replace(sac=state, key=key), jax.tree.map(jnp.mean, metrics)
 
-    def _epoch(self, carry: Carry):
+    def _scan_epoch(self, carry: Carry, sac: SAC, axis_name: str | None):
         def body(c, _):
-            c, stats = self._collect(c, explore_uniform=False)
-            c, losses = self._learn(c)
+            c, stats = self._collect(c, explore_uniform=False, axis_name=axis_name)
+            c, losses = self._learn(c, sac, axis_name)
             return c, (stats, losses)
 
         carry, (stats, losses) = jax.lax.scan(body, carry, None, length=self.loop.steps_per_epoch)
-        return carry, summarize(stats, losses)
+        return carry, stats, losses
+
+    def _epoch(self, carry: Carry):
+        return _summarized(*self._scan_epoch(carry, self.sac, None))
+
+    def _prefill_local(self, carry: Carry) -> Carry:
+        return self._prefill(carry, parallel.AXIS)
+
+    def _epoch_local(self, carry: Carry):
+        return self._scan_epoch(carry, self.local_sac, parallel.AXIS)
+
+
+def _summarized(carry: Carry, stats: dict, losses: dict):
+    return carry, summarize(stats, losses)
 
 
 def summarize(stats: dict, losses: dict) -> dict:
