@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from pathlib import Path
 from typing import get_args, get_type_hints
 
@@ -51,17 +52,19 @@ def make_run(cfg: TrainConfig, preset: str = "custom") -> Run:
 class BaselineRun(Run):
     """Run's loop, logs, evaluation, checkpoints and export, with DDPG or A2C as the learner."""
 
-    def __init__(self, cfg: TrainConfig, preset: str = "custom"):
-        # Run builds the SAC agent and trainer; nothing is compiled until used, so swapping in
-        # another pair here costs nothing. Run reads the agent as ``self.sac``.
-        super().__init__(cfg, preset)
-        cfg, steps = self.cfg, self.cfg.env.episode_steps()
-        if cfg.algo == "ddpg":
-            self.sac = DDPG(self.net, cfg.ddpg)
-            self.trainer = Trainer(self.env, steps, self.sac, cfg.loop)
-        else:
-            self.sac = A2C(self.net, cfg.a2c)
-            self.trainer = OnPolicyTrainer(self.env, steps, self.sac, cfg.onpolicy)
+    def make_agent(self):
+        if self.cfg.algo == "ddpg":
+            return DDPG(self.net, self.cfg.ddpg)
+        return A2C(self.net, self.cfg.a2c)
+
+    def make_trainer(self, devices):
+        steps = self.cfg.env.episode_steps()
+        if self.cfg.algo == "ddpg":  # the off-policy loop, data-parallel like SAC's
+            return Trainer(self.env, steps, self.sac, self.cfg.loop, devices=devices)
+        if devices is not None:
+            warnings.warn(f"--algo a2c trains on one device (of the {len(devices)} asked for)",
+                          stacklevel=2)
+        return OnPolicyTrainer(self.env, steps, self.sac, self.cfg.onpolicy)
 
 
 @struct.dataclass
@@ -72,9 +75,11 @@ class PolicyCarry:
 
 
 class PPORun(Run):
-    def __init__(self, cfg: TrainConfig, preset: str = "custom"):
-        super().__init__(cfg, preset)
-        self.sac = ppo.PPOPolicy(self.net)  # what Run's evaluation calls act() on
+    def make_agent(self):
+        return ppo.PPOPolicy(self.net)  # what Run's evaluation calls act() on
+
+    def make_trainer(self, devices):
+        return None  # brax's PPO runs its own loop (over every local device)
 
     def train(self) -> Path:
         cfg, t_start = self.cfg, time.perf_counter()

@@ -60,6 +60,8 @@ class OnPolicyCarry:
 class OnPolicyTrainer:
     n_devices = 1
 
+    n_devices = 1  # on-policy runs use one device
+
     def __init__(self, env, episode_length: int, agent: A2C, cfg: OnPolicyConfig):
         self.env = wrap_for_training(env, episode_length)
         self.agent, self.cfg = agent, cfg

@@ -77,16 +77,24 @@ class Run:
         self.env = LocustEnv(cfg.env)
         self.net = NetworkConfig(self.env.observation_size, self.env.action_size,
                                  cfg.actor_hidden, cfg.critic_hidden)
-        self.sac = SAC(self.net, cfg.sac)
+        self.sac = self.make_agent()
         devices = pick_devices(cfg.devices)
-        self.trainer = Trainer(self.env, cfg.env.episode_steps(), self.sac, cfg.loop,
-                               devices=devices if len(devices) > 1 else None)
+        self.trainer = self.make_trainer(devices if len(devices) > 1 else None)
         self.main_process = jax.process_index() == 0  # the one that writes logs and policies
         self.checkpoints = Checkpointer(self.run_dir / "checkpoints")
         self.eval_tasks = jax.tree.map(lambda *x: jnp.stack(x), *[
             t.to_task() for t in cfg.eval_tasks for _ in range(cfg.eval_seeds)])
         self._evaluate = jax.jit(lambda state, key: evaluate(
             self.env, self.sac, state, self.eval_tasks, key, cfg.env.episode_steps()))
+
+    def make_agent(self):
+        """The learner (subclasses swap in another; Run reads it as ``self.sac``)."""
+        return SAC(self.net, self.cfg.sac)
+
+    def make_trainer(self, devices):
+        """The loop; ``devices`` None: one device, else a data-parallel mesh of them."""
+        return Trainer(self.env, self.cfg.env.episode_steps(), self.sac, self.cfg.loop,
+                       devices=devices)
 
     def _start(self):
         carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))

@@ -23,7 +23,9 @@ from locust_mjx.replay import Transition
 from locust_mjx.training import LoopConfig, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
-ALGOS = ("sac", "jca-star", "ddpg", "a2c", "ppo")
+# sac itself runs end to end in test_train.py (CI's smoke run); each algo here is one more
+# compiled MJX epoch, minutes on CI's 2 cores
+ALGOS = ("jca-star", "ddpg", "a2c", "ppo")
 # a few epochs of 20-step episodes: enough to run every code path, small enough for CI's CPU
 TINY = ["--total-env-steps", "800", "--env.episode-seconds", "0.2", "--loop.prefill-steps", "10",
         "--loop.steps-per-epoch", "20", "--onpolicy.rollouts-per-epoch", "2", "--ppo.num-evals", "2"]

@@ -1,5 +1,11 @@
 """The benchmark end to end at a tiny size on the CPU: every section runs through the command line
-and lands in the JSON with positive, finite numbers (SB3 is skipped where torch is absent)."""
+and lands in the JSON with positive, finite numbers (SB3 is skipped where torch is absent).
+
+brax's SAC is left out here: it compiles four MJX programs of its own (over ten minutes on the
+2-core CI machine); it runs in the full benchmark on the GPU (docs/performance.md). Our SAC runs
+at the smoke preset's exact shapes, so its compiled epoch is the one CI's smoke run loads from the
+persistent compilation cache.
+"""
 
 import json
 import math
@@ -13,12 +19,9 @@ from locust_mjx.features import OBS_SIZE
 from locust_mjx.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--envs", "4", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
+TINY = ["--skip", "brax", "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
-        "--sac.preset", "smoke", "--sac.num-envs", "4", "--sac.steps-per-epoch", "2",
-        "--sac.updates-per-step", "1", "--sac.batch-size", "8", "--sac.prefill-steps", "2",
-        "--sac.replay-capacity", "64", "--sac.hidden", "16", "16", "--sac.repeats", "1",
-        "--sac.brax-eval-envs", "2", "--sb3.steps", "20", "--sb3.learning-starts", "10",
+        "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
         "--sb3.warmup-steps", "2", "--sb3.hidden", "16", "16", "--sb3.device", "cpu",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
@@ -32,36 +35,34 @@ def positive(x) -> bool:
 def bench(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench", *TINY, "--json", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=1500)
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(out.read_text()), proc.stdout
 
 
-@pytest.mark.timeout(1600)
+@pytest.mark.timeout(900)
 def test_every_section_has_positive_rates(bench):
     result, stdout = bench
     row = result["mjx"][0]
-    assert row["envs"] == 4
+    assert row["envs"] == 8
     for key in ("env_steps_per_s", "physics_steps_per_s", "reset_compile_s", "step_compile_s"):
         assert positive(row[key]), key
     for part in ("rollout_one_thread", "rollout_all_cores", "twin"):
         assert positive(result["cpu"][part]["physics_steps_per_s"]), part
     assert result["cpu"]["rollout_all_cores"]["threads"] == 2
-    for section in ("sac", "brax_sac"):
-        assert positive(result[section]["env_steps_per_s"]), section
-        assert positive(result[section]["grad_steps_per_s"]), section
-    assert result["sac"]["num_envs"] == result["brax_sac"]["num_envs"] == 4
+    assert positive(result["sac"]["env_steps_per_s"]) and positive(result["sac"]["grad_steps_per_s"])
+    assert result["sac"]["num_envs"] == 8 and "brax_sac" not in result
     sb3 = result["sb3_sac"]
     assert ("skipped" in sb3 and "skipped" in stdout) or positive(sb3["env_steps_per_s"])
     for key in ("reset_s", "step_s", "sac_epoch_s", "sac_init_s", "sac_prefill_s"):
         assert positive(result["compile"][key]), key
     for key in ("env_state_bytes_per_env", "transition_bytes", "sac_state_bytes", "training_state_bytes"):
         assert positive(result["memory"][key]), key
-    for key in ("mjx_vs_cpu_all_cores", "mjx_vs_cpu_one_thread", "mjx_env_vs_cpu_twin", "sac_vs_brax_sac"):
+    for key in ("mjx_vs_cpu_all_cores", "mjx_vs_cpu_one_thread", "mjx_env_vs_cpu_twin"):
         assert positive(result["ratios"][key]), key
 
 
-@pytest.mark.timeout(1600)
+@pytest.mark.timeout(900)
 def test_a_transition_is_its_arrays(bench):
     result, _ = bench
     obs, act = OBS_SIZE, load_model().nu
