@@ -21,15 +21,25 @@ def default_preset() -> str:
     return "cpu" if jax.default_backend() == "cpu" else "gpu"
 
 
+def init_distributed() -> None:
+    """Join a multi-host run, before anything asks JAX for its devices (importing the package
+    may, and default_preset does). SLURM, Open MPI and the like are detected by JAX; elsewhere
+    JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES and JAX_PROCESS_ID name the cluster."""
+    import os
+
+    import jax
+
+    counts = {name: int(os.environ[var]) for name, var in
+              (("num_processes", "JAX_NUM_PROCESSES"), ("process_id", "JAX_PROCESS_ID"))
+              if var in os.environ}
+    jax.distributed.initialize(**counts)
+
+
 def main() -> None:
     configure_cpu_runtime()
     args = sys.argv[1:]
     if "--distributed" in args:
-        import jax
-
-        # before anything asks JAX for its devices (importing the package may, and
-        # default_preset does); the cluster is detected (SLURM, ...) or set by JAX_COORDINATOR_*
-        jax.distributed.initialize()
+        init_distributed()
     import tyro
 
     from locust_mjx.algos import make_run

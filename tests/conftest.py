@@ -7,6 +7,11 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Tests compile many small programs and run each briefly: skipping LLVM's optimisations cuts a
+# fresh smoke run's time from 3.4 to 2.0 min on the 2-core CI machine. Subprocesses inherit it.
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + " --xla_backend_optimization_level=0").strip()
 
 from locust_mjx.runtime import configure_cpu_runtime  # noqa: E402
 

@@ -79,3 +79,4 @@ def test_train_py_on_two_devices_then_resumed_on_one(tmp_path):
                                str(tmp_path / "x"), *common], cwd=ROOT, env=FOUR_DEVICES,
                               capture_output=True, text=True, timeout=300)
     assert too_many.returncode != 0 and "--devices 8: this runtime has 4" in too_many.stderr
+
