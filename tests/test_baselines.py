@@ -23,9 +23,10 @@ from locust_mjx.replay import Transition
 from locust_mjx.training import LoopConfig, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
-# sac itself runs end to end in test_train.py (CI's smoke run); each algo here is one more
-# compiled MJX epoch, minutes on CI's 2 cores
-ALGOS = ("jca-star", "ddpg", "a2c", "ppo")
+# the baselines' own code paths; sac runs end to end in test_train.py (CI's smoke run) and
+# jca-star is sac on an env with sim=False (a config, checked below; the reward terms it drops
+# are tested in test_rewards.py). Each algo here is one more compiled MJX epoch (minutes on CI).
+ALGOS = ("ddpg", "a2c", "ppo")
 # a few epochs of 20-step episodes: enough to run every code path, small enough for CI's CPU
 TINY = ["--total-env-steps", "800", "--env.episode-seconds", "0.2", "--loop.prefill-steps", "10",
         "--loop.steps-per-epoch", "20", "--onpolicy.rollouts-per-epoch", "2", "--ppo.num-evals", "2"]
@@ -142,27 +143,34 @@ def test_brax_ppo_finds_the_bandit_optimum():
 
 
 @pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    """``train.py smoke --algo X`` at a tiny size, once per algorithm."""
-    base = tmp_path_factory.mktemp("algos")
-    runs = {}
-    for algo in ALGOS:
-        run_dir = base / algo
-        proc = subprocess.run([sys.executable, "train.py", "smoke", "--algo", algo, *TINY,
-                               "--run-dir", str(run_dir), "--no-progress"], cwd=ROOT,
-                              capture_output=True, text=True, timeout=900)
-        assert proc.returncode == 0, (algo, proc.stderr[-3000:])
-        runs[algo] = run_dir
-    return runs
+def compared(tmp_path_factory):
+    """The comparison command at a tiny size: every baseline x 2 seeds, in one process (the
+    second seed reuses the first one's compiled programs)."""
+    out = tmp_path_factory.mktemp("algos") / "cmp"
+    cmd = [sys.executable, "-m", "locust_mjx.compare", "--preset", "smoke", "--algos", *ALGOS,
+           "--seeds", "2", "--out", str(out), "--", *TINY]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, cmd
 
 
-@pytest.mark.timeout(3000)
+def test_train_py_parses_every_algo():
+    import tyro
+
+    from locust_mjx.train_config import PRESETS
+
+    for algo in ("sac", "jca-star", *ALGOS):
+        cfg = tyro.extras.overridable_config_cli(PRESETS, args=["smoke", "--algo", algo])
+        assert cfg.algo == algo
+        assert cfg.env.sim is (algo != "jca-star")  # JCA*: the same SAC without the SIM
+
+
+@pytest.mark.timeout(1500)
 @pytest.mark.parametrize("algo", ALGOS)
-def test_train_py_runs_every_algo(tiny_runs, algo):
-    run_dir = tiny_runs[algo]
+def test_every_algo_trains_end_to_end(compared, algo):
+    run_dir = compared[0] / algo / "seed0"
     cfg = json.loads((run_dir / "config.json").read_text())
     assert cfg["algo"] == algo
-    assert cfg["env"]["sim"] is (algo != "jca-star")  # JCA*: the same SAC without the SIM
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert rows[-1]["env_steps"] >= 800 and all("wall_s" in r for r in rows)
     assert np.isfinite(rows[-1]["eval/landing_error_cm"])
@@ -173,15 +181,11 @@ def test_train_py_runs_every_algo(tiny_runs, algo):
     assert action.shape == (2, 9) and np.all(np.abs(action) <= 1)
 
 
-@pytest.mark.timeout(3000)
-def test_compare_writes_summary_and_plot(tmp_path, tiny_runs):
-    out = tmp_path / "cmp"
-    cmd = [sys.executable, "-m", "locust_mjx.compare", "--preset", "smoke", "--algos", "a2c", "ppo",
-           "--seeds", "2", "--out", str(out), "--", *TINY]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+@pytest.mark.timeout(1500)
+def test_compare_writes_summary_and_plot(compared):
+    out, cmd = compared
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["algos"]) == {"a2c", "ppo"}
+    assert set(summary["algos"]) == set(ALGOS)
     for s in summary["algos"].values():
         assert s["final"]["seeds"] == 2 and len(s["runs"]) == 2
         for axis in ("env_steps", "wall_s"):

@@ -62,18 +62,19 @@ def test_a_checkpoint_from_four_devices_resumes_on_two_and_on_one(checks):
 @pytest.mark.timeout(900)
 def test_train_py_on_two_devices_then_resumed_on_one(tmp_path):
     run_dir = tmp_path / "run"
-    common = ["--no-progress", "--loop.steps-per-epoch", "10", "--checkpoint-every", "1"]
+    # the smoke preset's own shapes: the resumed single-device programs are the ones CI's smoke
+    # run compiles, so the persistent cache serves them
+    common = ["--no-progress", "--checkpoint-every", "1"]
     first = subprocess.run([sys.executable, "train.py", "smoke", "--devices", "2", "--run-dir",
-                            str(run_dir), "--total-env-steps", "560", *common], cwd=ROOT,
+                            str(run_dir), "--total-env-steps", "800", *common], cwd=ROOT,
                            env=FOUR_DEVICES, capture_output=True, text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-3000:]
     again = subprocess.run([sys.executable, "train.py", "smoke", "--resume", str(run_dir),
-                            "--devices", "1", "--total-env-steps", "720", *common], cwd=ROOT,
+                            "--devices", "1", "--total-env-steps", "1200", *common], cwd=ROOT,
                            env=FOUR_DEVICES, capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr[-3000:]
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    assert [r["devices"] for r in rows] == [2, 2, 1, 1]
-    assert [r["env_steps"] for r in rows] == [480, 560, 640, 720]
+    assert [(r["devices"], r["env_steps"]) for r in rows] == [(2, 800), (1, 1200)]
     assert (run_dir / "policy" / "policy.json").is_file()
     too_many = subprocess.run([sys.executable, "train.py", "smoke", "--devices", "8", "--run-dir",
                                str(tmp_path / "x"), *common], cwd=ROOT, env=FOUR_DEVICES,
