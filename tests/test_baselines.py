@@ -191,7 +191,10 @@ def test_compare_writes_summary_and_plot(compared):
         for axis in ("env_steps", "wall_s"):
             curve = s[f"vs_{axis}"]
             assert len(curve[axis]) == len(curve["return"]["mean"]) == len(curve["return"]["std"])
-            assert max(curve["landing_error_cm"]["n"]) == 2
+        assert max(s["vs_env_steps"]["landing_error_cm"]["n"]) == 2
+        # in wall-clock the first seed includes the compile and the second reuses it, so their
+        # time ranges may not overlap: each point averages the seeds that reach it
+        assert max(s["vs_wall_s"]["landing_error_cm"]["n"]) >= 1
     assert (out / "comparison.png").stat().st_size > 10_000 and (out / "table.md").is_file()
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert again.returncode != 0 and "--overwrite" in again.stderr
