@@ -12,8 +12,6 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from locust_mjx.agents.common import shard_normal
-
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
@@ -90,11 +88,26 @@ class VNet(nn.Module):
         return MLP(self.hidden, 1)(obs)[..., 0]
 
 
+def shard_normal(key, shape, axis_name: str | None):
+    """Standard normal noise for this shard's rows of a global batch.
+
+    Every device draws the global batch's noise from the same key and keeps its own rows, so a
+    sharded update sees exactly the noise the single-device update would on the whole batch.
+    The extra draws cost little: actions are 9-dimensional.
+    """
+    if axis_name is None:
+        return jax.random.normal(key, shape)
+    n_dev = jax.lax.axis_size(axis_name)
+    full = jax.random.normal(key, (shape[0] * n_dev, *shape[1:]))
+    start = jax.lax.axis_index(axis_name) * shape[0]
+    return jax.lax.dynamic_slice_in_dim(full, start, shape[0], axis=0)
+
+
 def sample_action(mean, log_std, key, axis_name: str | None = None):
     """A tanh-squashed Gaussian sample and its log-probability (with the tanh correction).
 
     With ``axis_name`` (inside a data-parallel ``shard_map``) the rows are this device's shard of
-    a global batch and get that batch's noise rows (:func:`agents.common.shard_normal`)."""
+    a global batch and get that batch's noise rows (:func:`shard_normal`)."""
     std = jnp.exp(log_std)
     pre = mean + std * shard_normal(key, mean.shape, axis_name)
     action = jnp.tanh(pre)

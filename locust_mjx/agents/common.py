@@ -26,18 +26,3 @@ def apply_gradients(tx: optax.GradientTransformation, params, opt_state, grads,
     the gradient of the global mean loss."""
     updates, opt_state = tx.update(pmean(grads, axis_name), opt_state, params)
     return optax.apply_updates(params, updates), opt_state
-
-
-def shard_normal(key, shape, axis_name: str | None):
-    """Standard normal noise for this shard's rows of a global batch.
-
-    Every device draws the global batch's noise from the same key and keeps its own rows, so a
-    sharded update sees exactly the noise the single-device update would on the whole batch.
-    The extra draws cost little: actions are 9-dimensional.
-    """
-    if axis_name is None:
-        return jax.random.normal(key, shape)
-    n_dev = jax.lax.axis_size(axis_name)
-    full = jax.random.normal(key, (shape[0] * n_dev, *shape[1:]))
-    start = jax.lax.axis_index(axis_name) * shape[0]
-    return jax.lax.dynamic_slice_in_dim(full, start, shape[0], axis=0)
