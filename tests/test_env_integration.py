@@ -1,4 +1,7 @@
-"""The env with the outside world: brax's PPO, gymnasium's checker, auto-reset, bad configs."""
+"""The env with the outside world: gymnasium's checker, auto-reset, bad configs.
+
+brax's PPO training on the env (through brax's own ``ppo.train`` with our training wrappers)
+runs in tests/test_baselines.py, as the ``--algo ppo`` baseline."""
 
 import jax
 import jax.numpy as jnp
@@ -11,19 +14,6 @@ from locust_mjx.cpu_env import CpuLocustEnv, LocustGymEnv
 from locust_mjx.env import LocustEnv
 from locust_mjx.tasks import FixedTask, TaskRanges
 from locust_mjx.wrappers import wrap_for_training
-
-
-@pytest.mark.timeout(900)
-def test_brax_ppo_trains_on_the_env():
-    from brax.training.agents.ppo import train as ppo
-
-    env = LocustEnv(EnvConfig(episode_seconds=0.2))
-    make_policy, params, metrics = ppo.train(
-        environment=env, num_timesteps=2048, episode_length=20, num_envs=8, num_eval_envs=8,
-        batch_size=8, num_minibatches=2, unroll_length=8, num_updates_per_batch=1, num_evals=2,
-        wrap_env_fn=wrap_for_training, seed=0)
-    assert np.isfinite(metrics["eval/episode_reward"])
-    assert metrics["eval/episode_reward"] != 0.0
 
 
 def test_gymnasium_env_checker_passes_on_the_twin():
