@@ -121,6 +121,7 @@ class Run:
         carry, epoch = self._start()
         epochs = cfg.epochs()
         log_here = self.main_process
+        wall_before = self._trim_log(epoch) if log_here else 0.0
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
         log = (self.run_dir / METRICS_NAME).open("a") if log_here else None
         bar = tqdm(total=epochs, initial=epoch, disable=not (cfg.progress and log_here), unit="epoch",
@@ -136,7 +137,7 @@ class Run:
                 metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
                                 "env_steps_per_s": per_epoch / dt,
                                 "grad_steps_per_s": cfg.grad_steps_per_epoch() / dt,
-                                "wall_s": time.perf_counter() - t_start,
+                                "wall_s": wall_before + time.perf_counter() - t_start,
                                 "devices": self.trainer.n_devices})
                 out_of_time = (cfg.time_limit_min is not None
                                and time.perf_counter() - t_start > 60 * cfg.time_limit_min)
@@ -163,6 +164,22 @@ class Run:
                 writer.close()
             self.checkpoints.close()
         return self.run_dir
+
+    def _trim_log(self, epoch: int) -> float:
+        """Make the metrics log end at the checkpoint that training restarts from, and return
+        the wall-clock seconds logged up to it (so that a resumed run's ``wall_s`` keeps
+        counting). Rows written after that checkpoint by a run that was killed belong to a
+        trajectory that is not continued: they move to ``metrics.orphaned-<epoch>.jsonl``."""
+        path = self.run_dir / METRICS_NAME
+        if epoch == 0 or not path.is_file():
+            return 0.0
+        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        kept = [r for r in rows if r["epoch"] <= epoch]
+        if len(kept) < len(rows):
+            orphans = self.run_dir / f"metrics.orphaned-{epoch}.jsonl"
+            orphans.write_text("".join(json.dumps(r) + "\n" for r in rows[len(kept):]))
+            path.write_text("".join(json.dumps(r) + "\n" for r in kept))
+        return float(kept[-1]["wall_s"]) if kept else 0.0
 
     def export(self, carry) -> Path:
         return export_policy(self.run_dir / "policy", carry.sac.params.actor, carry.sac.normalizer,

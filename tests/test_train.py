@@ -42,7 +42,17 @@ def test_resume_continues_exactly(tmp_path):
     straight.train()
     resumed = Run(tiny(tmp_path / "b", 2))
     resumed.train()
+    # as if killed after logging epoch 3 but before its checkpoint: that row is set aside
+    log = tmp_path / "b" / "metrics.jsonl"
+    killed = {"epoch": 3, "env_steps": 0, "wall_s": 1e6}
+    log.write_text(log.read_text() + json.dumps(killed) + "\n")
     Run(dataclasses.replace(tiny(None, 3), resume=tmp_path / "b")).train()
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [1, 2, 3]
+    assert rows[2]["wall_s"] > rows[1]["wall_s"] > rows[0]["wall_s"]  # wall-clock keeps counting
+    assert rows[2]["wall_s"] < 1e6
+    orphans = tmp_path / "b" / "metrics.orphaned-2.jsonl"
+    assert json.loads(orphans.read_text()) == killed
     like = straight.trainer.init(jax.random.PRNGKey(0))
     a = Checkpointer(tmp_path / "a" / "checkpoints").restore(like)
     b_checkpoints = Checkpointer(tmp_path / "b" / "checkpoints")
