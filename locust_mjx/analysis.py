@@ -107,6 +107,25 @@ def energy_table(evals: dict[str, dict]) -> list[dict]:
     return rows
 
 
+def energy_saving_pct(jump: dict, walk: dict) -> float:
+    """How much less energy per 10 cm the jump uses than the walk (rows of energy_table), %."""
+    return 100.0 * (1.0 - jump["energy_per_10cm_j"] / walk["energy_per_10cm_j"])
+
+
+def posture_table(evals: dict[str, dict]) -> list[dict]:
+    """Roll, pitch and flips per evaluation (label -> eval JSON data): the flip problem."""
+    rows = []
+    for label, report in evals.items():
+        eps = report["episodes"]
+        roll = np.array([e["max_roll_deg"] for e in eps])
+        pitch = np.array([e["max_pitch_deg"] for e in eps])
+        rows.append({"policy": label, "episodes": len(eps),
+                     "max_roll_deg_mean": float(np.mean(roll)), "max_roll_deg_max": float(
+                         np.max(roll)), "max_pitch_deg_mean": float(np.mean(pitch)),
+                     "flips": int(sum(bool(e["flipped"]) for e in eps))})
+    return rows
+
+
 def plot_energy(rows: list[dict]):
     fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3))
     names = [r["policy"] for r in rows]

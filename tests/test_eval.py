@@ -131,3 +131,22 @@ def test_eval_path_loads_no_training_code():
             "print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+
+
+def test_energy_saving_and_posture_tables_by_hand():
+    from locust_mjx import analysis
+
+    def ep(energy, travelled, roll, flipped):
+        return {"energy_j": energy, "travelled_m": travelled, "energy_per_10cm_j":
+                energy / (travelled / 0.1), "max_roll_deg": roll, "max_pitch_deg": 10.0,
+                "flipped": flipped}
+
+    jump = {"episodes": [ep(2.0, 0.5, 4.0, False), ep(3.0, 0.5, 200.0, True)]}
+    walk = {"episodes": [ep(10.0, 0.5, 1.0, False)]}
+    rows = analysis.energy_table({"jump": jump, "walk": walk})
+    assert rows[0]["energy_j"] == 2.5 and rows[0]["energy_per_10cm_j"] == pytest.approx(0.5)
+    assert rows[1]["energy_per_10cm_j"] == pytest.approx(2.0)
+    assert analysis.energy_saving_pct(rows[0], rows[1]) == pytest.approx(75.0)  # 1 - 0.5 / 2
+    (posture,) = analysis.posture_table({"jump": jump})
+    assert posture["flips"] == 1 and posture["max_roll_deg_mean"] == 102.0
+    assert posture["max_roll_deg_max"] == 200.0

@@ -1,0 +1,55 @@
+"""The roll and energy parts of docs/results.md, from eval.py outputs (docs/results.md has the
+commands that made the inputs).
+
+    python tools/results_figures.py --jca EVAL.json CSV --jca-star EVAL.json CSV \
+        --walk EVAL.json --out docs/img
+
+``EVAL.json`` is an ``eval.py --json`` file; ``CSV`` one trajectory of it (``eval.py --csv``),
+drawn in the roll figure. Writes ``results_roll.png`` and ``results_energy.png`` under --out and
+prints the markdown tables.
+"""
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from locust_mjx import analysis  # noqa: E402
+
+
+def markdown(rows: list[dict]) -> str:
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{v:.3g}" if isinstance(v, float) else str(v)
+                                       for v in r.values()) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))
+    p.add_argument("--jca-star", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))
+    p.add_argument("--walk", type=Path, required=True, metavar="EVAL_JSON")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    evals = {"JCA": analysis.load_eval(args.jca[0]),
+             "JCA*": analysis.load_eval(args.jca_star[0])}
+    fig = analysis.plot_roll({"JCA": args.jca[1], "JCA*": args.jca_star[1]})
+    fig.savefig(args.out / "results_roll.png", dpi=110, bbox_inches="tight")
+    print(markdown(analysis.posture_table(evals)) + "\n")
+    rows = analysis.energy_table({"jump (JCA)": evals["JCA"],
+                                  "walk": analysis.load_eval(args.walk)})
+    analysis.plot_energy(rows).savefig(args.out / "results_energy.png", dpi=110,
+                                       bbox_inches="tight")
+    print(markdown(rows) + "\n")
+    print(f"jumping uses {analysis.energy_saving_pct(rows[0], rows[1]):.1f}% less energy per "
+          "10 cm than walking")
+
+
+if __name__ == "__main__":
+    main()
