@@ -1,7 +1,7 @@
 """Compare learners: every algorithm x seed of one preset, then a JSON summary and a plot.
 
     python -m locust_mjx.compare --preset smoke --algos sac jca-star ddpg a2c ppo --seeds 3 \\
-        --out results/compare_smoke [--overwrite] [-- TRAIN.PY OPTIONS]
+        --out results/compare_smoke [--overwrite | --resume] [-- TRAIN.PY OPTIONS]
 
 Options after ``--`` override the preset as on ``train.py`` (for example ``-- --total-env-steps
 2000``). Runs go to ``OUT/<algo>/seed<k>/`` (ordinary run directories); ``OUT/summary.json``
@@ -10,6 +10,12 @@ and against wall-clock seconds (mean, standard deviation and count over seeds) a
 ``OUT/comparison.png`` plots them; ``OUT/table.md`` tabulates the final values. Evaluation runs
 every ``--eval-every`` epochs (default 1) so that every algorithm has a curve; PPO evaluates at
 its ``ppo.num_evals`` points.
+
+``--resume`` continues a comparison that was stopped (a time limit, a killed job): finished runs
+are kept, a stopped run continues from its latest checkpoint (``train.py --resume``), missing
+runs start. Give it the same options as the first call; ``--time-limit-min`` after ``--`` then
+bounds each run of this call, which is how a long comparison fits into short jobs. A PPO run
+cannot resume: it is kept when it exported its policy, and otherwise named in an error.
 """
 
 from __future__ import annotations
@@ -32,6 +38,15 @@ def read_rows(run_dir: Path) -> list[dict]:
     """The metrics rows of a run that carry an evaluation."""
     lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
     return [row for row in map(json.loads, lines) if METRICS["return"] in row]
+
+
+def finished(run_dir: Path, total_env_steps: int) -> bool:
+    """Whether a run exported its policy after logging ``total_env_steps`` or more."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not (Path(run_dir) / "policy").is_dir() or not path.is_file():
+        return False
+    lines = path.read_text().splitlines()
+    return bool(lines) and json.loads(lines[-1])["env_steps"] >= total_env_steps
 
 
 def on_grid(xs: list[np.ndarray], ys: list[np.ndarray], grid: np.ndarray) -> dict:
@@ -128,7 +143,10 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p.add_argument("--algos", nargs="+", default=["sac", "jca-star", "ddpg", "a2c", "ppo"])
     p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 per algorithm")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    mode.add_argument("--resume", action="store_true",
+                      help="keep the finished runs in --out, continue the stopped ones")
     p.add_argument("--eval-every", type=int, default=1, help="epochs between evaluations")
     return p.parse_args(own), overrides
 
@@ -140,6 +158,7 @@ def main(argv: list[str] | None = None) -> Path:
     import tyro
 
     from locust_mjx.algos import ALGOS, make_run
+    from locust_mjx.run import CONFIG_NAME
     from locust_mjx.train_config import PRESETS
 
     args, overrides = parse(sys.argv[1:] if argv is None else argv)
@@ -148,9 +167,10 @@ def main(argv: list[str] | None = None) -> Path:
         raise SystemExit(f"compare: unknown algos {unknown} (choose from {list(ALGOS)}), preset "
                          f"{args.preset!r} (choose from {list(PRESETS)}) or --seeds {args.seeds}")
     out = args.out
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(out.iterdir()) and not args.resume:
         if not args.overwrite:
-            raise FileExistsError(f"{out} exists and is not empty: pass --overwrite to replace it")
+            raise FileExistsError(f"{out} exists and is not empty: pass --overwrite to replace it "
+                                  "or --resume to continue it")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     base = tyro.extras.overridable_config_cli(PRESETS, args=[args.preset, *overrides])
@@ -161,8 +181,18 @@ def main(argv: list[str] | None = None) -> Path:
             cfg = dataclasses.replace(base, algo=algo, seed=seed, run_dir=run_dir,
                                       eval_every=args.eval_every, progress=False, overwrite=False,
                                       resume=None)
-            print(f"compare: {algo} seed {seed} -> {run_dir}", flush=True)
-            runs.setdefault(algo, []).append(make_run(cfg, args.preset).train())
+            runs.setdefault(algo, []).append(run_dir)
+            if not (run_dir / CONFIG_NAME).is_file():
+                print(f"compare: {algo} seed {seed} -> {run_dir}", flush=True)
+                make_run(cfg, args.preset).train()
+            elif finished(run_dir, base.total_env_steps):
+                print(f"compare: {algo} seed {seed}: finished, kept", flush=True)
+            elif algo == "ppo":
+                raise FileExistsError(f"{run_dir}: a PPO run that stopped before it ended "
+                                      "cannot resume; delete it to run it again")
+            else:
+                print(f"compare: {algo} seed {seed}: resuming {run_dir}", flush=True)
+                make_run(dataclasses.replace(cfg, resume=run_dir), args.preset).train()
     summary = {"preset": args.preset, "overrides": overrides, "seeds": args.seeds,
                "eval_every": args.eval_every,
                "metrics": {name: key for name, key in METRICS.items()},

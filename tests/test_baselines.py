@@ -198,3 +198,10 @@ def test_compare_writes_summary_and_plot(compared):
     assert (out / "comparison.png").stat().st_size > 10_000 and (out / "table.md").is_file()
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert again.returncode != 0 and "--overwrite" in again.stderr
+    before = {p: p.read_bytes() for p in out.rglob("metrics.jsonl")}
+    resumed = subprocess.run([*cmd[:cmd.index("--")], "--resume", *cmd[cmd.index("--"):]],
+                             cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert resumed.stdout.count("finished, kept") == 2 * len(ALGOS)  # nothing trains again
+    assert {p: p.read_bytes() for p in out.rglob("metrics.jsonl")} == before
+    assert json.loads((out / "summary.json").read_text()) == summary
