@@ -116,12 +116,16 @@ CPU = TrainConfig(
     total_env_steps=400_000, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
     critic_hidden=(128, 128),
     loop=LoopConfig(num_envs=32, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
-                    replay_capacity=300_000), sac=SACConfig(batch_size=256))
+                    replay_capacity=300_000), sac=SACConfig(batch_size=256),
+    # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
+    onpolicy=OnPolicyConfig(num_envs=32), ppo=PPOConfig(num_envs=32, batch_size=32))
 GPU = TrainConfig(
     total_env_steps=50_000_000, eval_every=10, checkpoint_every=10,
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
-                                                               critic_lr=1e-3))
+                                                               critic_lr=1e-3),
+    onpolicy=OnPolicyConfig(num_envs=4096),
+    ppo=PPOConfig(num_envs=4096, batch_size=1024, num_minibatches=32, num_updates_per_batch=4))
 
 PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),

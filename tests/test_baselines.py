@@ -205,3 +205,10 @@ def test_compare_writes_summary_and_plot(compared):
     assert resumed.stdout.count("finished, kept") == 2 * len(ALGOS)  # nothing trains again
     assert {p: p.read_bytes() for p in out.rglob("metrics.jsonl")} == before
     assert json.loads((out / "summary.json").read_text()) == summary
+
+
+def test_presets_give_every_learner_the_same_envs():
+    from locust_mjx.train_config import PRESETS
+
+    for name, (_, cfg) in PRESETS.items():
+        assert cfg.onpolicy.num_envs == cfg.ppo.num_envs == cfg.loop.num_envs, name
