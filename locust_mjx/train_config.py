@@ -132,6 +132,10 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
         SMOKE, env=walk_config(), eval_tasks=(FixedTask("flat", 0.5),))),
     "cpu": ("32 envs, a laptop-sized run", CPU),
+    "cpu-over": ("cpu, jump-over tasks only", dataclasses.replace(
+        CPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
+    "cpu-walk": ("cpu, the walking task", dataclasses.replace(
+        CPU, env=walk_config(), eval_tasks=(FixedTask("flat", 0.5),))),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
         GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
