@@ -212,3 +212,17 @@ def test_presets_give_every_learner_the_same_envs():
 
     for name, (_, cfg) in PRESETS.items():
         assert cfg.onpolicy.num_envs == cfg.ppo.num_envs == cfg.loop.num_envs, name
+
+
+@pytest.mark.parametrize("make, field, value", [
+    ("sac", "discount", 1.5), ("sac", "max_grad_norm", 0.0), ("ddpg", "tau", 0.0),
+    ("ddpg", "exploration_noise", -0.1), ("a2c", "gae_lambda", 1.1), ("a2c", "entropy_cost", -1.0)])
+def test_agent_configs_name_the_bad_field(make, field, value):
+    from locust_mjx.agents.a2c import A2CConfig
+    from locust_mjx.agents.ddpg import DDPGConfig
+    from locust_mjx.agents.sac import SACConfig
+
+    cls = {"sac": SACConfig, "ddpg": DDPGConfig, "a2c": A2CConfig}[make]
+    with pytest.raises(ValueError, match=rf"{cls.__name__}\.{field} = {value}"):
+        cls(**{field: value})
+    cls()  # the defaults pass

@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
-from locust_mjx.agents.common import apply_gradients, pmean
+from locust_mjx.agents.common import apply_gradients, check_fields, clipped_adam, pmean
 from locust_mjx.networks import Actor, NetworkConfig, VNet
 from locust_mjx.normalizer import Normalizer
 
@@ -44,15 +43,8 @@ class A2CConfig:
     """running mean/variance normalisation of observations (saved with the policy)"""
 
     def __post_init__(self):
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"A2CConfig.discount = {self.discount} must lie in (0, 1]")
-        if not 0.0 <= self.gae_lambda <= 1.0:
-            raise ValueError(f"A2CConfig.gae_lambda = {self.gae_lambda} must lie in [0, 1]")
-        for name in ("actor_lr", "critic_lr", "max_grad_norm"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"A2CConfig.{name} = {getattr(self, name)} must be positive")
-        if self.entropy_cost < 0:
-            raise ValueError(f"A2CConfig.entropy_cost = {self.entropy_cost} must be >= 0")
+        check_fields(self, unit=("discount",), closed_unit=("gae_lambda",), positive=(
+            "actor_lr", "critic_lr", "max_grad_norm"), nonnegative=("entropy_cost",))
 
 
 @struct.dataclass
@@ -105,9 +97,8 @@ class A2C:
         self.net, self.cfg, self.axis_name = net, cfg, axis_name
         self.actor = Actor(net.actor_hidden, net.action_size)
         self.v = VNet(net.critic_hidden)
-        clip = optax.clip_by_global_norm(cfg.max_grad_norm)
-        self.tx = {"actor": optax.chain(clip, optax.adam(cfg.actor_lr)),
-                   "v": optax.chain(clip, optax.adam(cfg.critic_lr))}
+        self.tx = {"actor": clipped_adam(cfg.actor_lr, cfg.max_grad_norm),
+                   "v": clipped_adam(cfg.critic_lr, cfg.max_grad_norm)}
 
     def init(self, key) -> A2CState:
         obs = jnp.zeros((1, self.net.obs_size))

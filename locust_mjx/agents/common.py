@@ -26,3 +26,25 @@ def apply_gradients(tx: optax.GradientTransformation, params, opt_state, grads,
     the gradient of the global mean loss."""
     updates, opt_state = tx.update(pmean(grads, axis_name), opt_state, params)
     return optax.apply_updates(params, updates), opt_state
+
+
+def clipped_adam(learning_rate: float, max_grad_norm: float) -> optax.GradientTransformation:
+    """Adam after clipping the gradient's global norm: every network's optimiser."""
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(learning_rate))
+
+
+_RULES = {"unit": (lambda v: 0.0 < v <= 1.0, "must lie in (0, 1]"),
+          "closed_unit": (lambda v: 0.0 <= v <= 1.0, "must lie in [0, 1]"),
+          "positive": (lambda v: v > 0, "must be positive"),
+          "nonnegative": (lambda v: v >= 0, "must be >= 0")}
+
+
+def check_fields(cfg, **fields: tuple[str, ...]) -> None:
+    """Raise a ValueError naming the first field of ``cfg`` that breaks its rule; the keywords
+    are rule names (unit, closed_unit, positive, nonnegative), each with its field names."""
+    for rule, names in fields.items():
+        ok, says = _RULES[rule]
+        for name in names:
+            value = getattr(cfg, name)
+            if not ok(value):
+                raise ValueError(f"{type(cfg).__name__}.{name} = {value} {says}")

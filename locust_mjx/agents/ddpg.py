@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from locust_mjx.agents.common import apply_gradients, pmean
+from locust_mjx.agents.common import apply_gradients, check_fields, clipped_adam, pmean
 from locust_mjx.networks import Actor, NetworkConfig, QNet
 from locust_mjx.normalizer import Normalizer
 from locust_mjx.replay import Transition
@@ -48,15 +48,9 @@ class DDPGConfig:
     """running mean/variance normalisation of observations (saved with the policy)"""
 
     def __post_init__(self):
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"DDPGConfig.discount = {self.discount} must lie in (0, 1]")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"DDPGConfig.tau = {self.tau} must lie in (0, 1]")
-        for name in ("actor_lr", "critic_lr", "batch_size", "max_grad_norm"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"DDPGConfig.{name} = {getattr(self, name)} must be positive")
-        if self.exploration_noise < 0:
-            raise ValueError(f"DDPGConfig.exploration_noise = {self.exploration_noise} must be >= 0")
+        check_fields(self, unit=("discount", "tau"), positive=(
+            "actor_lr", "critic_lr", "batch_size", "max_grad_norm"),
+            nonnegative=("exploration_noise",))
 
 
 @struct.dataclass
@@ -82,9 +76,8 @@ class DDPG:
         self.net, self.cfg, self.axis_name = net, cfg, axis_name
         self.actor = Actor(net.actor_hidden, net.action_size)
         self.q = QNet(net.critic_hidden)
-        clip = optax.clip_by_global_norm(cfg.max_grad_norm)
-        self.tx = {"actor": optax.chain(clip, optax.adam(cfg.actor_lr)),
-                   "q": optax.chain(clip, optax.adam(cfg.critic_lr))}
+        self.tx = {"actor": clipped_adam(cfg.actor_lr, cfg.max_grad_norm),
+                   "q": clipped_adam(cfg.critic_lr, cfg.max_grad_norm)}
 
     def init(self, key) -> DDPGState:
         obs = jnp.zeros((1, self.net.obs_size))

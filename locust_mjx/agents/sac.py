@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from locust_mjx.agents.common import apply_gradients, pmean
+from locust_mjx.agents.common import apply_gradients, check_fields, clipped_adam, pmean
 from locust_mjx.networks import Actor, NetworkConfig, TwinQ, VNet, sample_action
 from locust_mjx.normalizer import Normalizer
 from locust_mjx.replay import Transition
@@ -47,13 +47,8 @@ class SACConfig:
     """running mean/variance normalisation of observations (saved with the policy)"""
 
     def __post_init__(self):
-        if not 0.0 < self.discount <= 1.0:
-            raise ValueError(f"SACConfig.discount = {self.discount} must lie in (0, 1]")
-        if not 0.0 < self.tau <= 1.0:
-            raise ValueError(f"SACConfig.tau = {self.tau} must lie in (0, 1]")
-        for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "batch_size"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"SACConfig.{name} = {getattr(self, name)} must be positive")
+        check_fields(self, unit=("discount", "tau"), positive=(
+            "actor_lr", "critic_lr", "alpha_lr", "init_alpha", "batch_size", "max_grad_norm"))
 
 
 @struct.dataclass
@@ -81,10 +76,9 @@ class SAC:
         self.actor = Actor(net.actor_hidden, net.action_size)
         self.q = TwinQ(net.critic_hidden)
         self.v = VNet(net.critic_hidden)
-        clip = optax.clip_by_global_norm(cfg.max_grad_norm)
-        self.tx = {"actor": optax.chain(clip, optax.adam(cfg.actor_lr)),
-                   "q": optax.chain(clip, optax.adam(cfg.critic_lr)),
-                   "v": optax.chain(clip, optax.adam(cfg.critic_lr)),
+        self.tx = {"actor": clipped_adam(cfg.actor_lr, cfg.max_grad_norm),
+                   "q": clipped_adam(cfg.critic_lr, cfg.max_grad_norm),
+                   "v": clipped_adam(cfg.critic_lr, cfg.max_grad_norm),
                    "alpha": optax.adam(cfg.alpha_lr)}
         self.target_entropy = (-float(net.action_size) if cfg.target_entropy is None
                                else cfg.target_entropy)
