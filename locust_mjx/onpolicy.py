@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from locust_mjx.agents.a2c import A2C, Rollout
-from locust_mjx.training import summarize
+from locust_mjx.training import LoopBase, summarize
 from locust_mjx.wrappers import wrap_for_training
 
 
@@ -57,10 +57,7 @@ class OnPolicyCarry:
         return self.agent
 
 
-class OnPolicyTrainer:
-    n_devices = 1
-
-    n_devices = 1  # on-policy runs use one device
+class OnPolicyTrainer(LoopBase):  # one device (LoopBase.n_devices): no sharded on-policy loop
 
     def __init__(self, env, episode_length: int, agent: A2C, cfg: OnPolicyConfig):
         self.env = wrap_for_training(env, episode_length)
@@ -73,14 +70,8 @@ class OnPolicyTrainer:
         env_state = self.env.reset(jax.random.split(k_env, self.cfg.num_envs))
         return OnPolicyCarry(self.agent.init(k_agent), env_state, k_run, jnp.int32(0))
 
-    # nothing to prefill or re-lay out: kept so that Run drives this trainer like the other
+    # nothing to prefill: kept so that Run drives this trainer like the other
     def prefill(self, carry: OnPolicyCarry) -> OnPolicyCarry:
-        return carry
-
-    def to_saved(self, carry: OnPolicyCarry) -> OnPolicyCarry:
-        return carry
-
-    def from_saved(self, carry: OnPolicyCarry) -> OnPolicyCarry:
         return carry
 
     def _step(self, carry: OnPolicyCarry, _):

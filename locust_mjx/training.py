@@ -60,7 +60,20 @@ class Carry:
     env_steps: jax.Array  # transitions collected so far
 
 
-class Trainer:
+class LoopBase:
+    """What :class:`run.Run` asks of every training loop besides ``init``/``prefill``/``epoch``:
+    the device count, and the checkpoint layout (the carry as it is unless data-parallel)."""
+
+    n_devices = 1
+
+    def to_saved(self, carry):
+        return carry
+
+    def from_saved(self, carry):
+        return carry
+
+
+class Trainer(LoopBase):
     """Builds the jitted init / prefill / epoch of one configuration.
 
     ``devices``: None or one device runs the plain single-device loop; several run it
@@ -107,12 +120,6 @@ class Trainer:
         self.from_saved = jax.jit(self._from_saved, out_shardings=self.shardings)
 
     # --- checkpoint layout: always the single-device ring order ------------------------------
-    def to_saved(self, carry: Carry) -> Carry:
-        return carry
-
-    def from_saved(self, carry: Carry) -> Carry:
-        return carry
-
     def _to_saved(self, carry: Carry) -> Carry:
         return carry.replace(buffer=parallel.buffer_to_canonical(carry.buffer, self.n_devices))
 
