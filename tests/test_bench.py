@@ -23,6 +23,7 @@ TINY = ["--skip", "brax", "--envs", "8", "--steps", "2", "--repeats", "1", "--cp
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
         "--sb3.warmup-steps", "2", "--sb3.hidden", "16", "16", "--sb3.device", "cpu",
+        "--solver-variants", "baseline", "iterations=1,solver=cg", "--solver-envs", "8",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
 
@@ -68,3 +69,32 @@ def test_a_transition_is_its_arrays(bench):
     obs, act = OBS_SIZE, load_model().nu
     assert result["memory"]["transition_bytes"] == 4 * (2 * obs + act + 3)
     assert result["machine"]["device"].startswith("cpu")
+
+
+@pytest.mark.timeout(900)
+def test_solver_variants_are_timed_and_checked(bench):
+    base, other = bench[0]["solver"]
+    assert (base["variant"], other["variant"]) == ("baseline", "iterations=1,solver=cg")
+    assert base["speed_vs_first"] == 1.0 and positive(other["speed_vs_first"])
+    assert base["distance_change_cm"] == 0.0 and base["apex_change_cm"] == 0.0  # its own reference
+    assert 0.1 < base["jump_distance_m"] < 1.0  # the scripted jump of docs/robot.md
+    for row in (base, other):
+        assert positive(row["env_steps_per_s"]) and math.isfinite(row["distance_change_cm"])
+        assert positive(row["max_loop_residual_mm"])
+    assert base["max_loop_residual_mm"] < 1.0  # the shipped settings keep the linkage closed
+    # one CG iteration does not: the check exists to catch settings that are fast and wrong
+    assert other["max_loop_residual_mm"] > 10 * base["max_loop_residual_mm"]
+
+
+def test_solver_variants_parse_and_name_mistakes():
+    import mujoco
+
+    from locust_mjx.bench.solver import parse_variant
+
+    assert parse_variant("baseline") == {}
+    assert parse_variant("iterations=2,solver=cg,timestep=0.002") == {
+        "iterations": 2, "solver": int(mujoco.mjtSolver.mjSOL_CG), "timestep": 0.002}
+    with pytest.raises(ValueError, match="'iteration=2' is not OPTION=VALUE"):
+        parse_variant("iteration=2")
+    with pytest.raises(ValueError, match="'fast' is not a mjtSolver"):
+        parse_variant("solver=fast")

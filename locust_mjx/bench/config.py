@@ -6,8 +6,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory"]
-SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory")
+Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver"]
+SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver")
+DEFAULT_VARIANTS = ["baseline", "iterations=2", "iterations=1", "ls_iterations=4",
+                    "iterations=2,ls_iterations=4", "solver=cg", "timestep=0.002"]
 
 
 @dataclass
@@ -62,7 +64,8 @@ class BenchConfig:
 
     sections: tuple[Section, ...] = SECTIONS
     """sections to run: mjx (env rates, reset/step compile), cpu (mujoco.rollout, CPU twin), sac
-    (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory"""
+    (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory, solver
+    (MjModel.opt variants: speed and accuracy)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -80,6 +83,11 @@ class BenchConfig:
     all-core run, so both do the same work)"""
     threads: int | None = None
     """threads of the all-core mujoco.rollout; None: the cores this process may use"""
+    solver_variants: list[str] = field(default_factory=lambda: list(DEFAULT_VARIANTS))
+    """solver section: MjModel.opt settings to compare (OPTION=VALUE[,...]; the first is the
+    reference of the speed ratios, ``baseline`` the shipped XML)"""
+    solver_envs: int = 512
+    """solver section: the MJX batch each variant is timed at"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)
     compile_cache: bool = False

@@ -65,6 +65,20 @@ def print_mjx(result: dict) -> None:
               f"{_fmt(r['state_bytes_per_env_measured']):>9}")
 
 
+def print_solver(result: dict) -> None:
+    if not result.get("solver"):
+        return
+    print(f"{'solver variant':<30} {'env steps/s':>12} {'x first':>8} {'jump cm':>8} "
+          f"{'apex cm':>8} {'loop mm':>8}")
+    for r in result["solver"]:
+        if "failed" in r:
+            print(f"{r['variant']:<30} failed: {r['failed']}")
+            continue
+        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} {r['speed_vs_first']:>8.2f} "
+              f"{r['distance_change_cm']:>+8.2f} {r['apex_change_cm']:>+8.2f} "
+              f"{r['max_loop_residual_mm']:>8.3f}")
+
+
 def print_rates(result: dict) -> None:
     rows = [("CPU MuJoCo rollout, 1 thread", _get(result, "cpu", "rollout_one_thread")),
             (f"CPU MuJoCo rollout, {_get(result, 'cpu', 'rollout_all_cores', 'threads')} threads",
@@ -87,6 +101,7 @@ def print_report(result: dict) -> None:
     m = result["machine"]
     print(f"\ndevice {m['device']}, CPU {m['cpu']}, jax {m['jax']}, mujoco {m['mujoco']}")
     print_mjx(result)
+    print_solver(result)
     print_rates(result)
     c = result["compile"]
     print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items() if k != "envs")
