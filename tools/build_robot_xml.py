@@ -159,10 +159,11 @@ def build():
      or edit here and keep docs/robot.md in step. Units: m, kg, s, N m. x forward, z up. -->
 <mujoco model="locust">
   <compiler angle="radian" autolimits="true"/>
-  <!-- Newton converges in a few iterations on this small model; eulerdamp off because MJX does
-       not implement it; 1 ms resolves the hind linkage, whose links sweep 60 deg in ~40 ms with
+  <!-- Newton with 2 iterations and 4 line-search steps: 1.56x the MJX env rate of 4 and 8 for
+       the same scripted jump (docs/performance.md); eulerdamp off because MJX does not
+       implement it; 1 ms resolves the hind linkage, whose links sweep 60 deg in ~40 ms with
        1-4 g links (docs/robot.md shows the timestep study). -->
-  <option timestep="0.001" solver="Newton" iterations="4" ls_iterations="8" jacobian="dense"
+  <option timestep="0.001" solver="Newton" iterations="2" ls_iterations="4" jacobian="dense"
           integrator="Euler">
     <flag eulerdamp="disable"/>
   </option>
