@@ -50,6 +50,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episo
         rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
                      "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
                      "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
+                     "env_flipped": m["flipped"],
                      "torque": np.asarray(action) * twin.frame.gear,
                      "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
                      "qpos": twin.data.qpos.copy()})
@@ -58,7 +59,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episo
     traj = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
                            traj["obstacle_hit"], info["target_pos"], info["start_pos"],
-                           float(info["start_pos"][2]))
+                           float(info["start_pos"][2]), traj["env_flipped"])
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
     return Episode(task, seed, metrics, traj, lay)

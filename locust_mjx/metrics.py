@@ -57,8 +57,11 @@ def energy_per_10cm(energy_j: float, travelled_m: float) -> float:
     return energy_j / (travelled_m / 0.1) if travelled_m > 1e-6 else float("nan")
 
 
-def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_z) -> JumpMetrics:
-    """Every per-episode metric of eval.py (docs/eval.md defines each)."""
+def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_z,
+                 env_flipped=None) -> JumpMetrics:
+    """Every per-episode metric of eval.py (docs/eval.md defines each). ``env_flipped``: the
+    environment's per-step flip flag; an episode that it ended as a flip counts as one even
+    though it stopped before roll or pitch passed 90 degrees."""
     t, pos, rpy, stage = (np.asarray(x, float) for x in (t, pos, rpy, stage))
     target, start = np.asarray(target, float), np.asarray(start, float)
     distance = float(np.linalg.norm(target[:2] - start[:2]))
@@ -67,7 +70,8 @@ def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_
     touchdown = first_time(t, stage >= LANDING)
     travelled = float(np.linalg.norm(pos[-1, :2] - start[:2]))
     total = float(np.sum(energy))
-    flip, hit = flipped(rpy), bool(np.any(np.asarray(obstacle_hit) > 0))
+    flip = flipped(rpy) or (env_flipped is not None and bool(np.any(np.asarray(env_flipped) > 0)))
+    hit = bool(np.any(np.asarray(obstacle_hit) > 0))
     return JumpMetrics(
         target_x=float(target[0]), landing_x=float(pos[-1, 0]), landing_y=float(pos[-1, 1]),
         error_cm=100 * error, error_pct=100 * error / distance,

@@ -62,6 +62,18 @@ def test_known_flip_and_hit():
     assert not metrics_of().flipped
 
 
+def test_the_environments_flip_termination_counts_as_a_flip():
+    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.5)
+    rpy[-1, 0] = np.deg2rad(80)  # ended by the env at 80 deg of roll, never past 90
+    env_flipped = np.zeros_like(t)
+    env_flipped[-1] = 1.0
+    m = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0], start=[0, 0, 0],
+                       start_z=0.0, env_flipped=env_flipped)
+    assert m.flipped and not m.success and m.max_roll_deg == pytest.approx(80)
+    assert not M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
+                              start=[0, 0, 0], start_z=0.0, env_flipped=0 * env_flipped).flipped
+
+
 def test_known_energy():
     m = metrics_of()
     assert m.energy_j == pytest.approx(0.5)
