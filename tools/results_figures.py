@@ -71,8 +71,9 @@ def roll_energy(args) -> None:
     analysis.plot_energy(rows).savefig(args.out / "results_energy.png", dpi=110,
                                        bbox_inches="tight")
     print(markdown(rows) + "\n")
-    print(f"jumping uses {analysis.energy_saving_pct(rows[0], rows[1]):.1f}% less energy per "
-          "10 cm than walking")
+    saving = analysis.energy_saving_pct(rows[0], rows[1])
+    print(f"jumping uses {abs(saving):.1f}% {'less' if saving >= 0 else 'more'} energy per 10 cm "
+          "than walking")
 
 
 if __name__ == "__main__":
