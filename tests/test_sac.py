@@ -58,10 +58,12 @@ def test_v_actor_and_alpha_losses_by_hand():
     min_q = np.min(np.asarray(sac.q.apply(p.q, b.obs, a)), axis=-1)
     v = np.asarray(sac.v.apply(p.v, b.obs))
     logp = np.asarray(logp)
-    assert float(sac.v_loss(p.v, p, b, key)) == pytest.approx(
-        0.5 * np.mean((v - (min_q - 0.3 * logp)) ** 2), rel=1e-5)
-    loss, _ = sac.actor_loss(p.actor, p, b, key)
+    loss, (logp_out, soft_q) = sac.actor_loss(p.actor, p, b, key)
     assert float(loss) == pytest.approx(np.mean(0.3 * logp - min_q), rel=1e-5)
+    np.testing.assert_allclose(np.asarray(logp_out), logp, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(soft_q), min_q - 0.3 * logp, rtol=1e-5, atol=1e-6)
+    assert float(sac.v_loss(p.v, b, soft_q)) == pytest.approx(
+        0.5 * np.mean((v - (min_q - 0.3 * logp)) ** 2), rel=1e-5)
     assert float(sac.alpha_loss(jnp.log(0.3), jnp.asarray(logp))) == pytest.approx(
         -np.log(0.3) * np.mean(logp - 2.0), rel=1e-5)  # target entropy = -action_size = -2
 

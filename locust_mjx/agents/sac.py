@@ -95,11 +95,11 @@ class SAC:
         return SACState(params, opt, Normalizer.create(self.net.obs_size), jnp.int32(0))
 
     # --- losses: pure functions of parameters, a (normalised) batch and a key ------------------
-    def v_loss(self, v_params, params: SACParams, batch: Transition, key):
-        mean, log_std = self.actor.apply(params.actor, batch.obs)
-        action, logp = sample_action(mean, log_std, key, self.axis_name)
-        q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
-        target = jax.lax.stop_gradient(q - jnp.exp(params.log_alpha) * logp)
+    def v_loss(self, v_params, batch: Transition, soft_q):
+        """V regresses on the soft value ``min Q(s, a) - alpha log pi(a|s)`` at an action drawn
+        from the policy: the actor loss's own draw (``actor_loss``'s aux), which spares a second
+        actor and twin-Q forward pass per update."""
+        target = jax.lax.stop_gradient(soft_q)
         return 0.5 * jnp.mean((self.v.apply(v_params, batch.obs) - target) ** 2)
 
     def q_loss(self, q_params, params: SACParams, batch: Transition):
@@ -110,10 +110,12 @@ class SAC:
         return 0.5 * jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))
 
     def actor_loss(self, actor_params, params: SACParams, batch: Transition, key):
+        """The policy loss, with aux (log pi, soft value) at the sampled actions."""
         mean, log_std = self.actor.apply(actor_params, batch.obs)
         action, logp = sample_action(mean, log_std, key, self.axis_name)
         q = jnp.min(self.q.apply(params.q, batch.obs, action), axis=-1)
-        return jnp.mean(jnp.exp(params.log_alpha) * logp - q), logp
+        soft_q = q - jnp.exp(params.log_alpha) * logp
+        return -jnp.mean(soft_q), (logp, soft_q)
 
     def alpha_loss(self, log_alpha, logp):
         return -jnp.mean(log_alpha * jax.lax.stop_gradient(logp + self.target_entropy))
@@ -124,14 +126,15 @@ class SAC:
         norm = state.normalizer
         batch = batch.replace(obs=norm(batch.obs), next_obs=norm(batch.next_obs))
         p, opt = state.params, dict(state.opt)
-        k_v, k_a = jax.random.split(key)
+        # every loss sees the parameters from before this step, so the order below is free
         q_loss, g = jax.value_and_grad(self.q_loss)(p.q, p, batch)
         q, opt["q"] = apply_gradients(self.tx["q"], p.q, opt["q"], g, self.axis_name)
-        v_loss, g = jax.value_and_grad(self.v_loss)(p.v, p, batch, k_v)
-        v, opt["v"] = apply_gradients(self.tx["v"], p.v, opt["v"], g, self.axis_name)
-        (a_loss, logp), g = jax.value_and_grad(self.actor_loss, has_aux=True)(p.actor, p, batch, k_a)
+        (a_loss, (logp, soft_q)), g = jax.value_and_grad(self.actor_loss, has_aux=True)(
+            p.actor, p, batch, key)
         actor, opt["actor"] = apply_gradients(self.tx["actor"], p.actor, opt["actor"], g,
                                                self.axis_name)
+        v_loss, g = jax.value_and_grad(self.v_loss)(p.v, batch, soft_q)
+        v, opt["v"] = apply_gradients(self.tx["v"], p.v, opt["v"], g, self.axis_name)
         log_alpha = p.log_alpha
         alpha_loss, g = jax.value_and_grad(self.alpha_loss)(log_alpha, logp)
         if self.cfg.learn_alpha:
