@@ -8,8 +8,8 @@ from typing import Literal
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver")
-DEFAULT_VARIANTS = ["baseline", "iterations=2", "iterations=1", "ls_iterations=4",
-                    "iterations=2,ls_iterations=4", "solver=cg", "timestep=0.002"]
+DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
+                    "solver=cg", "timestep=0.002"]
 
 
 @dataclass

@@ -74,9 +74,9 @@ def print_solver(result: dict) -> None:
         if "failed" in r:
             print(f"{r['variant']:<30} failed: {r['failed']}")
             continue
-        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} {r['speed_vs_first']:>8.2f} "
-              f"{r['distance_change_cm']:>+8.2f} {r['apex_change_cm']:>+8.2f} "
-              f"{r['max_loop_residual_mm']:>8.3f}")
+        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} "
+              f"{_fmt(r['speed_vs_first'], '.2f'):>8} {_fmt(r['distance_change_cm'], '+.2f'):>8} "
+              f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}")
 
 
 def print_rates(result: dict) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import mujoco
 from mujoco import mjx
 
+from locust_mjx import scene
 from locust_mjx.bench.env_rates import mjx_row
 from locust_mjx.config import EnvConfig
 from locust_mjx.env import LocustEnv, substeps
@@ -59,38 +60,42 @@ def variant_env(options: dict) -> LocustEnv:
 
 
 def scripted_accuracy(options: dict) -> dict:
-    model = apply_variant(LocustEnv(EnvConfig()).mj_model, options)
+    model = apply_variant(scene.load_model(), options)
     return run_scripted_jump(model, mujoco.MjData(model))
 
 
-def variant_row(name: str, options: dict, reference: dict, n_envs: int, steps: int,
-                repeats: int) -> dict:
-    """One variant's speed and accuracy; a variant whose physics diverges (or whose scripted
-    jump never lands) is kept as a row that says so, since that is the answer for it."""
+def variant_row(name: str, options: dict, n_envs: int, steps: int, repeats: int) -> dict:
+    """One variant's speed and scripted jump; a variant whose physics diverges (or whose
+    scripted jump never lands) is kept as a row that says so, since that is the answer for it."""
     row = {"variant": name}
     try:
         row.update(mjx_row(variant_env(options), n_envs, steps, repeats))
         jump = scripted_accuracy(options)
     except (FloatingPointError, RuntimeError) as err:
         return {**row, "failed": str(err)}
-    row.update({"jump_distance_m": jump["distance"],
-                "distance_change_cm": 100 * (jump["distance"] - reference["distance"]),
-                "apex_change_cm": 100 * (jump["apex"] - reference["apex"]),
-                "max_loop_residual_mm": 1000 * jump["max_loop_residual"]})
-    return row
+    return {**row, "jump_distance_m": jump["distance"], "apex_m": jump["apex"],
+            "max_loop_residual_mm": 1000 * jump["max_loop_residual"]}
+
+
+def relative_to_first(rows: list[dict]) -> None:
+    """Speed ratio and jump changes of every row against the first (None where either failed)."""
+    first = rows[0]
+    for r in rows:
+        ok = "failed" not in r and "failed" not in first
+        r["speed_vs_first"] = r["env_steps_per_s"] / first["env_steps_per_s"] if ok else None
+        r["distance_change_cm"] = (100 * (r["jump_distance_m"] - first["jump_distance_m"])
+                                   if ok else None)
+        r["apex_change_cm"] = 100 * (r["apex_m"] - first["apex_m"]) if ok else None
 
 
 def solver_section(variants: list[str], n_envs: int, steps: int, repeats: int) -> list[dict]:
     parsed = {v: parse_variant(v) for v in variants}  # every variant is checked before any runs
-    reference = scripted_accuracy(parsed[variants[0]])
     rows = []
     for name, options in parsed.items():
-        rows.append(variant_row(name, options, reference, n_envs, steps, repeats))
+        rows.append(variant_row(name, options, n_envs, steps, repeats))
         r = rows[-1]
         print(f"  solver {name:<28} " + (f"failed: {r['failed']}" if "failed" in r else
-              f"{r['env_steps_per_s']:>12,.0f} env steps/s, jump {r['distance_change_cm']:+.2f} "
-              f"cm, loop {r['max_loop_residual_mm']:.3f} mm"), flush=True)
-    base = rows[0].get("env_steps_per_s")
-    for r in rows:
-        r["speed_vs_first"] = None if base is None or "failed" in r else r["env_steps_per_s"] / base
+              f"{r['env_steps_per_s']:>12,.0f} env steps/s, jump {r['jump_distance_m']:.4f} m, "
+              f"loop {r['max_loop_residual_mm']:.3f} mm"), flush=True)
+    relative_to_first(rows)
     return rows
