@@ -112,6 +112,12 @@ def energy_saving_pct(jump: dict, walk: dict) -> float:
     return 100.0 * (1.0 - jump["energy_per_10cm_j"] / walk["energy_per_10cm_j"])
 
 
+def energy_saving_text(jump: dict, walk: dict) -> str:
+    saving = energy_saving_pct(jump, walk)
+    return (f"jumping uses {abs(saving):.1f}% {'less' if saving >= 0 else 'more'} energy per 10 cm "
+            "than walking")
+
+
 def posture_table(evals: dict[str, dict]) -> list[dict]:
     """Roll, pitch and flips per evaluation (label -> eval JSON data): the flip problem."""
     rows = []

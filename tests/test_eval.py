@@ -159,6 +159,9 @@ def test_energy_saving_and_posture_tables_by_hand():
     assert rows[0]["energy_j"] == 2.5 and rows[0]["energy_per_10cm_j"] == pytest.approx(0.5)
     assert rows[1]["energy_per_10cm_j"] == pytest.approx(2.0)
     assert analysis.energy_saving_pct(rows[0], rows[1]) == pytest.approx(75.0)  # 1 - 0.5 / 2
+    assert analysis.energy_saving_text(rows[0], rows[1]) == (
+        "jumping uses 75.0% less energy per 10 cm than walking")
+    assert analysis.energy_saving_text(rows[1], rows[0]).startswith("jumping uses 300.0% more")
     (posture,) = analysis.posture_table({"jump": jump})
     assert posture["flips"] == 1 and posture["max_roll_deg_mean"] == 102.0
     assert posture["max_roll_deg_max"] == 200.0

@@ -43,8 +43,7 @@ fig = analysis.plot_trajectories(csvs)""",
 rows""",
         """fig = analysis.plot_energy(rows)""",
         """jump, walk = (next(r for r in rows if r["policy"] == k) for k in ("jump", "walk"))
-saving = 100 * (1 - jump["energy_per_10cm_j"] / walk["energy_per_10cm_j"])
-print(f"jumping uses {saving:.0f}% less energy per 10 cm than walking")""",
+print(analysis.energy_saving_text(jump, walk))""",
     ]),
 }
 

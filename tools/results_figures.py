@@ -71,9 +71,7 @@ def roll_energy(args) -> None:
     analysis.plot_energy(rows).savefig(args.out / "results_energy.png", dpi=110,
                                        bbox_inches="tight")
     print(markdown(rows) + "\n")
-    saving = analysis.energy_saving_pct(rows[0], rows[1])
-    print(f"jumping uses {abs(saving):.1f}% {'less' if saving >= 0 else 'more'} energy per 10 cm "
-          "than walking")
+    print(analysis.energy_saving_text(rows[0], rows[1]))
 
 
 if __name__ == "__main__":
