@@ -4,19 +4,25 @@
     python tools/results_figures.py roll-energy --jca EVAL.json CSV --jca-star EVAL.json CSV \
         --walk EVAL.json --out docs/img
     python tools/results_figures.py curves LABEL=RUN_DIR ... --out docs/img/curve.png
+    python tools/results_figures.py compare-extras COMPARE_OUT
 
 roll-energy: ``EVAL.json`` is an ``eval.py --json`` file, ``CSV`` one trajectory of it
 (``eval.py --csv``) drawn in the roll figure; writes ``results_roll.png`` and
 ``results_energy.png`` under --out and prints the markdown tables. curves: training return,
-flip rate and evaluation landing error against env steps, one line per run.
+flip rate and evaluation landing error against env steps, one line per run. compare-extras:
+the columns of docs/results.md's comparison table that compare's own table.md lacks (best mean
+landing error on the way, final evaluation flips over seeds, last training flip rate per seed).
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
 
 from locust_mjx import analysis  # noqa: E402
 
@@ -41,6 +47,24 @@ def curves(args) -> None:
     print("wrote", args.out)
 
 
+def compare_extras(args) -> None:
+    summary = json.loads((args.out_dir / "summary.json").read_text())
+    print("| algo | best mean landing error (cm, at env steps) | final eval flips | last training "
+          "flip rate per seed |\n|---|---|---|---|")
+    for algo, s in summary["algos"].items():
+        curve = s["vs_env_steps"]
+        best = min((e, x) for e, x in zip(curve["landing_error_cm"]["mean"], curve["env_steps"],
+                                          strict=True) if e is not None)
+        flips, rates = 0, []
+        for run in sorted((args.out_dir / algo).glob("seed*")):
+            rows = analysis.load_metrics(run)
+            flips += int(rows["eval/flips"][~np.isnan(rows["eval/flips"])][-1])
+            trained = rows.get("episode/flipped", np.array([np.nan]))
+            trained = trained[~np.isnan(trained)]
+            rates.append(f"{trained[-1]:.2f}" if trained.size else "-")
+        print(f"| {algo} | {best[0]:.1f} ({best[1]:.0f}) | {flips} | {' '.join(rates)} |")
+
+
 def main() -> None:
     top = argparse.ArgumentParser(description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -49,6 +73,9 @@ def main() -> None:
     c.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR")
     c.add_argument("--out", type=Path, required=True)
     c.set_defaults(func=curves)
+    e = sub.add_parser("compare-extras", help="more columns for a compare output directory")
+    e.add_argument("out_dir", type=Path, metavar="COMPARE_OUT")
+    e.set_defaults(func=compare_extras)
     p = sub.add_parser("roll-energy", help="JCA vs JCA* roll, walking vs jumping energy")
     p.set_defaults(func=roll_energy)
     p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))
