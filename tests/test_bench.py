@@ -98,3 +98,33 @@ def test_solver_variants_parse_and_name_mistakes():
         parse_variant("iteration=2")
     with pytest.raises(ValueError, match="'fast' is not a mjtSolver"):
         parse_variant("solver=fast")
+
+
+@pytest.mark.timeout(900)
+def test_merged_sections_give_the_ratios_of_one_run(bench):
+    from locust_mjx.bench.merge import merge
+
+    result, _ = bench
+    parts = [{"machine": result["machine"], "config": {}, **{k: result[k] for k in keys}}
+             for keys in (("mjx", "sac"), ("cpu", "sb3_sac", "memory", "solver"))]
+    merged = merge(parts)
+    assert merged["ratios"] == result["ratios"] and merged["compile"] == result["compile"]
+    assert merged["sac"] == result["sac"] and merged["cpu"] == result["cpu"]
+    elsewhere = {**parts[1], "machine": {**result["machine"], "device": "gpu: another card"}}
+    with pytest.raises(ValueError, match="ran on another machine"):
+        merge([parts[0], elsewhere])
+    with pytest.raises(ValueError, match="section 'sac' is in more than one file"):
+        merge([parts[0], parts[0]])
+
+
+def test_merge_names_a_missing_file_and_keeps_an_existing_output(tmp_path):
+    from locust_mjx.bench.merge import MergeArgs, main
+
+    with pytest.raises(FileNotFoundError, match="nope.json"):
+        main(MergeArgs(files=(tmp_path / "nope.json",)))
+    out = tmp_path / "out.json"
+    out.write_text("{}")
+    src = ROOT / "docs" / "bench" / "gpu_h100_sac_gpu.json"
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        main(MergeArgs(files=(src,), json=out))
+    assert out.read_text() == "{}"

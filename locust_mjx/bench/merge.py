@@ -1,0 +1,73 @@
+"""Join benchmark JSON files that ran on one machine into one result, with the ratios recomputed.
+
+A full run on a GPU can outlast a time-limited job (the device tool stops a command after 10
+minutes), so its sections can run as separate ``python -m locust_mjx.bench --sections ...``
+processes, one after another on the same machine. This joins their files; it refuses files from
+different machines, where a ratio would compare two cards.
+
+    python -m locust_mjx.bench.merge sac.json brax.json --json bench.json
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from locust_mjx.bench import report
+
+SAME_MACHINE_KEYS = ("device", "device_count", "cpu", "cores", "jax", "mujoco")
+
+
+def merge(results: list[dict]) -> dict:
+    """One result from several runs' results; a section in two of them is an error."""
+    if not results:
+        raise ValueError("nothing to merge")
+    machine = results[0]["machine"]
+    merged: dict = {"machine": machine, "config": [r["config"] for r in results]}
+    for i, result in enumerate(results):
+        other = {k: result["machine"].get(k) for k in SAME_MACHINE_KEYS}
+        if other != {k: machine.get(k) for k in SAME_MACHINE_KEYS}:
+            raise ValueError(f"result {i} ran on another machine ({other}) than result 0 "
+                             f"({machine}): its numbers cannot be put side by side")
+        for key, value in result.items():
+            if key in ("machine", "config", "compile", "ratios"):
+                continue
+            if key in merged:
+                raise ValueError(f"section {key!r} is in more than one file")
+            merged[key] = value
+    merged["compile"] = report.compile_summary(merged)
+    merged["ratios"] = report.ratios(merged)
+    return merged
+
+
+@dataclass
+class MergeArgs:
+    """Benchmark files of one machine to join."""
+
+    files: tyro.conf.Positional[tuple[Path, ...]]
+    """JSON files written by ``python -m locust_mjx.bench --json``"""
+    json: Path | None = None
+    """write the joined result here"""
+    overwrite: bool = False
+    """allow replacing an existing --json file"""
+
+
+def main(args: MergeArgs) -> dict:
+    import json  # noqa: PLC0415
+
+    missing = [str(f) for f in args.files if not Path(f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"no such benchmark file(s): {missing}")
+    if args.json is not None and args.json.exists() and not args.overwrite:
+        raise FileExistsError(f"{args.json} exists: pass --overwrite to replace it")
+    merged = merge([json.loads(Path(f).read_text()) for f in args.files])
+    report.print_report(merged)
+    if args.json is not None:
+        report.write_json(merged, args.json)
+    return merged
+
+
+if __name__ == "__main__":
+    main(tyro.cli(MergeArgs))
