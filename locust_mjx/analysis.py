@@ -72,7 +72,10 @@ def plot_takeoff_torques(csv_path, window: float = 0.15):
 def plot_landing_errors(summary: list[dict]):
     """Mean (bar) and max (tick) landing error per (type, distance), with the 3% line."""
     fig, ax = plt.subplots(figsize=(max(5, 0.8 * len(summary)), 3.5))
-    labels = [f"{r['type']}\n{100 * r['distance_m']:.0f} cm" for r in summary]
+    # the height goes into the label only where it varies (older eval files have no height)
+    heights = len({r.get("height_m") for r in summary}) > 1
+    labels = [f"{r['type']}\n{100 * r['distance_m']:.0f} cm"
+              + (f"\nh {100 * r['height_m']:.0f} cm" if heights else "") for r in summary]
     x = np.arange(len(summary))
     ax.bar(x, [r["mean_error_cm"] for r in summary], color="tab:blue", label="mean")
     ax.plot(x, [r["max_error_cm"] for r in summary], "k_", ms=20, label="max")
@@ -141,3 +144,29 @@ def plot_energy(rows: list[dict]):
     b.set(ylabel="energy per 10 cm (J)")
     fig.tight_layout()
     return fig
+
+
+TARGET_MAX_ERROR_CM = 3.0  # the published worst case was 2.18 cm; every episode under 3 cm
+
+
+def meets_target(row: dict) -> bool:
+    """A summary row (evaluation.summarize) at the accuracy target: mean landing error under 3%
+    of the distance, every episode under 3 cm, no flip, no obstacle hit."""
+    return (row["mean_error_pct"] < 100 * SUCCESS_ERROR and row["max_error_cm"] < TARGET_MAX_ERROR_CM
+            and row["flips"] == 0 and row["hits"] == 0)
+
+
+def accuracy_table_markdown(summary: list[dict]) -> str:
+    """The evaluation summary as the markdown table of the README and docs/results.md."""
+    lines = ["| type | distance | height | episodes | mean error | max error | mean error / distance "
+             "| mean overshoot | episodes under 3% | flips | obstacle hits | at target |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in summary:
+        lines.append(
+            f"| {r['type']} | {100 * r['distance_m']:.0f} cm | {100 * r['height_m']:.0f} cm "
+            f"| {r['episodes']} "
+            f"| {r['mean_error_cm']:.2f} cm | {r['max_error_cm']:.2f} cm | {r['mean_error_pct']:.1f}% "
+            f"| {r['mean_overshoot_cm']:+.2f} cm "
+            f"| {round(100 * r['success_rate'])}% | {r['flips']} | {r['hits']} "
+            f"| {'yes' if meets_target(r) else 'no'} |")
+    return "\n".join(lines)

@@ -61,11 +61,13 @@ def run(cfg: EvalConfig) -> int:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
     summary = summarize(episodes)
-    print(f"{'type':<6} {'dist m':>6} {'n':>3} {'mean cm':>8} {'max cm':>7} {'mean %':>7} "
-          f"{'success':>7} {'flips':>5} {'hits':>4}")
+    print(f"{'type':<6} {'dist m':>6} {'h m':>5} {'depth':>5} {'x m':>5} {'n':>3} {'mean cm':>8} "
+          f"{'max cm':>7} {'mean %':>7} {'over cm':>7} {'success':>7} {'flips':>5} {'hits':>4}")
     for r in summary:
-        print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['episodes']:>3} {r['mean_error_cm']:>8.2f} "
-              f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['success_rate']:>7.2f} "
+        print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['height_m']:>5.2f} {r['depth_m']:>5.2f} "
+              f"{r['obstacle_x_m']:>5.2f} {r['episodes']:>3} {r['mean_error_cm']:>8.2f} "
+              f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['mean_overshoot_cm']:>+7.2f} "
+              f"{r['success_rate']:>7.2f} "
               f"{r['flips']:>5} {r['hits']:>4}")
     write_outputs(cfg, episodes)
     if cfg.json is not None:

@@ -86,16 +86,22 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
 
 
 def summarize(episodes: list[Episode]) -> list[dict]:
-    """Per (type, distance): mean and max landing error, success rate, flips, hits."""
-    groups: dict[tuple, list[Episode]] = {}
+    """Per task (type, distance, obstacle height, depth and position): mean and max landing
+    error, mean overshoot along x, success rate, flips, hits."""
+    groups: dict[FixedTask, list[Episode]] = {}
     for ep in episodes:
-        groups.setdefault((ep.task.kind, ep.task.distance), []).append(ep)
+        groups.setdefault(ep.task, []).append(ep)
     rows = []
-    for (kind, dist), eps in sorted(groups.items()):
+    for task in sorted(groups, key=lambda t: (t.kind, t.distance, t.height, t.depth, t.obstacle_x)):
+        eps = groups[task]
         err = np.array([e.metrics.error_cm for e in eps])
-        rows.append({"type": kind, "distance_m": dist, "episodes": len(eps),
+        rows.append({"type": task.kind, "distance_m": task.distance, "height_m": task.height,
+                     "depth_m": task.depth, "obstacle_x_m": task.obstacle_x, "episodes": len(eps),
                      "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
                      "mean_error_pct": float(np.mean([e.metrics.error_pct for e in eps])),
+                     # signed, along x: negative where the jumps fall short of the target
+                     "mean_overshoot_cm": float(np.mean([100 * (e.metrics.landing_x - e.metrics.target_x)
+                                                         for e in eps])),
                      "success_rate": float(np.mean([e.metrics.success for e in eps])),
                      "flips": int(sum(e.metrics.flipped for e in eps)),
                      "hits": int(sum(e.metrics.obstacle_hit for e in eps))})

@@ -165,3 +165,23 @@ def test_energy_saving_and_posture_tables_by_hand():
     (posture,) = analysis.posture_table({"jump": jump})
     assert posture["flips"] == 1 and posture["max_roll_deg_mean"] == 102.0
     assert posture["max_roll_deg_max"] == 200.0
+
+
+def test_summary_keeps_tasks_of_other_heights_apart():
+    from locust_mjx.evaluation import Episode, summarize
+    from locust_mjx.tasks import FixedTask
+
+    def episode(height, error_cm, flipped=False):
+        m = metrics_of(final_x=0.5 + error_cm / 100, flip=flipped)
+        return Episode(FixedTask("up", 0.5, height, 0.06, 0.2), 0, m, {}, None)
+
+    rows = summarize([episode(0.10, 2.0), episode(0.03, -1.0), episode(0.10, 4.0, flipped=True)])
+    assert [(r["height_m"], r["episodes"]) for r in rows] == [(0.03, 1), (0.10, 2)]
+    low, high = rows
+    assert low["mean_error_cm"] == pytest.approx(1.0, abs=1e-6)
+    assert low["mean_overshoot_cm"] == pytest.approx(-1.0, abs=1e-5)  # 1 cm short
+    assert high["mean_error_cm"] == pytest.approx(3.0, abs=1e-6)
+    assert high["max_error_cm"] == pytest.approx(4.0, abs=1e-6)
+    assert (low["flips"], high["flips"]) == (0, 1)
+    assert high["mean_error_pct"] == pytest.approx(6.0, abs=1e-5)  # 3 cm of 50 cm
+    assert high["mean_overshoot_cm"] == pytest.approx(3.0, abs=1e-5)  # both land beyond

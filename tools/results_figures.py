@@ -5,6 +5,7 @@
         --walk EVAL.json --out docs/img
     python tools/results_figures.py curves LABEL=RUN_DIR ... --out docs/img/curve.png
     python tools/results_figures.py compare-extras COMPARE_OUT
+    python tools/results_figures.py eval-table EVAL.json ...
 
 roll-energy: ``EVAL.json`` is an ``eval.py --json`` file, ``CSV`` one trajectory of it
 (``eval.py --csv``) drawn in the roll figure; writes ``results_roll.png`` and
@@ -12,6 +13,8 @@ roll-energy: ``EVAL.json`` is an ``eval.py --json`` file, ``CSV`` one trajectory
 flip rate and evaluation landing error against env steps, one line per run. compare-extras:
 the columns of docs/results.md's comparison table that compare's own table.md lacks (best mean
 landing error on the way, final evaluation flips over seeds, last training flip rate per seed).
+eval-table: the accuracy table of eval.py files (README, docs/results.md), one row per task, with
+whether the row is at the target.
 """
 
 import argparse
@@ -65,6 +68,13 @@ def compare_extras(args) -> None:
         print(f"| {algo} | {best[0]:.1f} ({best[1]:.0f}) | {flips} | {' '.join(rates)} |")
 
 
+def eval_table(args) -> None:
+    summary = [row for path in args.evals for row in analysis.load_eval(path)["summary"]]
+    print(analysis.accuracy_table_markdown(summary))
+    at = sum(analysis.meets_target(r) for r in summary)
+    print(f"\n{at} of {len(summary)} rows at the target")
+
+
 def main() -> None:
     top = argparse.ArgumentParser(description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -76,6 +86,9 @@ def main() -> None:
     e = sub.add_parser("compare-extras", help="more columns for a compare output directory")
     e.add_argument("out_dir", type=Path, metavar="COMPARE_OUT")
     e.set_defaults(func=compare_extras)
+    t = sub.add_parser("eval-table", help="accuracy table of eval.py --json files")
+    t.add_argument("evals", nargs="+", type=Path, metavar="EVAL_JSON")
+    t.set_defaults(func=eval_table)
     p = sub.add_parser("roll-energy", help="JCA vs JCA* roll, walking vs jumping energy")
     p.set_defaults(func=roll_energy)
     p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))

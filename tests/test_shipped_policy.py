@@ -1,0 +1,65 @@
+"""The shipped GPU policy (results/gpu_all): eval.py on a fresh clone reproduces its evaluation,
+and the README and docs/results.md show that evaluation's table.
+
+This does not yet assert the accuracy target of issue 6 (mean under 3% of the distance, max under
+3 cm, no flips): the shipped policy does not reach it (see docs/results.md), and ``meets_target``
+says so for every row of its table.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from locust_mjx import analysis
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "results" / "gpu_all"
+SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds", "2"]
+# per-episode landing error may move a little where the CPU's float rounding differs from the
+# machine that wrote eval.json (the jump amplifies tiny differences through the contacts)
+ERROR_TOLERANCE_CM = 1.0
+
+
+def shipped_eval() -> dict:
+    return json.loads((SHIPPED / "eval" / "eval.json").read_text())
+
+
+def episode_key(ep: dict) -> tuple:
+    return ep["task"]["kind"], round(ep["task"]["distance"], 3), ep["seed"]
+
+
+@pytest.mark.timeout(600)
+def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path):
+    out = tmp_path / "eval.json"
+    proc = subprocess.run([sys.executable, "eval.py", str(SHIPPED / "policy"), *SUBSET,
+                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    shipped = {episode_key(e): e for e in shipped_eval()["episodes"]}
+    fresh = json.loads(out.read_text())["episodes"]
+    assert len(fresh) == 12
+    for ep in fresh:
+        ref = shipped[episode_key(ep)]
+        assert ep["task"] == ref["task"]
+        assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
+        assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
+
+
+def test_the_docs_show_the_shipped_table():
+    summary = shipped_eval()["summary"]
+    assert {(r["type"], r["distance_m"]) for r in summary} == {
+        (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
+    assert all(r["episodes"] >= 10 for r in summary)
+    table = analysis.accuracy_table_markdown(summary)
+    for doc in ("README.md", "docs/results.md"):
+        assert table in (ROOT / doc).read_text(), f"{doc} does not hold the shipped eval table"
+
+
+def test_meets_target_by_hand():
+    row = {"mean_error_pct": 2.9, "max_error_cm": 2.9, "flips": 0, "hits": 0}
+    assert analysis.meets_target(row)
+    for change in ({"mean_error_pct": 3.0}, {"max_error_cm": 3.0}, {"flips": 1}, {"hits": 1}):
+        assert not analysis.meets_target({**row, **change}), change
