@@ -4,6 +4,8 @@
     python train.py smoke                # CI-sized run: 8 envs, a few thousand steps
     python train.py gpu --loop.num-envs 8192 --run-dir runs/big
     python train.py gpu --resume runs/big     # continue from the latest checkpoint
+    python train.py gpu --warm-start runs/big --run-dir runs/big2 --total-env-steps 200000000
+                                         # continue the learner elsewhere (new replay)
     python train.py gpu --devices 2      # data-parallel on two of this host's GPUs
     python train.py gpu --distributed --run-dir /shared/run   # on every host (docs/scaling.md)
     python train.py smoke --algo ppo     # another learner: sac, jca-star, ddpg, a2c, ppo

@@ -22,6 +22,7 @@ from locust_mjx.networks import NetworkConfig
 from locust_mjx.parallel import pick_devices
 from locust_mjx.policy import export_policy
 from locust_mjx.serialize import from_json, to_json
+from locust_mjx.snapshot import AGENT_OF_ALGO, SNAPSHOT_DIR, load_snapshot, read_meta, save_snapshot
 from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
@@ -30,6 +31,9 @@ CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
 
 def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
     """The run directory and the config in force. Never overwrites a run unless asked."""
+    if cfg.resume is not None and cfg.warm_start is not None:
+        raise ValueError("--resume continues a run in its own directory, --warm-start starts a new "
+                         "one from a learner snapshot: pass one of them")
     if cfg.resume is not None:
         run_dir = Path(cfg.resume)
         config_path = run_dir / CONFIG_NAME
@@ -70,8 +74,21 @@ def _shared_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
     return Path(cfg.run_dir), cfg
 
 
+def check_warm_start(cfg: TrainConfig) -> None:
+    """Refuse a warm start that cannot run before its run directory is made."""
+    env = LocustEnv(cfg.env)
+    net = NetworkConfig(env.observation_size, env.action_size, cfg.actor_hidden, cfg.critic_hidden)
+    meta = read_meta(cfg.warm_start, algo=cfg.algo, network=net.to_json())
+    if int(meta["epoch"]) >= cfg.epochs():
+        raise ValueError(f"--warm-start {cfg.warm_start}: the snapshot has already trained "
+                         f"{meta['env_steps']} env steps ({meta['epoch']} epochs), as many as "
+                         f"--total-env-steps {cfg.total_env_steps} asks for: raise it")
+
+
 class Run:
     def __init__(self, cfg: TrainConfig, preset: str = "custom"):
+        if cfg.warm_start is not None and cfg.resume is None:
+            check_warm_start(cfg)
         self.run_dir, self.cfg = prepare_run_dir(cfg, preset)
         cfg = self.cfg
         self.env = LocustEnv(cfg.env)
@@ -97,13 +114,33 @@ class Run:
                        devices=devices)
 
     def _start(self):
+        """The carry to train on, its epoch, and the wall-clock seconds already spent on it."""
         carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))
         latest = self.checkpoints.latest_step()
         if latest is not None:
             if self.cfg.resume is None:
                 raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
-            return self.trainer.from_saved(self.checkpoints.restore(carry, latest)), latest
-        return self.trainer.prefill(carry), 0
+            restored = self.trainer.from_saved(self.checkpoints.restore(carry, latest))
+            return restored, latest, self._trim_log(latest) if self.main_process else 0.0
+        if self.cfg.warm_start is not None:
+            return self._warm_start(carry)
+        return self.trainer.prefill(carry), 0, 0.0
+
+    def _warm_start(self, carry):
+        state, meta = load_snapshot(self.cfg.warm_start, carry.sac, algo=self.cfg.algo,
+                                    network=self.net.to_json())
+        carry = carry.replace(sac=state, env_steps=jnp.int32(meta["env_steps"]))
+        if hasattr(self.trainer, "shardings"):  # data-parallel: place it as init placed its own
+            carry = jax.device_put(carry, self.trainer.shardings)
+        else:
+            carry = jax.device_put(carry, jax.local_devices()[0])
+        return self.trainer.prefill_policy(carry), int(meta["epoch"]), float(meta["wall_s"])
+
+    def save_snapshot(self, carry, metrics: dict) -> None:
+        if self.cfg.algo in AGENT_OF_ALGO:
+            save_snapshot(self.run_dir / SNAPSHOT_DIR, carry.sac, algo=self.cfg.algo,
+                          network=self.net.to_json(),
+                          progress={k: metrics[k] for k in ("epoch", "env_steps", "wall_s")})
 
     def evaluate(self, carry) -> dict:
         # evaluation is small: one local device runs it, whatever the training layout
@@ -118,10 +155,9 @@ class Run:
 
     def train(self) -> Path:
         cfg, t_start = self.cfg, time.perf_counter()
-        carry, epoch = self._start()
+        carry, epoch, wall_before = self._start()
         epochs = cfg.epochs()
         log_here = self.main_process
-        wall_before = self._trim_log(epoch) if log_here else 0.0
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
         log = (self.run_dir / METRICS_NAME).open("a") if log_here else None
         bar = tqdm(total=epochs, initial=epoch, disable=not (cfg.progress and log_here), unit="epoch",
@@ -150,6 +186,7 @@ class Run:
                     self.checkpoints.save(epoch, self.trainer.to_saved(carry))
                     if self.main_process:
                         self.export(carry)
+                        self.save_snapshot(carry, metrics)
                 self._log(writer, log, metrics)
                 bar.set_postfix(steps=metrics["env_steps"], sps=f"{metrics['env_steps_per_s']:.0f}",
                                 ret=f"{metrics.get('episode/return', float('nan')):.1f}",

@@ -35,6 +35,13 @@ class TrainConfig:
     """allow writing into an existing run directory (its old files are replaced)"""
     resume: Path | None = None
     """continue the run in this directory from its latest checkpoint (uses its config.json)"""
+    warm_start: Path | None = None
+    """start this new run from a learner snapshot (a run directory, whose ``agent/`` every
+    checkpoint writes, or that directory): networks, optimiser state, temperature and observation
+    normaliser continue, and so do the counts of env steps, epochs and wall time; the replay
+    buffer starts empty and is refilled by ``loop.prefill_steps`` steps of the snapshot's policy.
+    For continuing on another machine, where the checkpoint's replay buffer is too big to carry
+    (sac, jca-star, ddpg)"""
     eval_every: int = 10
     """epochs between evaluations on the fixed eval tasks (0: only at the end)"""
     eval_seeds: int = 2
@@ -79,6 +86,9 @@ class TrainConfig:
             object.__setattr__(self, "env", dataclasses.replace(self.env, sim=False))
         if self.total_env_steps < 1:
             raise ValueError(f"TrainConfig.total_env_steps = {self.total_env_steps} must be >= 1")
+        if self.warm_start is not None and self.algo in ("a2c", "ppo"):
+            raise ValueError(f"TrainConfig.warm_start: algo {self.algo!r} has no learner snapshot "
+                             "(sac, jca-star and ddpg do)")
         if self.devices is not None and self.devices < 1:
             raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
         if self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0:

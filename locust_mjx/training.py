@@ -34,7 +34,8 @@ class LoopConfig:
     updates_per_step: int = 1
     """gradient steps after each vectorised env step (replay ratio = this * batch / num_envs)"""
     prefill_steps: int = 100
-    """vectorised env steps of uniform random actions before learning"""
+    """vectorised env steps of uniform random actions before learning (of the policy's own
+    actions in a run warm-started from a learner snapshot)"""
     replay_capacity: int = 100_000
     """transitions the ring buffer holds"""
 
@@ -88,6 +89,8 @@ class Trainer(LoopBase):
         if self.n_devices == 1:
             self.init = jax.jit(self._init)
             self.prefill = jax.jit(self._prefill, donate_argnums=0)
+            # a warm-started run refills its empty replay with the policy it continues
+            self.prefill_policy = jax.jit(partial(self._prefill, uniform=False), donate_argnums=0)
             self.epoch = jax.jit(self._epoch, donate_argnums=0)
         else:
             self._build_sharded(devices)
@@ -112,6 +115,8 @@ class Trainer(LoopBase):
         shard = partial(jax.shard_map, mesh=self.mesh, check_vma=False)
         self.prefill = jax.jit(shard(self._prefill_local, in_specs=(specs,), out_specs=specs),
                                donate_argnums=0)
+        self.prefill_policy = jax.jit(shard(partial(self._prefill_local, uniform=False),
+                                            in_specs=(specs,), out_specs=specs), donate_argnums=0)
         stats_spec = jax.sharding.PartitionSpec(None, parallel.AXIS)  # (steps, envs)
         epoch = shard(self._epoch_local, in_specs=(specs,),
                       out_specs=(specs, stats_spec, jax.sharding.PartitionSpec()))
@@ -168,9 +173,9 @@ class Trainer(LoopBase):
                               env_steps=carry.env_steps + self.loop.num_envs)
         return carry, stats
 
-    def _prefill(self, carry: Carry, axis_name: str | None = None) -> Carry:
+    def _prefill(self, carry: Carry, axis_name: str | None = None, uniform: bool = True) -> Carry:
         def body(c, _):
-            return self._collect(c, explore_uniform=True, axis_name=axis_name)[0], ()
+            return self._collect(c, explore_uniform=uniform, axis_name=axis_name)[0], ()
 
         return jax.lax.scan(body, carry, None, length=self.loop.prefill_steps)[0]
 
@@ -203,8 +208,8 @@ class Trainer(LoopBase):
     def _epoch(self, carry: Carry):
         return _summarized(*self._scan_epoch(carry, self.sac, None))
 
-    def _prefill_local(self, carry: Carry) -> Carry:
-        return self._prefill(carry, parallel.AXIS)
+    def _prefill_local(self, carry: Carry, uniform: bool = True) -> Carry:
+        return self._prefill(carry, parallel.AXIS, uniform)
 
     def _epoch_local(self, carry: Carry):
         return self._scan_epoch(carry, self.local_sac, parallel.AXIS)

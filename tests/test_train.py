@@ -92,3 +92,61 @@ def test_bad_policy_directories_are_named(tmp_path, smoke_run):
         Policy(broken)
     with pytest.raises(PolicyError, match="size 5"):
         Policy(smoke_run)(np.zeros((1, 5)))
+
+
+@pytest.mark.timeout(900)
+def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
+    from locust_mjx.snapshot import read_meta
+
+    first = Run(tiny(tmp_path / "a", 2))
+    first.train()
+    rows_a = [json.loads(line) for line in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    meta = read_meta(tmp_path / "a", algo="sac", network=first.net.to_json())
+    assert (meta["epoch"], meta["env_steps"]) == (2, rows_a[-1]["env_steps"])
+    assert meta["wall_s"] == rows_a[-1]["wall_s"]
+    # jca-star trains the same SAC state (on an env without SIM), so it may continue it
+    warm = Run(dataclasses.replace(tiny(tmp_path / "w", 3), warm_start=tmp_path / "a",
+                                   algo="jca-star"))
+    warm.train()
+    (row,) = [json.loads(line) for line in (tmp_path / "w" / "metrics.jsonl").read_text().splitlines()]
+    refill = SMOKE.loop.num_envs * SMOKE.loop.prefill_steps  # the new replay, from the policy
+    assert row["epoch"] == 3 and row["env_steps"] == meta["env_steps"] + refill + 8 * 10
+    assert row["wall_s"] > meta["wall_s"]
+    like = warm.trainer.init(jax.random.PRNGKey(0))
+    done = Checkpointer(tmp_path / "w" / "checkpoints").restore(like)
+    # the learner went on counting from the snapshot's 20 updates (a fresh one would be at 10)
+    assert int(done.sac.grad_steps) == int(first.cfg.loop.updates_per_step) * 30
+    assert int(done.buffer.size) == refill + 8 * 10  # the replay started empty
+
+
+def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
+    from locust_mjx.agents.sac import SAC
+    from locust_mjx.networks import NetworkConfig
+    from locust_mjx.run import check_warm_start
+    from locust_mjx.snapshot import SnapshotError, load_snapshot, read_meta, save_snapshot
+
+    cfg = tiny(tmp_path / "new", 3)
+    env_net = NetworkConfig(62, 9, cfg.actor_hidden, cfg.critic_hidden)
+    state = SAC(env_net, cfg.sac).init(jax.random.PRNGKey(0))
+    snap = save_snapshot(tmp_path / "snap", state, algo="sac", network=env_net.to_json(),
+                         progress={"epoch": 5, "env_steps": 1000, "wall_s": 1.0})
+    restored, _ = load_snapshot(snap, state, algo="sac", network=env_net.to_json())
+    for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(restored), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    wide = NetworkConfig(62, 9, (64, 64), (64, 64)).to_json()
+    with pytest.raises(SnapshotError, match="network .* differs"):
+        read_meta(snap, algo="sac", network=wide)
+    with pytest.raises(SnapshotError, match="'a2c' cannot continue it"):
+        read_meta(snap, algo="a2c", network=env_net.to_json())
+    with pytest.raises(SnapshotError, match="is missing"):
+        read_meta(tmp_path / "nothing", algo="sac", network=env_net.to_json())
+    with pytest.raises(ValueError, match="raise it"):  # 5 epochs done, 3 asked for
+        check_warm_start(dataclasses.replace(cfg, warm_start=snap))
+    with pytest.raises(ValueError, match="pass one of them"):
+        prepare_run_dir(dataclasses.replace(cfg, warm_start=snap, resume=tmp_path / "a"), "smoke")
+    with pytest.raises(ValueError, match="no learner snapshot"):
+        dataclasses.replace(cfg, warm_start=snap, algo="a2c")
+    assert not (tmp_path / "new").exists()  # nothing was made for a refused run
+    (snap / "agent.msgpack").write_bytes(b"\x00garbage")
+    with pytest.raises(SnapshotError, match="corrupt"):
+        load_snapshot(snap, state, algo="sac", network=env_net.to_json())

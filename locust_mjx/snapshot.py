@@ -1,0 +1,92 @@
+"""Learner snapshots: an agent's whole state (networks, targets, optimiser moments, temperature,
+observation normaliser, update count), without the replay buffer or the envs.
+
+A checkpoint holds everything for an exact resume, but at the ``gpu`` preset its replay buffer is
+about 2 GB: too large to bring back from a time-limited GPU job. The snapshot is a few MB. Every
+checkpoint writes one to ``<run>/agent/``, and ``train.py --warm-start`` continues a run from it on
+another machine or in another session. Only the replay buffer starts again, refilled by the
+snapshot's own policy.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+from flax import serialization
+
+SNAPSHOT_DIR, PARAMS_NAME, META_NAME = "agent", "agent.msgpack", "agent.json"
+FORMAT = "locust-mjx-agent-1"
+# learners whose states can continue one another (jca-star is SAC on an env without SIM)
+AGENT_OF_ALGO = {"sac": "sac", "jca-star": "sac", "ddpg": "ddpg"}
+
+
+class SnapshotError(ValueError):
+    """A learner snapshot that is missing, unreadable or made for another learner or network."""
+
+
+def snapshot_dir(path: Path) -> Path:
+    """``path`` itself, or a run directory's ``agent/``."""
+    path = Path(path)
+    return path / SNAPSHOT_DIR if (path / SNAPSHOT_DIR / META_NAME).is_file() else path
+
+
+def save_snapshot(directory: Path, state, *, algo: str, network: dict, progress: dict) -> Path:
+    """Write ``state`` (an agent state pytree) and what it continues from (``progress``: epoch,
+    env_steps, wall_s); the params file is replaced only once complete."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = directory / (PARAMS_NAME + ".tmp")
+    tmp.write_bytes(serialization.to_bytes(jax.device_get(state)))
+    tmp.replace(directory / PARAMS_NAME)
+    meta = {"format": FORMAT, "algo": algo, "network": network, **progress}
+    (directory / META_NAME).write_text(json.dumps(meta, indent=2))
+    return directory
+
+
+def read_meta(path: Path, *, algo: str, network: dict) -> dict:
+    """The metadata of the snapshot at ``path``, checked against this run's learner and network
+    (cheap: a run can be refused before it makes its directory)."""
+    directory = snapshot_dir(path)
+    meta_path, params_path = directory / META_NAME, directory / PARAMS_NAME
+    for p in (meta_path, params_path):
+        if not p.is_file():
+            raise SnapshotError(f"--warm-start {path}: {p} is missing (not a learner snapshot, nor "
+                                "a run directory with one)")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise SnapshotError(f"{meta_path} is not valid JSON: {err}") from err
+    if meta.get("format") != FORMAT:
+        raise SnapshotError(f"{meta_path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    if AGENT_OF_ALGO.get(meta.get("algo")) != AGENT_OF_ALGO.get(algo):
+        raise SnapshotError(f"{meta_path} holds a {meta.get('algo')!r} learner; this run's algo "
+                            f"{algo!r} cannot continue it")
+    network = json.loads(json.dumps(network))  # as the file holds it (tuples become lists)
+    if meta.get("network") != network:
+        raise SnapshotError(f"{meta_path}: network {meta.get('network')} differs from this run's "
+                            f"{network} (observation/action sizes or hidden widths)")
+    return meta
+
+
+def load_snapshot(path: Path, like, *, algo: str, network: dict):
+    """The snapshot at ``path`` restored into the structure of ``like`` (a fresh agent state of
+    this run), and its metadata. Every mismatch is a :class:`SnapshotError` that names it."""
+    meta = read_meta(path, algo=algo, network=network)
+    params_path = snapshot_dir(path) / PARAMS_NAME
+    try:
+        state = serialization.from_bytes(jax.device_get(like), params_path.read_bytes())
+    except Exception as err:  # msgpack and flax raise several kinds on a damaged file
+        raise SnapshotError(f"{params_path} is corrupt or not this learner's state: {err}") from err
+    _check_shapes(like, state, params_path)
+    return state, meta
+
+
+def _check_shapes(like, state, params_path: Path) -> None:
+    for (where, a), b in zip(jax.tree_util.tree_leaves_with_path(like), jax.tree.leaves(state),
+                             strict=True):
+        if np.shape(a) != np.shape(b):
+            raise SnapshotError(f"{params_path}: {jax.tree_util.keystr(where)} has shape "
+                                f"{np.shape(b)}, this run needs {np.shape(a)}")
