@@ -19,11 +19,14 @@ from locust_mjx.features import OBS_SIZE
 from locust_mjx.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--skip", "brax", "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
+TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants",
+        "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
         "--sb3.warmup-steps", "2", "--sb3.hidden", "16", "16", "--sb3.device", "cpu",
         "--solver-variants", "baseline", "iterations=1,solver=cg", "--solver-envs", "8",
+        # the smoke preset's own widths: the same compiled epoch as the sac section's
+        "--sac-variants", "baseline", "hidden=32x32",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
 
@@ -113,7 +116,7 @@ def test_merged_sections_give_the_ratios_of_one_run(bench):
     elsewhere = {**parts[1], "machine": {**result["machine"], "device": "gpu: another card"}}
     with pytest.raises(ValueError, match="ran on another machine"):
         merge([parts[0], elsewhere])
-    with pytest.raises(ValueError, match="section 'sac' is in more than one file"):
+    with pytest.raises(ValueError, match="section 'mjx' is in more than one file"):
         merge([parts[0], parts[0]])
 
 
@@ -128,3 +131,24 @@ def test_merge_names_a_missing_file_and_keeps_an_existing_output(tmp_path):
     with pytest.raises(FileExistsError, match="--overwrite"):
         main(MergeArgs(files=(src,), json=out))
     assert out.read_text() == "{}"
+
+
+@pytest.mark.timeout(900)
+def test_sac_variants_are_timed_side_by_side(bench):
+    base, same = bench[0]["sac_variants"]
+    assert (base["variant"], same["variant"]) == ("baseline", "hidden=32x32")
+    assert base["speed_vs_first"] == 1.0 and positive(same["speed_vs_first"])
+    assert base["hidden"] == same["hidden"] == [32, 32] and base["num_envs"] == 8
+    assert positive(same["env_steps_per_s"]) and positive(same["grad_steps_per_s"])
+    assert "SAC variant" in bench[1]
+
+
+def test_sac_variants_parse_and_name_mistakes():
+    from locust_mjx.bench.sac_variants import parse_sac_variant
+
+    assert parse_sac_variant("baseline") == ({}, None)
+    assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=bfloat16") == (
+        {"hidden": (128, 64), "batch_size": 2048}, "bfloat16")
+    for bad in ("batch=2048", "batch_size=big", "precision=int8", "hidden"):
+        with pytest.raises(ValueError, match="is not one of num_envs"):
+            parse_sac_variant(bad)

@@ -6,8 +6,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver"]
-SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver")
+Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants"]
+SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
+                                 "sac_variants")
+# sac_variants compiles a training epoch per variant: asked for by name, not run by default
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-1]
+DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
+                        "precision=bfloat16", "num_envs=8192"]
 DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
                     "solver=cg", "timestep=0.002"]
 
@@ -62,10 +67,11 @@ class Sb3Bench:
 class BenchConfig:
     """One benchmark run on one machine; every ratio is between numbers of this run."""
 
-    sections: tuple[Section, ...] = SECTIONS
+    sections: tuple[Section, ...] = DEFAULT_SECTIONS
     """sections to run: mjx (env rates, reset/step compile), cpu (mujoco.rollout, CPU twin), sac
     (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory, solver
-    (MjModel.opt variants: speed and accuracy)"""
+    (MjModel.opt variants: speed and accuracy), sac_variants (our SAC with one setting changed at
+    a time; only when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -88,6 +94,10 @@ class BenchConfig:
     reference of the speed ratios, ``baseline`` the shipped XML)"""
     solver_envs: int = 512
     """solver section: the MJX batch each variant is timed at"""
+    sac_variants: list[str] = field(default_factory=lambda: list(DEFAULT_SAC_VARIANTS))
+    """sac_variants section: changes to --sac.* (KEY=VALUE[,...]: num_envs, steps_per_epoch,
+    updates_per_step, batch_size, hidden=WxW, precision=bfloat16/tensorfloat32/float32; the first
+    is the reference of the speed ratios, ``baseline`` the preset unchanged)"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)
     compile_cache: bool = False

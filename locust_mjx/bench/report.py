@@ -79,6 +79,16 @@ def print_solver(result: dict) -> None:
               f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}")
 
 
+def print_sac_variants(result: dict) -> None:
+    if not result.get("sac_variants"):
+        return
+    print(f"{'SAC variant':<30} {'env steps/s':>12} {'grad steps/s':>12} {'x first':>8} "
+          f"{'epoch c.s':>9}")
+    for r in result["sac_variants"]:
+        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} {r['grad_steps_per_s']:>12,.1f} "
+              f"{r['speed_vs_first']:>8.2f} {r['epoch_compile_s']:>9.1f}")
+
+
 def print_rates(result: dict) -> None:
     rows = [("CPU MuJoCo rollout, 1 thread", _get(result, "cpu", "rollout_one_thread")),
             (f"CPU MuJoCo rollout, {_get(result, 'cpu', 'rollout_all_cores', 'threads')} threads",
@@ -102,6 +112,7 @@ def print_report(result: dict) -> None:
     print(f"\ndevice {m['device']}, CPU {m['cpu']}, jax {m['jax']}, mujoco {m['mujoco']}")
     print_mjx(result)
     print_solver(result)
+    print_sac_variants(result)
     print_rates(result)
     c = result["compile"]
     print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items() if k != "envs")

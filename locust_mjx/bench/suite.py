@@ -27,6 +27,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
     from locust_mjx.bench.memory import memory_section  # noqa: PLC0415
     from locust_mjx.bench.peers import brax_sac_section, sb3_sac_section  # noqa: PLC0415
     from locust_mjx.bench.sac_rates import resolve, sac_section  # noqa: PLC0415
+    from locust_mjx.bench.sac_variants import sac_variants_section  # noqa: PLC0415
     from locust_mjx.bench.solver import solver_section  # noqa: PLC0415
     from locust_mjx.env import LocustEnv  # noqa: PLC0415
 
@@ -43,9 +44,10 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
         "sb3": lambda: sb3_sac_section(cfg.sb3),
         "solver": lambda: solver_section(cfg.solver_variants, cfg.solver_envs, cfg.steps,
                                          cfg.repeats),
+        "sac_variants": lambda: sac_variants_section(cfg.sac, cfg.sac_variants, cfg.sac.repeats),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
-    for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver"):
+    for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             result[names.get(section, section)] = steps[section]()

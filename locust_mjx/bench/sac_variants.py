@@ -1,0 +1,64 @@
+"""Our SAC's training throughput under one change at a time, side by side in one process.
+
+A variant is ``key=value[,key=value...]`` over the benchmark's SAC settings: ``num_envs``,
+``steps_per_epoch``, ``updates_per_step``, ``batch_size``, ``hidden`` (widths joined by ``x``,
+e.g. ``hidden=128x128``), and ``precision``, JAX's default matmul precision while the epoch is
+traced (``bfloat16``, ``tensorfloat32``, ``float32``; the networks' dtypes stay float32, only
+their products change). ``baseline`` is the preset as it is. Each row is the ``sac`` section's
+measurement (:func:`sac_rates.sac_section`), and ``speed_vs_first`` compares it with the first
+row. A variant that is faster but trains worse is no win: check its learning before adopting it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import jax
+
+from locust_mjx.bench.config import SacBench
+from locust_mjx.bench.sac_rates import resolve, sac_section
+
+INT_KEYS = ("num_envs", "steps_per_epoch", "updates_per_step", "batch_size")
+PRECISIONS = ("bfloat16", "tensorfloat32", "float32")
+
+
+def parse_sac_variant(text: str) -> tuple[dict, str | None]:
+    """``"batch_size=2048,precision=bfloat16"`` -> ({"batch_size": 2048}, "bfloat16")."""
+    overrides, precision = {}, None
+    if text == "baseline":
+        return overrides, precision
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            if key in INT_KEYS:
+                overrides[key] = int(value)
+            elif key == "hidden":
+                overrides[key] = tuple(int(w) for w in value.split("x"))
+            elif key == "precision" and value in PRECISIONS:
+                precision = value
+            else:
+                raise ValueError
+        except ValueError:
+            raise ValueError(f"sac variant {text!r}: {part!r} is not one of {', '.join(INT_KEYS)}"
+                             f"=INT, hidden=WxW..., precision={'/'.join(PRECISIONS)}") from None
+    return overrides, precision
+
+
+def sac_variants_section(base: SacBench, variants: list[str], repeats: int) -> list[dict]:
+    parsed = {v: parse_sac_variant(v) for v in variants}  # every variant is checked before any runs
+    rows = []
+    for name, (overrides, precision) in parsed.items():
+        train = resolve(dataclasses.replace(base, **overrides))
+        scope = (jax.default_matmul_precision(precision) if precision else contextlib.nullcontext())
+        with scope:
+            row = {"variant": name, "precision": precision or "default",
+                   **sac_section(train, repeats)}
+        rows.append(row)
+        print(f"  sac {name:<30} {row['env_steps_per_s']:>12,.0f} env steps/s, "
+              f"{row['grad_steps_per_s']:>8,.1f} grad steps/s", flush=True)
+    for r in rows:
+        r["speed_vs_first"] = r["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+    return rows
