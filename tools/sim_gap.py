@@ -1,0 +1,81 @@
+"""A policy's landings in MJX, the simulator it trained in, beside eval.py's in CPU MuJoCo.
+
+    python tools/sim_gap.py results/gpu_all/policy results/gpu_all/eval/eval.json --seeds 10
+
+For every task of the eval JSON it runs the same number of noisy episodes in the MJX env
+(deterministic policy, the env's own initial-state noise, which draws other states than the CPU
+twin's seeds). It then prints, per task, the mean signed overshoot along x and the mean landing
+error in each simulator, and their difference. If the two agree, a miss that eval.py measures is
+the policy's own, and more training in MJX can remove it. If they differ, the gap between the
+simulators is part of the miss. The landing point is the torso at the episode's first end
+(settled, flipped or the time limit), as in eval.py.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from locust_mjx.runtime import configure_cpu_runtime
+
+configure_cpu_runtime()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from locust_mjx.config import EnvConfig  # noqa: E402
+from locust_mjx.env import LocustEnv  # noqa: E402
+from locust_mjx.policy import Policy  # noqa: E402
+from locust_mjx.serialize import from_json  # noqa: E402
+from locust_mjx.tasks import FixedTask  # noqa: E402
+
+
+def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:
+    """(len(tasks) * seeds, 2): landing x minus target x, and the horizontal miss, in m."""
+    env = LocustEnv(from_json(EnvConfig, policy.env_config))
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
+
+    @jax.jit
+    def run(params, key):
+        s = jax.vmap(env.reset_with_task)(jax.random.split(key, batch.kind.shape[0]), batch)
+
+        def body(carry, _):
+            s, alive, final = carry
+            s = jax.vmap(env.step)(s, jax.vmap(policy._action, in_axes=(None, 0))(params, s.obs))
+            final = jnp.where(alive[:, None] > 0, s.data.qpos[:, :2], final)
+            return (s, alive * (1.0 - s.done), final), ()
+
+        init = (s, jnp.ones(batch.kind.shape[0]), s.data.qpos[:, :2])
+        (_, _, final), _ = jax.lax.scan(body, init, None, length=env.cfg.episode_steps())
+        miss = final - s.info["target_pos"][:, :2]
+        return jnp.stack([miss[:, 0], jnp.linalg.norm(miss, axis=1)], axis=1)
+
+    return np.asarray(run(policy.params, key))
+
+
+def main() -> None:
+    top = argparse.ArgumentParser(description=__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("policy", type=Path)
+    top.add_argument("eval_json", type=Path, help="eval.py --json of the same policy")
+    top.add_argument("--seeds", type=int, default=10, help="MJX episodes per task")
+    args = top.parse_args()
+    report = json.loads(args.eval_json.read_text())
+    by_task: dict[FixedTask, list[dict]] = {}
+    for ep in report["episodes"]:
+        by_task.setdefault(FixedTask(**ep["task"]), []).append(ep)
+    tasks = list(by_task)
+    out = mjx_landings(Policy(args.policy), tasks, args.seeds, jax.random.PRNGKey(0))
+    print("| task | MJX overshoot | CPU overshoot | CPU - MJX | MJX error | CPU error |\n"
+          "|---|---|---|---|---|---|")
+    for i, task in enumerate(tasks):
+        mjx = 100 * out[i * args.seeds:(i + 1) * args.seeds]
+        cpu_over = np.mean([100 * (e["landing_x"] - e["target_x"]) for e in by_task[task]])
+        cpu_err = np.mean([e["error_cm"] for e in by_task[task]])
+        print(f"| {task.kind} {100 * task.distance:.0f} cm | {mjx[:, 0].mean():+.2f} cm "
+              f"| {cpu_over:+.2f} cm | {cpu_over - mjx[:, 0].mean():+.2f} cm "
+              f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm |")
+
+
+if __name__ == "__main__":
+    main()
