@@ -16,6 +16,7 @@ import numpy as np
 from flax import serialization
 
 from locust_mjx.networks import Actor, NetworkConfig
+from locust_mjx.serialize import read_format_json
 
 FORMAT = "locust-mjx-policy/1"
 JSON_NAME, PARAMS_NAME = "policy.json", "policy.msgpack"
@@ -44,16 +45,8 @@ class Policy:
         if (directory / "policy").is_dir() and not (directory / JSON_NAME).exists():
             directory = directory / "policy"  # a run directory: use its exported policy
         meta_path, params_path = directory / JSON_NAME, directory / PARAMS_NAME
-        for path in (meta_path, params_path):
-            if not path.is_file():
-                raise PolicyError(f"{path} is missing: {directory} is not an exported policy or a "
-                                  "run directory with one")
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as err:
-            raise PolicyError(f"{meta_path} is not valid JSON: {err}") from err
-        if meta.get("format") != FORMAT:
-            raise PolicyError(f"{meta_path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        meta = read_format_json(meta_path, params_path, FORMAT, PolicyError,
+                                f"{directory} is not an exported policy or a run directory with one")
         self.meta, self.net = meta, NetworkConfig.from_json(meta["network"])
         self.actor = Actor(self.net.actor_hidden, self.net.action_size)
         template = {"actor": self.actor.init(jax.random.PRNGKey(0), jnp.zeros((1, self.net.obs_size))),

@@ -44,3 +44,22 @@ def _value(tp, v):
     if tp is Path:
         return Path(v)
     return v
+
+
+def read_format_json(meta_path: Path, params_path: Path, fmt: str, error: type[Exception],
+                     missing: str) -> dict:
+    """The JSON beside a params file (an exported policy, a learner snapshot), checked to exist,
+    to parse and to be of format ``fmt``; each failure is ``error`` naming the file (``missing``
+    ends the message of an absent one)."""
+    import json  # noqa: PLC0415  (this module is otherwise free of I/O)
+
+    for path in (meta_path, params_path):
+        if not path.is_file():
+            raise error(f"{path} is missing: {missing}")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise error(f"{meta_path} is not valid JSON: {err}") from err
+    if meta.get("format") != fmt:
+        raise error(f"{meta_path}: format {meta.get('format')!r}, expected {fmt!r}")
+    return meta

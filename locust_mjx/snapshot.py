@@ -17,6 +17,8 @@ import jax
 import numpy as np
 from flax import serialization
 
+from locust_mjx.serialize import read_format_json
+
 SNAPSHOT_DIR, PARAMS_NAME, META_NAME = "agent", "agent.msgpack", "agent.json"
 FORMAT = "locust-mjx-agent-1"
 # learners whose states can continue one another (jca-star is SAC on an env without SIM)
@@ -50,17 +52,10 @@ def read_meta(path: Path, *, algo: str, network: dict) -> dict:
     """The metadata of the snapshot at ``path``, checked against this run's learner and network
     (cheap: a run can be refused before it makes its directory)."""
     directory = snapshot_dir(path)
-    meta_path, params_path = directory / META_NAME, directory / PARAMS_NAME
-    for p in (meta_path, params_path):
-        if not p.is_file():
-            raise SnapshotError(f"--warm-start {path}: {p} is missing (not a learner snapshot, nor "
-                                "a run directory with one)")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as err:
-        raise SnapshotError(f"{meta_path} is not valid JSON: {err}") from err
-    if meta.get("format") != FORMAT:
-        raise SnapshotError(f"{meta_path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    meta_path = directory / META_NAME
+    meta = read_format_json(meta_path, directory / PARAMS_NAME, FORMAT, SnapshotError,
+                            f"--warm-start {path} is not a learner snapshot, nor a run directory "
+                            "with one")
     if AGENT_OF_ALGO.get(meta.get("algo")) != AGENT_OF_ALGO.get(algo):
         raise SnapshotError(f"{meta_path} holds a {meta.get('algo')!r} learner; this run's algo "
                             f"{algo!r} cannot continue it")
