@@ -156,17 +156,27 @@ def meets_target(row: dict) -> bool:
             and row["flips"] == 0 and row["hits"] == 0)
 
 
+def _cm(value, spec: str = ".0f") -> str:
+    return "-" if value is None else f"{100 * value:{spec}} cm"
+
+
 def accuracy_table_markdown(summary: list[dict]) -> str:
-    """The evaluation summary as the markdown table of the README and docs/results.md."""
-    lines = ["| type | distance | height | episodes | mean error | max error | mean error / distance "
-             "| mean overshoot | episodes under 3% | flips | obstacle hits | at target |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    """The evaluation summary as the markdown table of the README and docs/results.md. An
+    obstacle's depth and position get columns where they vary; fields that older eval files
+    lack (height, overshoot) show as "-"."""
+    extra = [(key, name) for key, name in (("depth_m", "depth"), ("obstacle_x_m", "obstacle x"))
+             if len({r.get(key) for r in summary}) > 1]
+    head = (["type", "distance", "height"] + [name for _, name in extra]
+            + ["episodes", "mean error", "max error", "mean error / distance", "mean overshoot",
+               "successful episodes", "flips", "torso hits", "at target"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in summary:
-        lines.append(
-            f"| {r['type']} | {100 * r['distance_m']:.0f} cm | {100 * r['height_m']:.0f} cm "
-            f"| {r['episodes']} "
-            f"| {r['mean_error_cm']:.2f} cm | {r['max_error_cm']:.2f} cm | {r['mean_error_pct']:.1f}% "
-            f"| {r['mean_overshoot_cm']:+.2f} cm "
-            f"| {round(100 * r['success_rate'])}% | {r['flips']} | {r['hits']} "
-            f"| {'yes' if meets_target(r) else 'no'} |")
+        over = r.get("mean_overshoot_cm")
+        cells = ([r["type"], _cm(r["distance_m"]), _cm(r.get("height_m"))]
+                 + [_cm(r.get(key)) for key, _ in extra]
+                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm", f"{r['max_error_cm']:.2f} cm",
+                    f"{r['mean_error_pct']:.1f}%", "-" if over is None else f"{over:+.2f} cm",
+                    f"{round(100 * r['success_rate'])}%", str(r["flips"]), str(r["hits"]),
+                    "yes" if meets_target(r) else "no"])
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -122,14 +122,18 @@ class Run:
                 raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
             restored = self.trainer.from_saved(self.checkpoints.restore(carry, latest))
             return restored, latest, self._trim_log(latest) if self.main_process else 0.0
-        if self.cfg.warm_start is not None:
-            return self._warm_start(carry)
-        return self.trainer.prefill(carry), 0, 0.0
+        carry, epoch, wall = (self._warm_start(carry) if self.cfg.warm_start is not None
+                              else (self.trainer.prefill(carry), 0, 0.0))
+        if self.cfg.resume is not None and self.main_process:
+            self._trim_log(epoch)  # stopped before its first checkpoint: those rows are set aside
+        return carry, epoch, wall
 
     def _warm_start(self, carry):
         state, meta = load_snapshot(self.cfg.warm_start, carry.sac, algo=self.cfg.algo,
                                     network=self.net.to_json())
-        carry = carry.replace(sac=state, env_steps=jnp.int32(meta["env_steps"]))
+        # a key of its own, so the new run does not replay the first run's random draws
+        carry = carry.replace(sac=state, env_steps=jnp.int32(meta["env_steps"]),
+                              key=jax.random.fold_in(carry.key, int(meta["epoch"])))
         if hasattr(self.trainer, "shardings"):  # data-parallel: place it as init placed its own
             carry = jax.device_put(carry, self.trainer.shardings)
         else:
@@ -208,7 +212,7 @@ class Run:
         counting). Rows written after that checkpoint by a run that was killed belong to a
         trajectory that is not continued: they move to ``metrics.orphaned-<epoch>.jsonl``."""
         path = self.run_dir / METRICS_NAME
-        if epoch == 0 or not path.is_file():
+        if not path.is_file():
             return 0.0
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         kept = [r for r in rows if r["epoch"] <= epoch]

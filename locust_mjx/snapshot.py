@@ -40,11 +40,14 @@ def save_snapshot(directory: Path, state, *, algo: str, network: dict, progress:
     env_steps, wall_s); the params file is replaced only once complete."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    tmp = directory / (PARAMS_NAME + ".tmp")
-    tmp.write_bytes(serialization.to_bytes(jax.device_get(state)))
-    tmp.replace(directory / PARAMS_NAME)
+    # the epoch travels in both files, so that a save stopped between the two is caught on load
+    payload = {"epoch": np.int64(progress["epoch"]), "state": jax.device_get(state)}
     meta = {"format": FORMAT, "algo": algo, "network": network, **progress}
-    (directory / META_NAME).write_text(json.dumps(meta, indent=2))
+    for name, data in ((PARAMS_NAME, serialization.to_bytes(payload)),
+                       (META_NAME, json.dumps(meta, indent=2).encode())):
+        tmp = directory / (name + ".tmp")
+        tmp.write_bytes(data)
+        tmp.replace(directory / name)
     return directory
 
 
@@ -71,12 +74,16 @@ def load_snapshot(path: Path, like, *, algo: str, network: dict):
     this run), and its metadata. Every mismatch is a :class:`SnapshotError` that names it."""
     meta = read_meta(path, algo=algo, network=network)
     params_path = snapshot_dir(path) / PARAMS_NAME
+    template = {"epoch": np.int64(0), "state": jax.device_get(like)}
     try:
-        state = serialization.from_bytes(jax.device_get(like), params_path.read_bytes())
+        payload = serialization.from_bytes(template, params_path.read_bytes())
     except Exception as err:  # msgpack and flax raise several kinds on a damaged file
         raise SnapshotError(f"{params_path} is corrupt or not this learner's state: {err}") from err
-    _check_shapes(like, state, params_path)
-    return state, meta
+    if int(payload["epoch"]) != int(meta["epoch"]):
+        raise SnapshotError(f"{params_path} is of epoch {int(payload['epoch'])} but its "
+                            f"{META_NAME} says {meta['epoch']}: a save was interrupted")
+    _check_shapes(like, payload["state"], params_path)
+    return payload["state"], meta
 
 
 def _check_shapes(like, state, params_path: Path) -> None:

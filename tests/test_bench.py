@@ -147,8 +147,18 @@ def test_sac_variants_parse_and_name_mistakes():
     from locust_mjx.bench.sac_variants import parse_sac_variant
 
     assert parse_sac_variant("baseline") == ({}, None)
-    assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=bfloat16") == (
-        {"hidden": (128, 64), "batch_size": 2048}, "bfloat16")
+    assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=highest") == (
+        {"hidden": (128, 64), "batch_size": 2048}, "highest")
     for bad in ("batch=2048", "batch_size=big", "precision=int8", "hidden"):
         with pytest.raises(ValueError, match="is not one of num_envs"):
             parse_sac_variant(bad)
+    # an override reaches the trainer's settings (the bench run above only repeats the preset)
+    import dataclasses
+
+    from locust_mjx.bench.config import SacBench
+    from locust_mjx.bench.sac_rates import resolve
+
+    changed = resolve(dataclasses.replace(SacBench(preset="smoke"), batch_size=16, hidden=(8, 8),
+                                          num_envs=4))
+    assert (changed.sac.batch_size, changed.actor_hidden, changed.critic_hidden) == (16, (8, 8), (8, 8))
+    assert changed.loop.num_envs == 4

@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_all"
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
-# machine that wrote eval.json (the jump amplifies tiny differences through the contacts)
-ERROR_TOLERANCE_CM = 1.0
+# machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
+# the machine that wrote it, every episode repeats to the last digit
+ERROR_TOLERANCE_CM = 0.5
 
 
 def shipped_eval() -> dict:

@@ -96,7 +96,8 @@ def test_bad_policy_directories_are_named(tmp_path, smoke_run):
 
 @pytest.mark.timeout(900)
 def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
-    from locust_mjx.snapshot import read_meta
+    from locust_mjx.networks import LOG_STD_MIN
+    from locust_mjx.snapshot import load_snapshot, read_meta, save_snapshot
 
     first = Run(tiny(tmp_path / "a", 2))
     first.train()
@@ -104,6 +105,15 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     meta = read_meta(tmp_path / "a", algo="sac", network=first.net.to_json())
     assert (meta["epoch"], meta["env_steps"]) == (2, rows_a[-1]["env_steps"])
     assert meta["wall_s"] == rows_a[-1]["wall_s"]
+    # make the snapshot's policy unmistakable: every action tanh(0.5) = 0.46, nearly noiseless
+    like = first.trainer.init(jax.random.PRNGKey(0)).sac
+    state, _ = load_snapshot(tmp_path / "a", like, algo="sac", network=first.net.to_json())
+    last = max(state.params.actor["params"]["MLP_0"])  # the output layer: mean, then log-std
+    layer = state.params.actor["params"]["MLP_0"][last]
+    layer["kernel"] = np.zeros_like(layer["kernel"])
+    layer["bias"] = np.concatenate([np.full(9, 0.5), np.full(9, LOG_STD_MIN)]).astype(np.float32)
+    save_snapshot(tmp_path / "a" / "agent", state, algo="sac", network=first.net.to_json(),
+                  progress={k: meta[k] for k in ("epoch", "env_steps", "wall_s")})
     # jca-star trains the same SAC state (on an env without SIM), so it may continue it
     warm = Run(dataclasses.replace(tiny(tmp_path / "w", 3), warm_start=tmp_path / "a",
                                    algo="jca-star"))
@@ -117,6 +127,8 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     # the learner went on counting from the snapshot's 20 updates (a fresh one would be at 10)
     assert int(done.sac.grad_steps) == int(first.cfg.loop.updates_per_step) * 30
     assert int(done.buffer.size) == refill + 8 * 10  # the replay started empty
+    # and was refilled by the snapshot's policy, not by uniform actions
+    np.testing.assert_allclose(np.asarray(done.buffer.data.action[:refill]), np.tanh(0.5), atol=0.05)
 
 
 def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
@@ -141,12 +153,21 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
     with pytest.raises(SnapshotError, match="is missing"):
         read_meta(tmp_path / "nothing", algo="sac", network=env_net.to_json())
     with pytest.raises(ValueError, match="raise it"):  # 5 epochs done, 3 asked for
-        check_warm_start(dataclasses.replace(cfg, warm_start=snap))
+        Run(dataclasses.replace(cfg, warm_start=snap))
     with pytest.raises(ValueError, match="pass one of them"):
         prepare_run_dir(dataclasses.replace(cfg, warm_start=snap, resume=tmp_path / "a"), "smoke")
     with pytest.raises(ValueError, match="no learner snapshot"):
         dataclasses.replace(cfg, warm_start=snap, algo="a2c")
-    assert not (tmp_path / "new").exists()  # nothing was made for a refused run
+    with pytest.raises(SnapshotError, match="differs"):
+        Run(dataclasses.replace(cfg, warm_start=snap, actor_hidden=(64, 64)))
+    assert not (tmp_path / "new").exists()  # nothing was made for the refused runs
+    with pytest.raises(ValueError, match="raise it"):
+        check_warm_start(dataclasses.replace(cfg, warm_start=snap))
+    # a save stopped between its two files: the params file is of another epoch than the JSON
+    meta_path = snap / "agent.json"
+    meta_path.write_text(meta_path.read_text().replace('"epoch": 5', '"epoch": 6'))
+    with pytest.raises(SnapshotError, match="a save was interrupted"):
+        load_snapshot(snap, state, algo="sac", network=env_net.to_json())
     (snap / "agent.msgpack").write_bytes(b"\x00garbage")
     with pytest.raises(SnapshotError, match="corrupt"):
         load_snapshot(snap, state, algo="sac", network=env_net.to_json())

@@ -5,7 +5,7 @@
 #
 #   bash tools/device_train.sh RUN_DIR MINUTES [train.py arguments...]
 #
-# A RUN_DIR that holds checkpoints is resumed; otherwise a new run starts with the arguments
+# A RUN_DIR that holds a run is resumed; otherwise a new run starts there with the arguments
 # (e.g. `gpu --warm-start results/x --total-env-steps 200000000`). What is needed to go on
 # elsewhere comes back under $OUT: the policy, the learner snapshot (agent/), metrics, config and
 # the log's last lines. The 2 GB checkpoint stays on the machine for a --resume in the next call.
@@ -16,14 +16,16 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
     --target /tmp/site .whl/*.whl
 export PYTHONPATH=$PWD:/tmp/site PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader > "$out/card.txt" || true
-if [ -d "$run_dir/checkpoints" ] && [ -n "$(ls -A "$run_dir/checkpoints")" ]; then
-    args=(--resume "$run_dir" "$@")
+# a run directory with a config.json is resumed (from its latest checkpoint, or from its start
+# or learner snapshot where it was stopped before its first one)
+if [ -f "$run_dir/config.json" ]; then
+    args=("$@" --resume "$run_dir")
 else
     args=("$@" --run-dir "$run_dir")
 fi
 status=0
 python3 train.py "${args[@]}" --time-limit-min "$minutes" > /tmp/train.log 2>&1 || status=$?
-tr '\r' '\n' < /tmp/train.log | grep -v '^ *$' | tail -20 > "$out/train.log"
+{ tr '\r' '\n' < /tmp/train.log | grep -v '^ *$' || true; } | tail -20 > "$out/train.log"
 for f in policy/policy.msgpack policy/policy.json agent/agent.msgpack agent/agent.json \
          metrics.jsonl config.json; do
     if [ -f "$run_dir/$f" ]; then cp "$run_dir/$f" "$out/"; fi

@@ -4,8 +4,9 @@
 
 For every task of the eval JSON it runs the same number of noisy episodes in the MJX env
 (deterministic policy, the env's own initial-state noise, which draws other states than the CPU
-twin's seeds). It then prints, per task, the mean signed overshoot along x and the mean landing
-error in each simulator, and their difference. If the two agree, a miss that eval.py measures is
+twin's seeds). It then prints, per task, the mean signed overshoot along x (with its standard
+error) and the mean landing error in each simulator, their difference, and that difference over
+its standard error. If the two agree, a miss that eval.py measures is
 the policy's own, and more training in MJX can remove it. If they differ, the gap between the
 simulators is part of the miss. The landing point is the torso at the episode's first end
 (settled, flipped or the time limit), as in eval.py.
@@ -66,16 +67,18 @@ def main() -> None:
         by_task.setdefault(FixedTask(**ep["task"]), []).append(ep)
     tasks = list(by_task)
     out = mjx_landings(Policy(args.policy), tasks, args.seeds, jax.random.PRNGKey(0))
-    print("| task | MJX overshoot | CPU overshoot | CPU - MJX | MJX error | CPU error |\n"
-          "|---|---|---|---|---|---|")
+    print("| task | MJX overshoot | CPU overshoot | CPU - MJX | gap / its s.e. | MJX error "
+          "| CPU error |\n|---|---|---|---|---|---|---|")
     for i, task in enumerate(tasks):
         mjx = 100 * out[i * args.seeds:(i + 1) * args.seeds]
-        cpu_over = np.mean([100 * (e["landing_x"] - e["target_x"]) for e in by_task[task]])
+        cpu = np.array([100 * (e["landing_x"] - e["target_x"]) for e in by_task[task]])
         cpu_err = np.mean([e["error_cm"] for e in by_task[task]])
-        print(f"| {task.kind} {100 * task.distance:.0f} cm | {mjx[:, 0].mean():+.2f} cm "
-              f"| {cpu_over:+.2f} cm | {cpu_over - mjx[:, 0].mean():+.2f} cm "
+        se_mjx, se_cpu = (np.std(x, ddof=1) / np.sqrt(x.size) for x in (mjx[:, 0], cpu))
+        gap = cpu.mean() - mjx[:, 0].mean()
+        print(f"| {task.kind} {100 * task.distance:.0f} cm | {mjx[:, 0].mean():+.2f} +- {se_mjx:.2f} cm "
+              f"| {cpu.mean():+.2f} +- {se_cpu:.2f} cm | {gap:+.2f} cm "
+              f"| {abs(gap) / np.hypot(se_mjx, se_cpu):.1f} "
               f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm |")
-
 
 if __name__ == "__main__":
     main()

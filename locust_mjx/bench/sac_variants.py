@@ -2,9 +2,10 @@
 
 A variant is ``key=value[,key=value...]`` over the benchmark's SAC settings: ``num_envs``,
 ``steps_per_epoch``, ``updates_per_step``, ``batch_size``, ``hidden`` (widths joined by ``x``,
-e.g. ``hidden=128x128``), and ``precision``, JAX's default matmul precision while the epoch is
-traced (``bfloat16``, ``tensorfloat32``, ``float32``; the networks' dtypes stay float32, only
-their products change). ``baseline`` is the preset as it is. Each row is the ``sac`` section's
+e.g. ``hidden=128x128``), and ``precision``, JAX's default matmul precision level while the
+epoch is traced (``default``, ``high``, ``highest``; the networks stay float32). JAX documents
+``default`` as the fastest the backend offers for float32 (TF32 products on recent NVIDIA GPUs)
+and ``highest`` as full float32. ``baseline`` is the preset as it is. Each row is the ``sac`` section's
 measurement (:func:`sac_rates.sac_section`), and ``speed_vs_first`` compares it with the first
 row. A variant that is faster but trains worse is no win: check its learning before adopting it.
 """
@@ -20,11 +21,11 @@ from locust_mjx.bench.config import SacBench
 from locust_mjx.bench.sac_rates import resolve, sac_section
 
 INT_KEYS = ("num_envs", "steps_per_epoch", "updates_per_step", "batch_size")
-PRECISIONS = ("bfloat16", "tensorfloat32", "float32")
+PRECISIONS = ("default", "high", "highest")
 
 
 def parse_sac_variant(text: str) -> tuple[dict, str | None]:
-    """``"batch_size=2048,precision=bfloat16"`` -> ({"batch_size": 2048}, "bfloat16")."""
+    """``"batch_size=2048,precision=highest"`` -> ({"batch_size": 2048}, "highest")."""
     overrides, precision = {}, None
     if text == "baseline":
         return overrides, precision
