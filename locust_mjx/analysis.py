@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from locust_mjx.metrics import SUCCESS_ERROR
+from locust_mjx.metrics import SUCCESS_ERROR, TARGET_MAX_ERROR
 from locust_mjx.run import METRICS_NAME
 
 
@@ -146,7 +146,7 @@ def plot_energy(rows: list[dict]):
     return fig
 
 
-TARGET_MAX_ERROR_CM = 3.0  # the published worst case was 2.18 cm; every episode under 3 cm
+TARGET_MAX_ERROR_CM = 100 * TARGET_MAX_ERROR  # the published worst case was 2.18 cm
 
 
 def meets_target(row: dict) -> bool:

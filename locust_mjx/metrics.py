@@ -13,6 +13,7 @@ import numpy as np
 from locust_mjx.features import LANDING, SOARING
 
 SUCCESS_ERROR = 0.03  # landing error below 3% of the target distance
+TARGET_MAX_ERROR = 0.03  # m: the accuracy target also asks every landing under 3 cm
 FLIP_ANGLE = np.pi / 2  # |roll| or |pitch| past 90 degrees is a flip
 
 
@@ -38,6 +39,17 @@ class JumpMetrics:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def tasks_at_target(error_m, flipped, distances) -> tuple[np.ndarray, np.ndarray]:
+    """Per task, from its episodes (rows of ``error_m`` and ``flipped``, one row a task of target
+    distance ``distances[i]``, all in m): the mean landing error, and whether the task is at the
+    accuracy target (mean under 3% of the distance, every episode under 3 cm, no flip)."""
+    error_m, flipped = np.asarray(error_m), np.asarray(flipped)
+    mean = error_m.mean(axis=1)
+    ok = ((mean < SUCCESS_ERROR * np.asarray(distances)) & (error_m.max(axis=1) < TARGET_MAX_ERROR)
+          & (flipped.sum(axis=1) == 0))
+    return mean, ok
 
 
 def first_time(t: np.ndarray, mask: np.ndarray) -> float:

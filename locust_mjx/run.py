@@ -18,6 +18,7 @@ from tqdm import tqdm
 from locust_mjx.agents.sac import SAC
 from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.env import LocustEnv
+from locust_mjx.metrics import tasks_at_target
 from locust_mjx.networks import NetworkConfig
 from locust_mjx.parallel import pick_devices
 from locust_mjx.policy import export_policy
@@ -151,9 +152,14 @@ class Run:
         sac = jax.device_put(carry.sac, jax.local_devices()[0])
         out = jax.device_get(self._evaluate(sac, jax.random.PRNGKey(self.cfg.seed + 1)))
         dist = np.asarray(out["distance"])
+        shape = (len(self.cfg.eval_tasks), self.cfg.eval_seeds)  # episodes are task-major
+        per_task, at_target = tasks_at_target(dist.reshape(shape), np.reshape(out["flipped"], shape),
+                                              [t.distance for t in self.cfg.eval_tasks])
         return {"eval/return": float(np.mean(out["return"])),
                 "eval/landing_error_cm": float(np.mean(dist) * 100),
                 "eval/max_landing_error_cm": float(np.max(dist) * 100),
+                "eval/worst_task_error_cm": float(np.max(per_task) * 100),
+                "eval/tasks_at_target": float(np.sum(at_target)),
                 "eval/flips": float(np.sum(out["flipped"])),
                 "eval/settled": float(np.mean(out["settled"]))}
 

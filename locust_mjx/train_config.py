@@ -19,6 +19,10 @@ from locust_mjx.training import LoopConfig
 
 DEFAULT_EVAL_TASKS = (FixedTask("over", 0.5, 0.06, 0.06, 0.2), FixedTask("down", 0.5, 0.06),
                       FixedTask("up", 0.5, 0.06, 0.06, 0.3))
+# the accuracy grid of docs/results.md (eval.py's defaults for the obstacle): the gpu preset
+# watches every one of its tasks in training
+GRID_EVAL_TASKS = tuple(FixedTask(kind, d, 0.06, 0.06, 0.2) for kind in ("over", "down", "up")
+                        for d in (0.4, 0.5, 0.6, 0.7))
 
 
 @dataclass(frozen=True)
@@ -130,7 +134,8 @@ CPU = TrainConfig(
     # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
     onpolicy=OnPolicyConfig(num_envs=32), ppo=PPOConfig(num_envs=32, batch_size=32))
 GPU = TrainConfig(
-    total_env_steps=50_000_000, eval_every=10, checkpoint_every=10,
+    total_env_steps=50_000_000, eval_every=10, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
+    eval_seeds=4,
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
                                                                critic_lr=1e-3),

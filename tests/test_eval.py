@@ -185,3 +185,15 @@ def test_summary_keeps_tasks_of_other_heights_apart():
     assert (low["flips"], high["flips"]) == (0, 1)
     assert high["mean_error_pct"] == pytest.approx(6.0, abs=1e-5)  # 3 cm of 50 cm
     assert high["mean_overshoot_cm"] == pytest.approx(3.0, abs=1e-5)  # both land beyond
+
+
+def test_tasks_at_target_by_hand():
+    # rows: tasks of 40 and 50 cm, two episodes each (m); 3% is 1.2 and 1.5 cm
+    error = [[0.010, 0.012], [0.010, 0.031]]
+    mean, ok = M.tasks_at_target(error, [[0, 0], [0, 0]], [0.4, 0.5])
+    np.testing.assert_allclose(mean, [0.011, 0.0205])
+    assert list(ok) == [True, False]  # the second has a landing past 3 cm (and a mean past 3%)
+    _, ok = M.tasks_at_target([[0.010, 0.012]], [[0, 1]], [0.4])
+    assert list(ok) == [False]  # a flip
+    _, ok = M.tasks_at_target([[0.012, 0.013]], [[0, 0]], [0.4])
+    assert list(ok) == [False]  # mean 1.25 cm is over 3% of 40 cm

@@ -29,6 +29,9 @@ def test_smoke_preset_end_to_end(smoke_run):
     assert any((smoke_run / "tb").iterdir())
     rows = [json.loads(line) for line in (smoke_run / "metrics.jsonl").read_text().splitlines()]
     assert rows[-1]["env_steps"] >= SMOKE.total_env_steps and "eval/landing_error_cm" in rows[-1]
+    # one eval task of one seed: its mean is the worst task's, and it is nowhere near the target
+    assert rows[-1]["eval/worst_task_error_cm"] == pytest.approx(rows[-1]["eval/landing_error_cm"])
+    assert rows[-1]["eval/tasks_at_target"] == 0
     saved = from_json(TrainConfig, json.loads((smoke_run / "config.json").read_text()))
     assert saved.loop == SMOKE.loop and saved.env == SMOKE.env
     policy = Policy(smoke_run)  # a run directory loads its exported policy
