@@ -8,7 +8,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from locust_mjx.metrics import SUCCESS_ERROR, TARGET_MAX_ERROR
+from locust_mjx.metrics import SUCCESS_ERROR, at_target
 from locust_mjx.run import METRICS_NAME
 
 
@@ -146,14 +146,10 @@ def plot_energy(rows: list[dict]):
     return fig
 
 
-TARGET_MAX_ERROR_CM = 100 * TARGET_MAX_ERROR  # the published worst case was 2.18 cm
-
-
 def meets_target(row: dict) -> bool:
-    """A summary row (evaluation.summarize) at the accuracy target: mean landing error under 3%
-    of the distance, every episode under 3 cm, no flip, no obstacle hit."""
-    return (row["mean_error_pct"] < 100 * SUCCESS_ERROR and row["max_error_cm"] < TARGET_MAX_ERROR_CM
-            and row["flips"] == 0 and row["hits"] == 0)
+    """A summary row (evaluation.summarize) at the accuracy target (metrics.at_target)."""
+    return bool(at_target(row["mean_error_pct"] / 100, row["max_error_cm"] / 100, row["flips"],
+                          row["hits"]))
 
 
 def _cm(value, spec: str = ".0f") -> str:

@@ -92,7 +92,7 @@ def summarize(episodes: list[Episode]) -> list[dict]:
     for ep in episodes:
         groups.setdefault(ep.task, []).append(ep)
     rows = []
-    for task in sorted(groups, key=lambda t: (t.kind, t.distance, t.height, t.depth, t.obstacle_x)):
+    for task in sorted(groups, key=dataclasses.astuple):  # kind, distance, height, depth, x
         eps = groups[task]
         err = np.array([e.metrics.error_cm for e in eps])
         rows.append({"type": task.kind, "distance_m": task.distance, "height_m": task.height,

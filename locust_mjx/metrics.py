@@ -41,15 +41,20 @@ class JumpMetrics:
         return asdict(self)
 
 
+def at_target(mean_error_fraction, max_error_m, flips, hits=0):
+    """The accuracy target of a task, from its episodes: mean landing error under 3% of the
+    distance, every landing under 3 cm, no flip, no torso hit (scalars or arrays, one per task)."""
+    return ((np.asarray(mean_error_fraction) < SUCCESS_ERROR)
+            & (np.asarray(max_error_m) < TARGET_MAX_ERROR) & (np.asarray(flips) == 0)
+            & (np.asarray(hits) == 0))
+
+
 def tasks_at_target(error_m, flipped, distances) -> tuple[np.ndarray, np.ndarray]:
     """Per task, from its episodes (rows of ``error_m`` and ``flipped``, one row a task of target
-    distance ``distances[i]``, all in m): the mean landing error, and whether the task is at the
-    accuracy target (mean under 3% of the distance, every episode under 3 cm, no flip)."""
+    distance ``distances[i]``, all in m): the mean landing error, and :func:`at_target`."""
     error_m, flipped = np.asarray(error_m), np.asarray(flipped)
     mean = error_m.mean(axis=1)
-    ok = ((mean < SUCCESS_ERROR * np.asarray(distances)) & (error_m.max(axis=1) < TARGET_MAX_ERROR)
-          & (flipped.sum(axis=1) == 0))
-    return mean, ok
+    return mean, at_target(mean / np.asarray(distances), error_m.max(axis=1), flipped.sum(axis=1))
 
 
 def first_time(t: np.ndarray, mask: np.ndarray) -> float:
