@@ -149,6 +149,7 @@ def test_sac_variants_parse_and_name_mistakes():
     assert parse_sac_variant("baseline") == ({}, None)
     assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=highest") == (
         {"hidden": (128, 64), "batch_size": 2048}, "highest")
+    assert parse_sac_variant("precision=bfloat16") == ({}, "bfloat16")
     for bad in ("batch=2048", "batch_size=big", "precision=int8", "hidden"):
         with pytest.raises(ValueError, match="is not one of num_envs"):
             parse_sac_variant(bad)

@@ -12,7 +12,7 @@ SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "
 # sac_variants compiles a training epoch per variant: asked for by name, not run by default
 DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-1]
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
-                        "precision=highest", "num_envs=8192"]
+                        "precision=highest", "precision=bfloat16", "num_envs=8192"]
 DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
                     "solver=cg", "timestep=0.002"]
 
@@ -96,7 +96,7 @@ class BenchConfig:
     """solver section: the MJX batch each variant is timed at"""
     sac_variants: list[str] = field(default_factory=lambda: list(DEFAULT_SAC_VARIANTS))
     """sac_variants section: changes to --sac.* (KEY=VALUE[,...]: num_envs, steps_per_epoch,
-    updates_per_step, batch_size, hidden=WxW, precision=default/high/highest; the first
+    updates_per_step, batch_size, hidden=WxW, precision=default/high/highest/bfloat16; the first
     is the reference of the speed ratios, ``baseline`` the preset unchanged)"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)

@@ -3,9 +3,11 @@
 A variant is ``key=value[,key=value...]`` over the benchmark's SAC settings: ``num_envs``,
 ``steps_per_epoch``, ``updates_per_step``, ``batch_size``, ``hidden`` (widths joined by ``x``,
 e.g. ``hidden=128x128``), and ``precision``, JAX's default matmul precision level while the
-epoch is traced (``default``, ``high``, ``highest``; the networks stay float32). JAX documents
-``default`` as the fastest the backend offers for float32 (TF32 products on recent NVIDIA GPUs)
-and ``highest`` as full float32. ``baseline`` is the preset as it is. Each row is the ``sac`` section's
+epoch is traced (``default``, ``high``, ``highest``, ``bfloat16``; parameters, optimiser state
+and replay stay float32). JAX documents ``default`` as the fastest the backend offers for float32
+(TF32 products on recent NVIDIA GPUs), ``highest`` as full float32, and ``bfloat16`` as one
+bfloat16 product per matmul: the cheapest network dtype short of storing bfloat16 weights.
+``baseline`` is the preset as it is. Each row is the ``sac`` section's
 measurement (:func:`sac_rates.sac_section`), and ``speed_vs_first`` compares it with the first
 row. A variant that is faster but trains worse is no win: check its learning before adopting it.
 """
@@ -21,7 +23,7 @@ from locust_mjx.bench.config import SacBench
 from locust_mjx.bench.sac_rates import resolve, sac_section
 
 INT_KEYS = ("num_envs", "steps_per_epoch", "updates_per_step", "batch_size")
-PRECISIONS = ("default", "high", "highest")
+PRECISIONS = ("default", "high", "highest", "bfloat16")
 
 
 def parse_sac_variant(text: str) -> tuple[dict, str | None]:
