@@ -27,12 +27,15 @@ class PolicyError(ValueError):
 
 
 def export_policy(directory: Path, actor_params, normalizer, net: NetworkConfig,
-                  env_config: dict) -> Path:
+                  env_config: dict, selected: dict | None = None) -> Path:
+    """Write the policy; ``selected`` (kept in ``policy.json``) says why this one was chosen."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     payload = {"actor": actor_params, "obs_mean": normalizer.mean, "obs_var": normalizer.var}
     (directory / PARAMS_NAME).write_bytes(serialization.to_bytes(jax.device_get(payload)))
     meta = {"format": FORMAT, "network": net.to_json(), "env": env_config}
+    if selected is not None:
+        meta["selected"] = selected
     (directory / JSON_NAME).write_text(json.dumps(meta, indent=2))
     return directory
 

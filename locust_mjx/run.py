@@ -28,6 +28,23 @@ from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
 CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
+# the policy of the best in-training evaluation so far, beside the latest one in policy/
+BEST_DIR = "policy-best"
+BEST_KEYS = ("epoch", "env_steps", "eval/tasks_at_target", "eval/worst_task_error_cm",
+             "eval/landing_error_cm", "eval/max_landing_error_cm", "eval/flips")
+
+
+def eval_score(metrics: dict) -> tuple[float, float]:
+    """Higher is better: more eval tasks at the accuracy target, then a smaller worst task error."""
+    return metrics["eval/tasks_at_target"], -metrics["eval/worst_task_error_cm"]
+
+
+def best_so_far(run_dir: Path) -> tuple[float, float] | None:
+    """The score of the run's ``policy-best/``, or None where it has none."""
+    path = run_dir / BEST_DIR / "policy.json"
+    if not path.is_file():
+        return None
+    return eval_score(json.loads(path.read_text())["selected"])
 
 
 def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
@@ -192,6 +209,8 @@ class Run:
                 last = epoch == epochs or out_of_time
                 if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
                     metrics.update(self.evaluate(carry))
+                    if self.main_process:
+                        self.keep_if_best(carry, metrics)
                 if epoch % cfg.checkpoint_every == 0 or last:
                     self.checkpoints.save(epoch, self.trainer.to_saved(carry))
                     if self.main_process:
@@ -228,9 +247,18 @@ class Run:
             path.write_text("".join(json.dumps(r) + "\n" for r in kept))
         return float(kept[-1]["wall_s"]) if kept else 0.0
 
-    def export(self, carry) -> Path:
-        return export_policy(self.run_dir / "policy", carry.sac.params.actor, carry.sac.normalizer,
-                             self.net, to_json(self.cfg.env))
+    def export(self, carry, directory: str = "policy", selected: dict | None = None) -> Path:
+        return export_policy(self.run_dir / directory, carry.sac.params.actor, carry.sac.normalizer,
+                             self.net, to_json(self.cfg.env), selected)
+
+    def keep_if_best(self, carry, metrics: dict) -> None:
+        """Export to ``policy-best/`` when this evaluation beats every earlier one of the run.
+
+        Off-policy training moves the greedy policy between evaluations (the landing error can
+        double from one to the next), so the latest policy is not the best one the run made."""
+        best = best_so_far(self.run_dir)
+        if best is None or eval_score(metrics) > best:
+            self.export(carry, BEST_DIR, {k: metrics[k] for k in BEST_KEYS})
 
     def _log(self, writer, log, metrics: dict) -> None:
         if writer is None:

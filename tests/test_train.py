@@ -10,7 +10,7 @@ import pytest
 
 from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.policy import Policy, PolicyError
-from locust_mjx.run import Run, prepare_run_dir
+from locust_mjx.run import BEST_KEYS, Run, eval_score, prepare_run_dir
 from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
 
 
@@ -37,6 +37,11 @@ def test_smoke_preset_end_to_end(smoke_run):
     policy = Policy(smoke_run)  # a run directory loads its exported policy
     action = policy(np.zeros((3, 62), np.float32))
     assert action.shape == (3, 9) and np.all(np.abs(action) <= 1)
+    # the one evaluation is the best so far: policy-best is that same policy, and says so
+    best = json.loads((smoke_run / "policy-best" / "policy.json").read_text())["selected"]
+    assert best == {k: rows[-1][k] for k in BEST_KEYS}
+    assert ((smoke_run / "policy-best" / "policy.msgpack").read_bytes()
+            == (smoke_run / "policy" / "policy.msgpack").read_bytes())
 
 
 @pytest.mark.timeout(900)
@@ -56,6 +61,11 @@ def test_resume_continues_exactly(tmp_path):
     assert rows[2]["wall_s"] < 1e6
     orphans = tmp_path / "b" / "metrics.orphaned-2.jsonl"
     assert json.loads(orphans.read_text()) == killed
+    # policy-best is the best evaluation of the log, across the resume
+    evals = [r for r in rows if "eval/worst_task_error_cm" in r]
+    assert [r["epoch"] for r in evals] == [2, 3]
+    best = json.loads((tmp_path / "b" / "policy-best" / "policy.json").read_text())["selected"]
+    assert best["epoch"] == max(evals, key=eval_score)["epoch"]
     like = straight.trainer.init(jax.random.PRNGKey(0))
     a = Checkpointer(tmp_path / "a" / "checkpoints").restore(like)
     b_checkpoints = Checkpointer(tmp_path / "b" / "checkpoints")
@@ -174,3 +184,10 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
     (snap / "agent.msgpack").write_bytes(b"\x00garbage")
     with pytest.raises(SnapshotError, match="corrupt"):
         load_snapshot(snap, state, algo="sac", network=env_net.to_json())
+
+
+def test_eval_score_ranks_tasks_at_target_before_the_worst_error():
+    def m(at, worst):
+        return {"eval/tasks_at_target": at, "eval/worst_task_error_cm": worst}
+
+    assert eval_score(m(2, 9.0)) > eval_score(m(1, 1.0)) > eval_score(m(1, 2.0))

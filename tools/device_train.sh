@@ -7,8 +7,9 @@
 #
 # A RUN_DIR that holds a run is resumed; otherwise a new run starts there with the arguments
 # (e.g. `gpu --warm-start results/x --total-env-steps 200000000`). What is needed to go on
-# elsewhere comes back under $OUT: the policy, the learner snapshot (agent/), metrics, config and
-# the log's last lines. The 2 GB checkpoint stays on the machine for a --resume in the next call.
+# elsewhere comes back under $OUT as run.tgz: the latest and the best-evaluated policy (policy/,
+# policy-best/), the learner snapshot (agent/), metrics.jsonl and config.json; beside it card.txt
+# and the log's last lines. The 2 GB checkpoint stays on the machine for a --resume in the next call.
 set -euo pipefail
 run_dir=${1:?RUN_DIR}; minutes=${2:?MINUTES}; shift 2
 out=${OUT:?set by the device tool}
@@ -26,8 +27,9 @@ fi
 status=0
 python3 train.py "${args[@]}" --time-limit-min "$minutes" > /tmp/train.log 2>&1 || status=$?
 { tr '\r' '\n' < /tmp/train.log | grep -v '^ *$' || true; } | tail -20 > "$out/train.log"
-for f in policy/policy.msgpack policy/policy.json agent/agent.msgpack agent/agent.json \
-         metrics.jsonl config.json; do
-    if [ -f "$run_dir/$f" ]; then cp "$run_dir/$f" "$out/"; fi
+keep=()
+for f in policy policy-best agent metrics.jsonl config.json; do
+    if [ -e "$run_dir/$f" ]; then keep+=("$f"); fi
 done
+if [ ${#keep[@]} -gt 0 ]; then tar -czf "$out/run.tgz" -C "$run_dir" "${keep[@]}"; fi
 exit $status
