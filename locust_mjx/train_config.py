@@ -134,8 +134,9 @@ CPU = TrainConfig(
     # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
     onpolicy=OnPolicyConfig(num_envs=32), ppo=PPOConfig(num_envs=32, batch_size=32))
 GPU = TrainConfig(
-    total_env_steps=50_000_000, eval_every=10, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
-    eval_seeds=4,
+    # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
+    total_env_steps=50_000_000, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
+    eval_seeds=8,
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
                                                                critic_lr=1e-3),
