@@ -19,7 +19,7 @@ from locust_mjx.features import OBS_SIZE
 from locust_mjx.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants",
+TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -27,6 +27,8 @@ TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_varia
         "--solver-variants", "baseline", "iterations=1,solver=cg", "--solver-envs", "8",
         # the smoke preset's own widths: the same compiled epoch as the sac section's
         "--sac-variants", "baseline", "hidden=32x32",
+        # a real XLA flag, and one XLA refuses: the child process fails and the row says so
+        "--xla-flag-variants", "baseline", "xla_backend_optimization_level=1", "no_such_xla_flag=1",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
 
@@ -141,6 +143,30 @@ def test_sac_variants_are_timed_side_by_side(bench):
     assert base["hidden"] == same["hidden"] == [32, 32] and base["num_envs"] == 8
     assert positive(same["env_steps_per_s"]) and positive(same["grad_steps_per_s"])
     assert "SAC variant" in bench[1]
+
+
+@pytest.mark.timeout(900)
+def test_xla_flag_variants_run_in_their_own_process(bench):
+    base, level, unknown = bench[0]["xla_flags"]
+    assert base["speed_vs_first"] == 1.0 and positive(level["speed_vs_first"])
+    assert level["flags"] == "--xla_backend_optimization_level=1"
+    # the child saw the variant's flag after the parent's (the CPU scheduler flag every process
+    # gets, and the test suite's own); XLA takes the last of a repeated flag
+    assert level["xla_flags_seen"] == base["xla_flags_seen"] + " --xla_backend_optimization_level=1"
+    assert "concurrency_optimized_scheduler=false" in base["xla_flags_seen"]
+    assert base["num_envs"] == level["num_envs"] == 8
+    assert "no_such_xla_flag" in unknown["failed"] and "speed_vs_first" not in unknown
+    assert "SAC under XLA flags" in bench[1]
+
+
+def test_xla_flag_variants_name_mistakes():
+    from locust_mjx.bench.xla_flags import variant_flags
+
+    assert variant_flags("baseline") == ""
+    assert variant_flags("a=1,b=true") == "--a=1 --b=true"
+    for bad in ("--a=1", "a=1,,b=2", "a=1 b=2"):
+        with pytest.raises(ValueError, match="without dashes"):
+            variant_flags(bad)
 
 
 def test_sac_variants_parse_and_name_mistakes():

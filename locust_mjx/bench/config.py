@@ -6,13 +6,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants"]
+Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
+                  "xla_flags"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
-                                 "sac_variants")
-# sac_variants compiles a training epoch per variant: asked for by name, not run by default
-DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-1]
+                                 "sac_variants", "xla_flags")
+# sac_variants and xla_flags compile a training epoch per variant: asked for by name only
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-2]
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bfloat16", "num_envs=8192"]
+# MJX's documentation suggests the first on NVIDIA GPUs; the second overlaps transfers and compute
+DEFAULT_XLA_VARIANTS = ["baseline", "xla_gpu_triton_gemm_any=true",
+                        "xla_gpu_enable_latency_hiding_scheduler=true"]
 DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
                     "solver=cg", "timestep=0.002"]
 
@@ -71,7 +75,8 @@ class BenchConfig:
     """sections to run: mjx (env rates, reset/step compile), cpu (mujoco.rollout, CPU twin), sac
     (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory, solver
     (MjModel.opt variants: speed and accuracy), sac_variants (our SAC with one setting changed at
-    a time; only when named)"""
+    a time; only when named), xla_flags (our SAC under XLA flags, a child process each; only
+    when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -98,6 +103,9 @@ class BenchConfig:
     """sac_variants section: changes to --sac.* (KEY=VALUE[,...]: num_envs, steps_per_epoch,
     updates_per_step, batch_size, hidden=WxW, precision=default/high/highest/bfloat16; the first
     is the reference of the speed ratios, ``baseline`` the preset unchanged)"""
+    xla_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
+    """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';
+    ``baseline`` adds none; the first is the reference of the speed ratios)"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)
     compile_cache: bool = False

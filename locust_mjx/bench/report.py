@@ -79,14 +79,19 @@ def print_solver(result: dict) -> None:
               f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}")
 
 
-def print_sac_variants(result: dict) -> None:
-    if not result.get("sac_variants"):
+def print_sac_variants(result: dict, section: str = "sac_variants",
+                       title: str = "SAC variant") -> None:
+    if not result.get(section):
         return
-    print(f"{'SAC variant':<30} {'env steps/s':>12} {'grad steps/s':>12} {'x first':>8} "
+    print(f"{title:<30} {'env steps/s':>12} {'grad steps/s':>12} {'x first':>8} "
           f"{'epoch c.s':>9}")
-    for r in result["sac_variants"]:
+    for r in result[section]:
+        if "failed" in r:
+            print(f"{r['variant']:<30} failed: {r['failed']}")
+            continue
+        ratio = f"{r['speed_vs_first']:>8.2f}" if "speed_vs_first" in r else f"{'-':>8}"
         print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} {r['grad_steps_per_s']:>12,.1f} "
-              f"{r['speed_vs_first']:>8.2f} {r['epoch_compile_s']:>9.1f}")
+              f"{ratio} {r['epoch_compile_s']:>9.1f}")
 
 
 def print_rates(result: dict) -> None:
@@ -113,6 +118,7 @@ def print_report(result: dict) -> None:
     print_mjx(result)
     print_solver(result)
     print_sac_variants(result)
+    print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)
     c = result["compile"]
     print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items() if k != "envs")

@@ -29,6 +29,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
     from locust_mjx.bench.sac_rates import resolve, sac_section  # noqa: PLC0415
     from locust_mjx.bench.sac_variants import sac_variants_section  # noqa: PLC0415
     from locust_mjx.bench.solver import solver_section  # noqa: PLC0415
+    from locust_mjx.bench.xla_flags import xla_flags_section  # noqa: PLC0415
     from locust_mjx.env import LocustEnv  # noqa: PLC0415
 
     train = resolve(cfg.sac)
@@ -45,9 +46,11 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
         "solver": lambda: solver_section(cfg.solver_variants, cfg.solver_envs, cfg.steps,
                                          cfg.repeats),
         "sac_variants": lambda: sac_variants_section(cfg.sac, cfg.sac_variants, cfg.sac.repeats),
+        "xla_flags": lambda: xla_flags_section(cfg.sac, cfg.xla_flag_variants, cfg.compile_cache),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
-    for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants"):
+    for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",
+                    "xla_flags"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             result[names.get(section, section)] = steps[section]()

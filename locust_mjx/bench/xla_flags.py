@@ -1,0 +1,92 @@
+"""Our SAC's training throughput under XLA flags, one child process per variant.
+
+XLA reads ``XLA_FLAGS`` once, when the backend starts, so a flag cannot change inside one
+process: each variant runs the ``sac`` section (:func:`sac_rates.sac_section`) in a child
+``python -m locust_mjx.bench.xla_flags`` with the flags appended to the parent's
+``XLA_FLAGS``. ``baseline`` adds none, and runs in a child too, so every row pays the same start.
+A variant is flag names without their leading dashes, joined by ``,``
+(``xla_gpu_triton_gemm_any=true,xla_gpu_enable_latency_hiding_scheduler=true``). A child that
+fails (XLA aborts on a flag it does not know) gives a row with ``failed`` and its last output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from locust_mjx.bench.config import SacBench
+
+
+def variant_flags(variant: str) -> str:
+    """``"a=1,b=2"`` -> ``"--a=1 --b=2"``; ``baseline`` -> ``""``."""
+    if variant == "baseline":
+        return ""
+    names = variant.split(",")
+    if any(not n or n.startswith("-") or " " in n for n in names):
+        raise ValueError(f"xla flag variant {variant!r}: give flag names without dashes or spaces, "
+                         "joined by ',' (e.g. xla_gpu_triton_gemm_any=true), or baseline")
+    return " ".join(f"--{n}" for n in names)
+
+
+def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        spec, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
+        spec.write_text(json.dumps({"sac": dataclasses.asdict(sac), "compile_cache": compile_cache}))
+        env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip()}
+        try:
+            proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench.xla_flags", str(spec),
+                                   str(out)], env=env, capture_output=True, text=True,
+                                  timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return {"failed": f"no result within {timeout_s:.0f} s"}
+        if proc.returncode != 0 or not out.is_file():
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+            return {"failed": f"exit {proc.returncode}: " + " | ".join(tail)}
+        return json.loads(out.read_text())
+
+
+def xla_flags_section(sac: SacBench, variants: list[str], compile_cache: bool,
+                      timeout_s: float = 900.0) -> list[dict]:
+    flags = {v: variant_flags(v) for v in variants}  # every variant is checked before any runs
+    rows = []
+    for name, extra in flags.items():
+        row = {"variant": name, "flags": extra, **run_child(sac, extra, compile_cache, timeout_s)}
+        rows.append(row)
+        if "failed" in row:
+            print(f"  xla {name:<40} failed: {row['failed']}", flush=True)
+        else:
+            print(f"  xla {name:<40} {row['env_steps_per_s']:>12,.0f} env steps/s", flush=True)
+    first = rows[0].get("env_steps_per_s")
+    for r in rows:
+        if first and "env_steps_per_s" in r:
+            r["speed_vs_first"] = r["env_steps_per_s"] / first
+    return rows
+
+
+def _child(spec_path: str, out_path: str) -> None:
+    from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
+
+    configure_cpu_runtime()  # before JAX starts, as `python -m locust_mjx.bench` does
+    import jax  # noqa: PLC0415
+
+    from locust_mjx.bench.sac_rates import resolve, sac_section  # noqa: PLC0415
+
+    spec = json.loads(Path(spec_path).read_text())
+    if not spec["compile_cache"]:
+        jax.config.update("jax_enable_compilation_cache", False)
+    fields = spec["sac"]
+    if fields.get("hidden") is not None:
+        fields["hidden"] = tuple(fields["hidden"])
+    sac = SacBench(**fields)
+    row = sac_section(resolve(sac), sac.repeats)
+    row["xla_flags_seen"] = os.environ.get("XLA_FLAGS", "")
+    Path(out_path).write_text(json.dumps(row))
+
+
+if __name__ == "__main__":
+    _child(*sys.argv[1:])
