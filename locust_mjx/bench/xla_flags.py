@@ -3,7 +3,8 @@
 XLA reads ``XLA_FLAGS`` once, when the backend starts, so a flag cannot change inside one
 process: each variant runs the ``sac`` section (:func:`sac_rates.sac_section`) in a child
 ``python -m locust_mjx.bench.xla_flags`` with the flags appended to the parent's
-``XLA_FLAGS``. ``baseline`` adds none, and runs in a child too, so every row pays the same start.
+``XLA_FLAGS``. ``baseline`` adds none, and runs in a child too, so every row pays the same start
+and allocates GPU memory the same way (as it goes: the parent holds JAX's preallocation).
 A variant is flag names without their leading dashes, joined by ``,``
 (``xla_gpu_triton_gemm_any=true,xla_gpu_enable_latency_hiding_scheduler=true``). A child that
 fails (XLA aborts on a flag it does not know) gives a row with ``failed`` and its last output.
@@ -37,7 +38,10 @@ def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) 
     with tempfile.TemporaryDirectory() as tmp:
         spec, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
         spec.write_text(json.dumps({"sac": dataclasses.asdict(sac), "compile_cache": compile_cache}))
-        env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip()}
+        # the parent already holds JAX's preallocated share of the GPU: the child allocates as it
+        # goes, in what is left (baseline too, so the rows compare like with like)
+        env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip(),
+               "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
         try:
             proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench.xla_flags", str(spec),
                                    str(out)], env=env, capture_output=True, text=True,
