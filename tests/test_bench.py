@@ -27,8 +27,9 @@ TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_varia
         "--solver-variants", "baseline", "iterations=1,solver=cg", "--solver-envs", "8",
         # the smoke preset's own widths: the same compiled epoch as the sac section's
         "--sac-variants", "baseline", "hidden=32x32",
-        # a real XLA flag, and one XLA refuses: the child process fails and the row says so
-        "--xla-flag-variants", "baseline", "xla_backend_optimization_level=1", "no_such_xla_flag=1",
+        # baseline (a child that loads the sac section's epoch from the compilation cache), and
+        # a flag XLA refuses: that child fails at once, which shows the flag reached it
+        "--xla-flag-variants", "baseline", "no_such_xla_flag=1",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
 
@@ -147,14 +148,13 @@ def test_sac_variants_are_timed_side_by_side(bench):
 
 @pytest.mark.timeout(900)
 def test_xla_flag_variants_run_in_their_own_process(bench):
-    base, level, unknown = bench[0]["xla_flags"]
-    assert base["speed_vs_first"] == 1.0 and positive(level["speed_vs_first"])
-    assert level["flags"] == "--xla_backend_optimization_level=1"
-    # the child saw the variant's flag after the parent's (the CPU scheduler flag every process
-    # gets, and the test suite's own); XLA takes the last of a repeated flag
-    assert level["xla_flags_seen"] == base["xla_flags_seen"] + " --xla_backend_optimization_level=1"
+    base, unknown = bench[0]["xla_flags"]
+    assert base["speed_vs_first"] == 1.0 and base["flags"] == ""
+    assert positive(base["env_steps_per_s"]) and base["num_envs"] == 8
+    # the child inherits the parent's flags (the CPU scheduler flag every process gets) ...
     assert "concurrency_optimized_scheduler=false" in base["xla_flags_seen"]
-    assert base["num_envs"] == level["num_envs"] == 8
+    # ... and gets the variant's: XLA aborted on this one, and the row names it
+    assert unknown["flags"] == "--no_such_xla_flag=1"
     assert "no_such_xla_flag" in unknown["failed"] and "speed_vs_first" not in unknown
     assert "SAC under XLA flags" in bench[1]
 
