@@ -101,10 +101,11 @@ def print_rates(result: dict) -> None:
             ("CPU twin env (Python), 1 thread", _get(result, "cpu", "twin")),
             ("our SAC (training)", result.get("sac")), ("brax SAC (training)", result.get("brax_sac")),
             ("SB3 SAC (training, 1 env)", result.get("sb3_sac"))]
+    rows = [(name, row) for name, row in rows if row is not None]
+    if not rows:
+        return
     print(f"{'':<36} {'env steps/s':>12} {'physics/s':>13} {'grad steps/s':>12}")
     for name, row in rows:
-        if row is None:
-            continue
         if "skipped" in row:
             print(f"{name:<36} skipped: {row['skipped']}")
             continue
@@ -120,12 +121,16 @@ def print_report(result: dict) -> None:
     print_sac_variants(result)
     print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)
-    c = result["compile"]
-    print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items() if k != "envs")
-          + f" (reset/step at {c['envs']} envs)")
+    # a run of a few sections leaves most summary numbers unmeasured: print only the measured
+    c = {k: v for k, v in result.get("compile", {}).items() if k != "envs" and v is not None}
+    if c:
+        print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items())
+              + f" (reset/step at {result['compile']['envs']} envs)")
     if "memory" in result:
         print("memory B: " + ", ".join(f"{k} {_fmt(v)}" for k, v in result["memory"].items()))
-    print("ratios: " + ", ".join(f"{k} {_fmt(v, '.3g')}" for k, v in result["ratios"].items()))
+    ratios = {k: v for k, v in result.get("ratios", {}).items() if v is not None}
+    if ratios:
+        print("ratios: " + ", ".join(f"{k} {_fmt(v, '.3g')}" for k, v in ratios.items()))
 
 
 def finite_or_none(tree):
