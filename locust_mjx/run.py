@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 import time
 from pathlib import Path
@@ -31,12 +32,16 @@ CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
 # the policy of the best in-training evaluation so far, beside the latest one in policy/
 BEST_DIR = "policy-best"
 BEST_KEYS = ("epoch", "env_steps", "eval/tasks_at_target", "eval/worst_task_error_cm",
-             "eval/landing_error_cm", "eval/max_landing_error_cm", "eval/flips")
+             "eval/landing_error_cm", "eval/max_landing_error_cm", "eval/flips", "eval/nonfinite")
 
 
 def eval_score(metrics: dict) -> tuple[float, float]:
-    """Higher is better: more eval tasks at the accuracy target, then a smaller worst task error."""
-    return metrics["eval/tasks_at_target"], -metrics["eval/worst_task_error_cm"]
+    """Higher is better: more eval tasks at the accuracy target, then a smaller worst task error.
+    An evaluation with a diverged episode, or without a finite error, ranks below every other."""
+    worst = metrics["eval/worst_task_error_cm"]
+    if metrics.get("eval/nonfinite", 0) > 0 or not math.isfinite(worst):
+        return -math.inf, -math.inf
+    return metrics["eval/tasks_at_target"], -worst
 
 
 def best_so_far(run_dir: Path) -> tuple[float, float] | None:
@@ -44,7 +49,11 @@ def best_so_far(run_dir: Path) -> tuple[float, float] | None:
     path = run_dir / BEST_DIR / "policy.json"
     if not path.is_file():
         return None
-    return eval_score(json.loads(path.read_text())["selected"])
+    try:
+        return eval_score(json.loads(path.read_text())["selected"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{path} is corrupt or has no 'selected' block ({err!r}): move "
+                         f"{path.parent} aside to let this run choose its best policy again") from err
 
 
 def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
@@ -168,9 +177,11 @@ class Run:
         # evaluation is small: one local device runs it, whatever the training layout
         sac = jax.device_put(carry.sac, jax.local_devices()[0])
         out = jax.device_get(self._evaluate(sac, jax.random.PRNGKey(self.cfg.seed + 1)))
-        dist = np.asarray(out["distance"])
+        dist, bad = np.asarray(out["distance"]), np.asarray(out["nonfinite"]) > 0
         shape = (len(self.cfg.eval_tasks), self.cfg.eval_seeds)  # episodes are task-major
-        per_task, at_target = tasks_at_target(dist.reshape(shape), np.reshape(out["flipped"], shape),
+        # a diverged episode is no landing: it counts against its task like a flip
+        failed = np.asarray(out["flipped"]) + bad
+        per_task, at_target = tasks_at_target(dist.reshape(shape), failed.reshape(shape),
                                               [t.distance for t in self.cfg.eval_tasks])
         return {"eval/return": float(np.mean(out["return"])),
                 "eval/landing_error_cm": float(np.mean(dist) * 100),
@@ -178,10 +189,13 @@ class Run:
                 "eval/worst_task_error_cm": float(np.max(per_task) * 100),
                 "eval/tasks_at_target": float(np.sum(at_target)),
                 "eval/flips": float(np.sum(out["flipped"])),
+                "eval/nonfinite": float(np.sum(bad)),
                 "eval/settled": float(np.mean(out["settled"]))}
 
     def train(self) -> Path:
         cfg, t_start = self.cfg, time.perf_counter()
+        # read before any training, so that a damaged policy-best/ stops a resume at once
+        self._best = best_so_far(self.run_dir) if self.main_process else None
         carry, epoch, wall_before = self._start()
         epochs = cfg.epochs()
         log_here = self.main_process
@@ -255,10 +269,22 @@ class Run:
         """Export to ``policy-best/`` when this evaluation beats every earlier one of the run.
 
         Off-policy training moves the greedy policy between evaluations (the landing error can
-        double from one to the next), so the latest policy is not the best one the run made."""
-        best = best_so_far(self.run_dir)
-        if best is None or eval_score(metrics) > best:
-            self.export(carry, BEST_DIR, {k: metrics[k] for k in BEST_KEYS})
+        double from one to the next), so the latest policy is not the best one the run made.
+        The new export is written beside the old one and swapped in, so a run killed mid-write
+        keeps a complete ``policy-best/``."""
+        score = eval_score(metrics)
+        if score[0] == -math.inf or (self._best is not None and score <= self._best):
+            return
+        best, tmp, old = (self.run_dir / name for name in (BEST_DIR, BEST_DIR + ".tmp",
+                                                           BEST_DIR + ".old"))
+        for leftover in (tmp, old):
+            shutil.rmtree(leftover, ignore_errors=True)
+        self.export(carry, tmp.name, {k: metrics[k] for k in BEST_KEYS})
+        if best.exists():
+            best.rename(old)
+        tmp.rename(best)
+        shutil.rmtree(old, ignore_errors=True)
+        self._best = score
 
     def _log(self, writer, log, metrics: dict) -> None:
         if writer is None:

@@ -237,7 +237,8 @@ def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) ->
     """Deterministic episodes of a batch of tasks (a batched :class:`Task`) in the MJX env.
 
     Per task: return, and at the episode's end (its first done, or the time limit) the distance
-    to the target, flipped and settled.
+    to the target, flipped, settled, and nonfinite (the physics diverged: the env ends such an
+    episode with zeroed metrics, so its distance says nothing).
     """
     n = tasks.kind.shape[0]
     s0 = jax.vmap(env.reset_with_task)(jax.random.split(key, n), tasks)
@@ -246,12 +247,12 @@ def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) ->
         s, ret, alive, final = carry
         s = jax.vmap(env.step)(s, sac.act(state, s.obs, None, deterministic=True))
         ret = ret + alive * s.reward
-        end = {k: s.metrics[k] for k in ("distance", "flipped", "settled")}
+        end = {k: s.metrics[k] for k in ("distance", "flipped", "settled", "nonfinite")}
         final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, end)
         return (s, ret, alive * (1.0 - s.done), final), ()
 
     zeros = jnp.zeros(n)
-    final = {"distance": zeros, "flipped": zeros, "settled": zeros}
+    final = {"distance": zeros, "flipped": zeros, "settled": zeros, "nonfinite": zeros}
     (_, ret, _, final), _ = jax.lax.scan(body, (s0, zeros, jnp.ones(n), final), None,
                                          length=episode_length)
     return {"return": ret, **final}

@@ -151,8 +151,8 @@ def test_xla_flag_variants_run_in_their_own_process(bench):
     base, unknown = bench[0]["xla_flags"]
     assert base["speed_vs_first"] == 1.0 and base["flags"] == ""
     assert positive(base["env_steps_per_s"]) and base["num_envs"] == 8
-    # the child inherits the parent's flags (the CPU scheduler flag every process gets) ...
-    assert "concurrency_optimized_scheduler=false" in base["xla_flags_seen"]
+    # the child inherits the parent's flags (this one only the test suite sets, tests/conftest.py) ...
+    assert "--xla_backend_optimization_level=0" in base["xla_flags_seen"]
     # ... and gets the variant's: XLA aborted on this one, and the row names it
     assert unknown["flags"] == "--no_such_xla_flag=1"
     assert "no_such_xla_flag" in unknown["failed"] and "speed_vs_first" not in unknown
@@ -175,8 +175,8 @@ def test_sac_variants_parse_and_name_mistakes():
     assert parse_sac_variant("baseline") == ({}, None)
     assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=highest") == (
         {"hidden": (128, 64), "batch_size": 2048}, "highest")
-    assert parse_sac_variant("precision=bfloat16") == ({}, "bfloat16")
-    for bad in ("batch=2048", "batch_size=big", "precision=int8", "hidden"):
+    assert parse_sac_variant("precision=bf16") == ({}, "bf16")
+    for bad in ("batch=2048", "batch_size=big", "precision=int8", "precision=bfloat16", "hidden"):
         with pytest.raises(ValueError, match="is not one of num_envs"):
             parse_sac_variant(bad)
     # an override reaches the trainer's settings (the bench run above only repeats the preset)

@@ -54,7 +54,8 @@ def test_resume_continues_exactly(tmp_path):
     log = tmp_path / "b" / "metrics.jsonl"
     killed = {"epoch": 3, "env_steps": 0, "wall_s": 1e6}
     log.write_text(log.read_text() + json.dumps(killed) + "\n")
-    Run(dataclasses.replace(tiny(None, 3), resume=tmp_path / "b")).train()
+    again = Run(dataclasses.replace(tiny(None, 3), resume=tmp_path / "b"))
+    again.train()
     rows = [json.loads(line) for line in log.read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [1, 2, 3]
     assert rows[2]["wall_s"] > rows[1]["wall_s"] > rows[0]["wall_s"]  # wall-clock keeps counting
@@ -64,8 +65,9 @@ def test_resume_continues_exactly(tmp_path):
     # policy-best is the best evaluation of the log, across the resume
     evals = [r for r in rows if "eval/worst_task_error_cm" in r]
     assert [r["epoch"] for r in evals] == [2, 3]
-    best = json.loads((tmp_path / "b" / "policy-best" / "policy.json").read_text())["selected"]
-    assert best["epoch"] == max(evals, key=eval_score)["epoch"]
+    best_json = tmp_path / "b" / "policy-best" / "policy.json"
+    assert json.loads(best_json.read_text())["selected"]["epoch"] == max(evals, key=eval_score)["epoch"]
+    check_policy_best_is_kept_only_for_a_better_evaluation(again, best_json)
     like = straight.trainer.init(jax.random.PRNGKey(0))
     a = Checkpointer(tmp_path / "a" / "checkpoints").restore(like)
     b_checkpoints = Checkpointer(tmp_path / "b" / "checkpoints")
@@ -74,6 +76,26 @@ def test_resume_continues_exactly(tmp_path):
     for x, y in zip(jax.tree.leaves(a.sac), jax.tree.leaves(b.sac), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     np.testing.assert_array_equal(np.asarray(a.buffer.data.obs), np.asarray(b.buffer.data.obs))
+
+
+def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: Path):
+    carry = run.trainer.init(jax.random.PRNGKey(0))
+    before = best_json.read_text()
+    fake = {k: 0.0 for k in BEST_KEYS}
+    run.keep_if_best(carry, {**fake, "epoch": 98, "eval/worst_task_error_cm": 1e9})  # worse
+    # every task at target, but an episode diverged (its zeroed metrics look like a landing)
+    run.keep_if_best(carry, {**fake, "epoch": 97, "eval/tasks_at_target": 12.0,
+                             "eval/nonfinite": 1.0})
+    assert best_json.read_text() == before
+    run.keep_if_best(carry, {**fake, "epoch": 99, "eval/tasks_at_target": 12.0,
+                             "eval/worst_task_error_cm": 0.5})
+    assert json.loads(best_json.read_text())["selected"]["epoch"] == 99
+    assert sorted(p.name for p in best_json.parents[1].glob("policy-best*")) == ["policy-best"]
+    assert Policy(best_json.parent)(np.zeros((1, 62), np.float32)).shape == (1, 9)
+    # a damaged policy-best/ stops a resume before it trains, and names the file
+    best_json.write_text("{")
+    with pytest.raises(ValueError, match="policy-best/policy.json is corrupt"):
+        Run(dataclasses.replace(run.cfg, resume=run.run_dir)).train()
 
 
 def test_existing_run_dir_is_not_overwritten(tmp_path):
@@ -191,3 +213,6 @@ def test_eval_score_ranks_tasks_at_target_before_the_worst_error():
         return {"eval/tasks_at_target": at, "eval/worst_task_error_cm": worst}
 
     assert eval_score(m(2, 9.0)) > eval_score(m(1, 1.0)) > eval_score(m(1, 2.0))
+    # a diverged episode, or a non-finite error, ranks below any real evaluation
+    assert eval_score({**m(12, 0.1), "eval/nonfinite": 1.0}) < eval_score(m(0, 1e6))
+    assert eval_score(m(0, float("nan"))) < eval_score(m(0, 1e6))

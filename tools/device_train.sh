@@ -31,5 +31,7 @@ keep=()
 for f in policy policy-best agent metrics.jsonl config.json; do
     if [ -e "$run_dir/$f" ]; then keep+=("$f"); fi
 done
-if [ ${#keep[@]} -gt 0 ]; then tar -czf "$out/run.tgz" -C "$run_dir" "${keep[@]}"; fi
+if [ ${#keep[@]} -gt 0 ]; then
+    tar -czf "$out/run.tgz" -C "$run_dir" "${keep[@]}" || echo "run.tgz: tar failed" >&2
+fi
 exit $status

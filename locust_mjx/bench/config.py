@@ -13,8 +13,9 @@ SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "
 # sac_variants and xla_flags compile a training epoch per variant: asked for by name only
 DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-2]
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
-                        "precision=highest", "precision=bfloat16", "num_envs=8192"]
-# MJX's documentation suggests the first on NVIDIA GPUs; the second overlaps transfers and compute
+                        "precision=highest", "precision=bf16", "num_envs=8192"]
+# MJX's documentation suggests the first on NVIDIA GPUs; the second reorders the schedule to hide
+# the latency of asynchronous operations (mostly collectives: little to hide on one GPU)
 DEFAULT_XLA_VARIANTS = ["baseline", "xla_gpu_triton_gemm_any=true",
                         "xla_gpu_enable_latency_hiding_scheduler=true"]
 DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
@@ -101,7 +102,7 @@ class BenchConfig:
     """solver section: the MJX batch each variant is timed at"""
     sac_variants: list[str] = field(default_factory=lambda: list(DEFAULT_SAC_VARIANTS))
     """sac_variants section: changes to --sac.* (KEY=VALUE[,...]: num_envs, steps_per_epoch,
-    updates_per_step, batch_size, hidden=WxW, precision=default/high/highest/bfloat16; the first
+    updates_per_step, batch_size, hidden=WxW, precision=default/high/highest/bf16; the first
     is the reference of the speed ratios, ``baseline`` the preset unchanged)"""
     xla_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
     """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';

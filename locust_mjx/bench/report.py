@@ -124,8 +124,9 @@ def print_report(result: dict) -> None:
     # a run of a few sections leaves most summary numbers unmeasured: print only the measured
     c = {k: v for k, v in result.get("compile", {}).items() if k != "envs" and v is not None}
     if c:
+        envs = result["compile"]["envs"]
         print("compile s: " + ", ".join(f"{k} {_fmt(v, '.1f')}" for k, v in c.items())
-              + f" (reset/step at {result['compile']['envs']} envs)")
+              + (f" (reset/step at {envs} envs)" if envs is not None else ""))
     if "memory" in result:
         print("memory B: " + ", ".join(f"{k} {_fmt(v)}" for k, v in result["memory"].items()))
     ratios = {k: v for k, v in result.get("ratios", {}).items() if v is not None}

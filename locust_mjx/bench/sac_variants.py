@@ -3,10 +3,11 @@
 A variant is ``key=value[,key=value...]`` over the benchmark's SAC settings: ``num_envs``,
 ``steps_per_epoch``, ``updates_per_step``, ``batch_size``, ``hidden`` (widths joined by ``x``,
 e.g. ``hidden=128x128``), and ``precision``, JAX's default matmul precision level while the
-epoch is traced (``default``, ``high``, ``highest``, ``bfloat16``; parameters, optimiser state
-and replay stay float32). JAX documents ``default`` as the fastest the backend offers for float32
-(TF32 products on recent NVIDIA GPUs), ``highest`` as full float32, and ``bfloat16`` as one
-bfloat16 product per matmul: the cheapest network dtype short of storing bfloat16 weights.
+epoch is traced (``default``, ``high``, ``highest``, or ``bf16``: JAX's dot algorithm
+``BF16_BF16_F32``, bfloat16 inputs with float32 accumulation; parameters, optimiser state and
+replay stay float32). JAX documents ``default`` as the fastest the backend offers for float32
+(TF32 products on recent NVIDIA GPUs) and ``highest`` as full float32. JAX's own ``bfloat16``
+precision name is an alias of ``default``, not bfloat16 products, hence ``bf16`` here.
 ``baseline`` is the preset as it is. Each row is the ``sac`` section's
 measurement (:func:`sac_rates.sac_section`), and ``speed_vs_first`` compares it with the first
 row. A variant that is faster but trains worse is no win: check its learning before adopting it.
@@ -23,7 +24,8 @@ from locust_mjx.bench.config import SacBench
 from locust_mjx.bench.sac_rates import resolve, sac_section
 
 INT_KEYS = ("num_envs", "steps_per_epoch", "updates_per_step", "batch_size")
-PRECISIONS = ("default", "high", "highest", "bfloat16")
+# our names -> jax.default_matmul_precision's
+PRECISIONS = {"default": "default", "high": "high", "highest": "highest", "bf16": "BF16_BF16_F32"}
 
 
 def parse_sac_variant(text: str) -> tuple[dict, str | None]:
@@ -51,11 +53,14 @@ def parse_sac_variant(text: str) -> tuple[dict, str | None]:
 
 
 def sac_variants_section(base: SacBench, variants: list[str], repeats: int) -> list[dict]:
-    parsed = {v: parse_sac_variant(v) for v in variants}  # every variant is checked before any runs
+    if not variants:
+        raise ValueError("--sac-variants is empty: name at least one (e.g. baseline)")
+    parsed = [(v, *parse_sac_variant(v)) for v in variants]  # all checked before any runs
     rows = []
-    for name, (overrides, precision) in parsed.items():
+    for name, overrides, precision in parsed:
         train = resolve(dataclasses.replace(base, **overrides))
-        scope = (jax.default_matmul_precision(precision) if precision else contextlib.nullcontext())
+        scope = (jax.default_matmul_precision(PRECISIONS[precision]) if precision
+                 else contextlib.nullcontext())
         with scope:
             row = {"variant": name, "precision": precision or "default",
                    **sac_section(train, repeats)}

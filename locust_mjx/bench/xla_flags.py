@@ -56,9 +56,11 @@ def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) 
 
 def xla_flags_section(sac: SacBench, variants: list[str], compile_cache: bool,
                       timeout_s: float = 900.0) -> list[dict]:
-    flags = {v: variant_flags(v) for v in variants}  # every variant is checked before any runs
+    if not variants:
+        raise ValueError("--xla-flag-variants is empty: name at least one (e.g. baseline)")
+    flags = [(v, variant_flags(v)) for v in variants]  # all checked before any runs; repeats kept
     rows = []
-    for name, extra in flags.items():
+    for name, extra in flags:
         row = {"variant": name, "flags": extra, **run_child(sac, extra, compile_cache, timeout_s)}
         rows.append(row)
         if "failed" in row:
