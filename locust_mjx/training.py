@@ -234,25 +234,36 @@ def summarize(stats: dict, losses: dict) -> dict:
 
 
 def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) -> dict:
-    """Deterministic episodes of a batch of tasks (a batched :class:`Task`) in the MJX env.
+    """:func:`episode_ends` of the learner's deterministic policy."""
+    return episode_ends(env, lambda obs: sac.act(state, obs, None, deterministic=True), tasks, key,
+                        episode_length)
+
+
+def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
+    """Episodes of a batch of tasks (a batched :class:`Task`) in the MJX env, ``act`` mapping the
+    batch of observations to actions.
 
     Per task: return, and at the episode's end (its first done, or the time limit) the distance
-    to the target, flipped, settled, and nonfinite (the physics diverged: the env ends such an
-    episode with zeroed metrics, so its distance says nothing).
+    to the target, the signed overshoot along x (torso x minus target x), flipped, settled, and
+    nonfinite (the physics diverged: the env ends such an episode with zeroed metrics, so its
+    distance says nothing).
     """
     n = tasks.kind.shape[0]
     s0 = jax.vmap(env.reset_with_task)(jax.random.split(key, n), tasks)
 
+    def ends(s):
+        out = {k: s.metrics[k] for k in ("distance", "flipped", "settled", "nonfinite")}
+        return {**out, "overshoot": s.data.qpos[:, 0] - s.info["target_pos"][:, 0]}
+
     def body(carry, _):
         s, ret, alive, final = carry
-        s = jax.vmap(env.step)(s, sac.act(state, s.obs, None, deterministic=True))
+        s = jax.vmap(env.step)(s, act(s.obs))
         ret = ret + alive * s.reward
-        end = {k: s.metrics[k] for k in ("distance", "flipped", "settled", "nonfinite")}
-        final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, end)
+        final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, ends(s))
         return (s, ret, alive * (1.0 - s.done), final), ()
 
     zeros = jnp.zeros(n)
-    final = {"distance": zeros, "flipped": zeros, "settled": zeros, "nonfinite": zeros}
+    final = jax.tree.map(jnp.zeros_like, ends(s0))
     (_, ret, _, final), _ = jax.lax.scan(body, (s0, zeros, jnp.ones(n), final), None,
                                          length=episode_length)
     return {"return": ret, **final}

@@ -29,29 +29,18 @@ from locust_mjx.env import LocustEnv  # noqa: E402
 from locust_mjx.policy import Policy  # noqa: E402
 from locust_mjx.serialize import from_json  # noqa: E402
 from locust_mjx.tasks import FixedTask  # noqa: E402
+from locust_mjx.training import episode_ends  # noqa: E402
 
 
 def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:
     """(len(tasks) * seeds, 2): landing x minus target x, and the horizontal miss, in m."""
     env = LocustEnv(from_json(EnvConfig, policy.env_config))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
-
-    @jax.jit
-    def run(params, key):
-        s = jax.vmap(env.reset_with_task)(jax.random.split(key, batch.kind.shape[0]), batch)
-
-        def body(carry, _):
-            s, alive, final = carry
-            s = jax.vmap(env.step)(s, jax.vmap(policy._action, in_axes=(None, 0))(params, s.obs))
-            final = jnp.where(alive[:, None] > 0, s.data.qpos[:, :2], final)
-            return (s, alive * (1.0 - s.done), final), ()
-
-        init = (s, jnp.ones(batch.kind.shape[0]), s.data.qpos[:, :2])
-        (_, _, final), _ = jax.lax.scan(body, init, None, length=env.cfg.episode_steps())
-        miss = final - s.info["target_pos"][:, :2]
-        return jnp.stack([miss[:, 0], jnp.linalg.norm(miss, axis=1)], axis=1)
-
-    return np.asarray(run(policy.params, key))
+    act = jax.vmap(policy._action, in_axes=(None, 0))
+    run = jax.jit(lambda params, key: episode_ends(env, lambda obs: act(params, obs), batch, key,
+                                                   env.cfg.episode_steps()))
+    out = run(policy.params, key)
+    return np.stack([np.asarray(out["overshoot"]), np.asarray(out["distance"])], axis=1)
 
 
 def main() -> None:
