@@ -12,7 +12,6 @@ fails (XLA aborts on a flag it does not know) gives a row with ``failed`` and it
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -21,6 +20,7 @@ import tempfile
 from pathlib import Path
 
 from locust_mjx.bench.config import SacBench
+from locust_mjx.serialize import from_json, to_json
 
 
 def variant_flags(variant: str) -> str:
@@ -37,7 +37,7 @@ def variant_flags(variant: str) -> str:
 def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         spec, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
-        spec.write_text(json.dumps({"sac": dataclasses.asdict(sac), "compile_cache": compile_cache}))
+        spec.write_text(json.dumps({"sac": to_json(sac), "compile_cache": compile_cache}))
         # the parent already holds JAX's preallocated share of the GPU: the child allocates as it
         # goes, in what is left (baseline too, so the rows compare like with like)
         env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip(),
@@ -85,10 +85,7 @@ def _child(spec_path: str, out_path: str) -> None:
     spec = json.loads(Path(spec_path).read_text())
     if not spec["compile_cache"]:
         jax.config.update("jax_enable_compilation_cache", False)
-    fields = spec["sac"]
-    if fields.get("hidden") is not None:
-        fields["hidden"] = tuple(fields["hidden"])
-    sac = SacBench(**fields)
+    sac = from_json(SacBench, spec["sac"])
     row = sac_section(resolve(sac), sac.repeats)
     row["xla_flags_seen"] = os.environ.get("XLA_FLAGS", "")
     Path(out_path).write_text(json.dumps(row))
