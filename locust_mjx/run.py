@@ -106,10 +106,11 @@ def check_warm_start(cfg: TrainConfig) -> None:
     env = LocustEnv(cfg.env)
     net = NetworkConfig(env.observation_size, env.action_size, cfg.actor_hidden, cfg.critic_hidden)
     meta = read_meta(cfg.warm_start, algo=cfg.algo, network=net.to_json())
-    if int(meta["epoch"]) >= cfg.epochs():
+    if int(meta["env_steps"]) >= cfg.total_env_steps:
         raise ValueError(f"--warm-start {cfg.warm_start}: the snapshot has already trained "
                          f"{meta['env_steps']} env steps ({meta['epoch']} epochs), as many as "
-                         f"--total-env-steps {cfg.total_env_steps} asks for: raise it")
+                         f"--total-env-steps {cfg.total_env_steps} asks for: raise it (it "
+                         "counts the snapshot's steps too)")
 
 
 class Run:
@@ -197,7 +198,10 @@ class Run:
         # read before any training, so that a damaged policy-best/ stops a resume at once
         self._best = best_so_far(self.run_dir) if self.main_process else None
         carry, epoch, wall_before = self._start()
-        epochs = cfg.epochs()
+        # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
+        # or not) trains at least one epoch
+        restored = self.checkpoints.latest_step() is not None
+        epochs = epoch + cfg.epochs_left(int(carry.env_steps), at_least_one=not restored)
         log_here = self.main_process
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
         log = (self.run_dir / METRICS_NAME).open("a") if log_here else None

@@ -30,7 +30,8 @@ class TrainConfig:
     """One training run."""
 
     total_env_steps: int = 20_000
-    """stop after this many transitions (all envs together)"""
+    """stop after this many transitions (all envs together; a resumed or warm-started run's
+    earlier ones included)"""
     seed: int = 0
     """random seed of the run"""
     run_dir: Path | None = None
@@ -110,9 +111,18 @@ class TrainConfig:
             return self.onpolicy.rollouts_per_epoch
         return self.loop.steps_per_epoch * self.loop.updates_per_step
 
+    def epochs_left(self, env_steps_done: int, *, at_least_one: bool) -> int:
+        """Epochs still to run once ``env_steps_done`` transitions are in (the prefill, and a
+        warm start's snapshot and refill, included). The budget is in env steps, not epochs, so
+        that a run continued with another epoch size (a GPU run warm-started on a laptop) still
+        stops at ``total_env_steps``."""
+        left = -(-(self.total_env_steps - env_steps_done) // self.env_steps_per_epoch())
+        return max(int(at_least_one), left)
+
     def epochs(self) -> int:
+        """The epochs of a fresh run."""
         prefill = 0 if self.algo == "a2c" else self.loop.num_envs * self.loop.prefill_steps
-        return max(1, -(-(self.total_env_steps - prefill) // self.env_steps_per_epoch()))
+        return self.epochs_left(prefill, at_least_one=True)
 
 
 def _jump(types_: tuple[str, ...]) -> EnvConfig:

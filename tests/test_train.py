@@ -149,19 +149,24 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     layer["bias"] = np.concatenate([np.full(9, 0.5), np.full(9, LOG_STD_MIN)]).astype(np.float32)
     save_snapshot(tmp_path / "a" / "agent", state, algo="sac", network=first.net.to_json(),
                   progress={k: meta[k] for k in ("epoch", "env_steps", "wall_s")})
-    # jca-star trains the same SAC state (on an env without SIM), so it may continue it
-    warm = Run(dataclasses.replace(tiny(tmp_path / "w", 3), warm_start=tmp_path / "a",
-                                   algo="jca-star"))
+    # jca-star trains the same SAC state (on an env without SIM), so it may continue it; with
+    # epochs twice as long, a budget of exactly one more such epoch (the budget is in env steps,
+    # the snapshot's and the refill's included: counted in epochs it would run three)
+    refill = SMOKE.loop.num_envs * SMOKE.loop.prefill_steps  # the new replay, from the policy
+    cfg = tiny(tmp_path / "w", 3)
+    cfg = dataclasses.replace(cfg, warm_start=tmp_path / "a", algo="jca-star",
+                              loop=dataclasses.replace(cfg.loop, steps_per_epoch=20),
+                              total_env_steps=meta["env_steps"] + refill + 8 * 20)
+    warm = Run(cfg)
     warm.train()
     (row,) = [json.loads(line) for line in (tmp_path / "w" / "metrics.jsonl").read_text().splitlines()]
-    refill = SMOKE.loop.num_envs * SMOKE.loop.prefill_steps  # the new replay, from the policy
-    assert row["epoch"] == 3 and row["env_steps"] == meta["env_steps"] + refill + 8 * 10
+    assert row["epoch"] == 3 and row["env_steps"] == meta["env_steps"] + refill + 8 * 20
     assert row["wall_s"] > meta["wall_s"]
     like = warm.trainer.init(jax.random.PRNGKey(0))
     done = Checkpointer(tmp_path / "w" / "checkpoints").restore(like)
-    # the learner went on counting from the snapshot's 20 updates (a fresh one would be at 10)
-    assert int(done.sac.grad_steps) == int(first.cfg.loop.updates_per_step) * 30
-    assert int(done.buffer.size) == refill + 8 * 10  # the replay started empty
+    # the learner went on counting from the snapshot's 20 updates (a fresh one would be at 20)
+    assert int(done.sac.grad_steps) == int(first.cfg.loop.updates_per_step) * 40
+    assert int(done.buffer.size) == refill + 8 * 20  # the replay started empty
     # and was refilled by the snapshot's policy, not by uniform actions
     np.testing.assert_allclose(np.asarray(done.buffer.data.action[:refill]), np.tanh(0.5), atol=0.05)
 
@@ -187,7 +192,7 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
         read_meta(snap, algo="a2c", network=env_net.to_json())
     with pytest.raises(SnapshotError, match="is missing"):
         read_meta(tmp_path / "nothing", algo="sac", network=env_net.to_json())
-    with pytest.raises(ValueError, match="raise it"):  # 5 epochs done, 3 asked for
+    with pytest.raises(ValueError, match="raise it"):  # 1000 env steps done, 640 asked for
         Run(dataclasses.replace(cfg, warm_start=snap))
     with pytest.raises(ValueError, match="pass one of them"):
         prepare_run_dir(dataclasses.replace(cfg, warm_start=snap, resume=tmp_path / "a"), "smoke")
