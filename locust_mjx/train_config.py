@@ -119,11 +119,6 @@ class TrainConfig:
         left = -(-(self.total_env_steps - env_steps_done) // self.env_steps_per_epoch())
         return max(int(at_least_one), left)
 
-    def epochs(self) -> int:
-        """The epochs of a fresh run."""
-        prefill = 0 if self.algo == "a2c" else self.loop.num_envs * self.loop.prefill_steps
-        return self.epochs_left(prefill, at_least_one=True)
-
 
 def _jump(types_: tuple[str, ...]) -> EnvConfig:
     return EnvConfig(tasks=TaskRanges(types=types_))
