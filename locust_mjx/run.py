@@ -8,6 +8,7 @@ import math
 import shutil
 import time
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -113,6 +114,17 @@ def check_warm_start(cfg: TrainConfig) -> None:
                          "counts the snapshot's steps too)")
 
 
+class Start(NamedTuple):
+    """Where a run's training begins."""
+
+    carry: Any
+    epoch: int
+    wall_s: float
+    """wall-clock seconds already spent on it"""
+    restored: bool
+    """from a checkpoint (a resume), not a fresh start or a warm start"""
+
+
 class Run:
     def __init__(self, cfg: TrainConfig, preset: str = "custom"):
         if cfg.warm_start is not None and cfg.resume is None:
@@ -141,20 +153,22 @@ class Run:
         return Trainer(self.env, self.cfg.env.episode_steps(), self.sac, self.cfg.loop,
                        devices=devices)
 
-    def _start(self):
-        """The carry to train on, its epoch, and the wall-clock seconds already spent on it."""
+    def _start(self) -> Start:
+        """The carry to train on, its epoch, the wall-clock seconds already spent on it, and
+        whether it came from a checkpoint."""
         carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))
         latest = self.checkpoints.latest_step()
         if latest is not None:
             if self.cfg.resume is None:
                 raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
-            restored = self.trainer.from_saved(self.checkpoints.restore(carry, latest))
-            return restored, latest, self._trim_log(latest) if self.main_process else 0.0
+            carry = self.trainer.from_saved(self.checkpoints.restore(carry, latest))
+            return Start(carry, latest, self._trim_log(latest) if self.main_process else 0.0,
+                         restored=True)
         carry, epoch, wall = (self._warm_start(carry) if self.cfg.warm_start is not None
                               else (self.trainer.prefill(carry), 0, 0.0))
         if self.cfg.resume is not None and self.main_process:
             self._trim_log(epoch)  # stopped before its first checkpoint: those rows are set aside
-        return carry, epoch, wall
+        return Start(carry, epoch, wall, restored=False)
 
     def _warm_start(self, carry):
         state, meta = load_snapshot(self.cfg.warm_start, carry.sac, algo=self.cfg.algo,
@@ -197,10 +211,9 @@ class Run:
         cfg, t_start = self.cfg, time.perf_counter()
         # read before any training, so that a damaged policy-best/ stops a resume at once
         self._best = best_so_far(self.run_dir) if self.main_process else None
-        carry, epoch, wall_before = self._start()
+        carry, epoch, wall_before, restored = self._start()
         # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
         # or not) trains at least one epoch
-        restored = self.checkpoints.latest_step() is not None
         epochs = epoch + cfg.epochs_left(int(carry.env_steps), at_least_one=not restored)
         log_here = self.main_process
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
