@@ -9,7 +9,8 @@ error) and the mean landing error in each simulator, their difference, and that 
 its standard error. If the two agree, a miss that eval.py measures is
 the policy's own, and more training in MJX can remove it. If they differ, the gap between the
 simulators is part of the miss. The landing point is the torso at the episode's first end
-(settled, flipped or the time limit), as in eval.py.
+(settled, flipped or the time limit), as in eval.py. An MJX episode whose physics diverged has
+no landing: it is left out of that task's MJX columns and counted in the last one.
 """
 
 import argparse
@@ -33,14 +34,17 @@ from locust_mjx.training import episode_ends  # noqa: E402
 
 
 def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:
-    """(len(tasks) * seeds, 2): landing x minus target x, and the horizontal miss, in m."""
+    """(len(tasks) * seeds, 3): landing x minus target x and the horizontal miss, in m, and
+    whether the episode diverged (1.0; its first two columns are then NaN)."""
     env = LocustEnv(from_json(EnvConfig, policy.env_config))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
     act = jax.vmap(policy._action, in_axes=(None, 0))
     run = jax.jit(lambda params, key: episode_ends(env, lambda obs: act(params, obs), batch, key,
                                                    env.cfg.episode_steps()))
     out = run(policy.params, key)
-    return np.stack([np.asarray(out["overshoot"]), np.asarray(out["distance"])], axis=1)
+    bad = np.asarray(out["nonfinite"]) > 0
+    landed = [np.where(bad, np.nan, np.asarray(out[k])) for k in ("overshoot", "distance")]
+    return np.stack([*landed, bad.astype(np.float64)], axis=1)
 
 
 def main() -> None:
@@ -57,9 +61,10 @@ def main() -> None:
     tasks = list(by_task)
     out = mjx_landings(Policy(args.policy), tasks, args.seeds, jax.random.PRNGKey(0))
     print("| task | MJX overshoot | CPU overshoot | CPU - MJX | gap / its s.e. | MJX error "
-          "| CPU error |\n|---|---|---|---|---|---|---|")
+          "| CPU error | MJX diverged |\n|---|---|---|---|---|---|---|---|")
     for i, task in enumerate(tasks):
-        mjx = 100 * out[i * args.seeds:(i + 1) * args.seeds]
+        rows = out[i * args.seeds:(i + 1) * args.seeds]
+        mjx = 100 * rows[rows[:, 2] == 0, :2]
         cpu = np.array([100 * (e["landing_x"] - e["target_x"]) for e in by_task[task]])
         cpu_err = np.mean([e["error_cm"] for e in by_task[task]])
         se_mjx, se_cpu = (np.std(x, ddof=1) / np.sqrt(x.size) for x in (mjx[:, 0], cpu))
@@ -67,7 +72,8 @@ def main() -> None:
         print(f"| {task.kind} {100 * task.distance:.0f} cm | {mjx[:, 0].mean():+.2f} +- {se_mjx:.2f} cm "
               f"| {cpu.mean():+.2f} +- {se_cpu:.2f} cm | {gap:+.2f} cm "
               f"| {abs(gap) / np.hypot(se_mjx, se_cpu):.1f} "
-              f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm |")
+              f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm | {int(rows[:, 2].sum())} |")
+
 
 if __name__ == "__main__":
     main()
