@@ -144,14 +144,42 @@ def test_brax_ppo_finds_the_bandit_optimum():
 
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
-    """The comparison command at a tiny size: every baseline x 2 seeds, in one process (the
-    second seed reuses the first one's compiled programs)."""
+    """The comparison command at a tiny size: every baseline, one seed each (each is a fresh MJX
+    compile, minutes on CI's CPU; the averaging over seeds is checked by hand below)."""
     out = tmp_path_factory.mktemp("algos") / "cmp"
     cmd = [sys.executable, "-m", "locust_mjx.compare", "--preset", "smoke", "--algos", *ALGOS,
-           "--seeds", "2", "--out", str(out), "--", *TINY]
+           "--seeds", "1", "--out", str(out), "--", *TINY]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out, cmd
+
+
+def test_summary_averages_seeds_by_hand(tmp_path):
+    """Two seeds whose evaluations fall at different env steps: each grid point averages the
+    seeds whose curve covers it (interpolated), and no seed is extrapolated."""
+    from locust_mjx.compare import summarize_algo
+
+    runs = {"a": [(0, 10.0, 5.0, 1.0), (100, 20.0, 3.0, 2.0), (200, 30.0, 1.0, 3.0)],
+            "b": [(0, 0.0, 9.0, 1.5), (100, 40.0, 5.0, 2.5)]}  # seed b stops at 100 steps
+    for name, rows in runs.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.jsonl").write_text("".join(
+            json.dumps({"env_steps": e, "eval/return": r, "eval/landing_error_cm": c,
+                        "wall_s": w}) + "\n" for e, r, c, w in rows)
+            + json.dumps({"env_steps": 250, "wall_s": 9.0}) + "\n")  # a row with no evaluation
+    s = summarize_algo([tmp_path / "a", tmp_path / "b"])
+    steps = s["vs_env_steps"]
+    assert steps["env_steps"] == [0.0, 100.0, 200.0]
+    assert steps["return"]["mean"] == pytest.approx([5.0, 30.0, 30.0])
+    assert steps["return"]["std"] == pytest.approx([5.0, 10.0, 0.0])
+    assert steps["landing_error_cm"]["n"] == [2, 2, 1]
+    wall = s["vs_wall_s"]  # 25 points from 1.0 s to 3.0 s; seed b covers 1.5-2.5 s
+    assert wall["wall_s"][0] == 1.0 and wall["wall_s"][-1] == 3.0
+    assert wall["return"]["n"][0] == 1 and wall["return"]["n"][12] == 2  # 2.0 s
+    assert wall["return"]["mean"][12] == pytest.approx((20.0 + 20.0) / 2)  # b: halfway 0 -> 40
+    assert s["final"]["return_mean"] == pytest.approx(35.0)
+    assert s["final"]["landing_error_cm_std"] == pytest.approx(2.0)
+    assert s["final"]["seeds"] == 2 and s["final"]["env_steps"] == pytest.approx(150.0)
 
 
 def test_train_py_parses_every_algo():
@@ -187,14 +215,11 @@ def test_compare_writes_summary_and_plot(compared):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["algos"]) == set(ALGOS)
     for s in summary["algos"].values():
-        assert s["final"]["seeds"] == 2 and len(s["runs"]) == 2
+        assert s["final"]["seeds"] == 1 and len(s["runs"]) == 1
         for axis in ("env_steps", "wall_s"):
             curve = s[f"vs_{axis}"]
             assert len(curve[axis]) == len(curve["return"]["mean"]) == len(curve["return"]["std"])
-        assert max(s["vs_env_steps"]["landing_error_cm"]["n"]) == 2
-        # in wall-clock the first seed includes the compile and the second reuses it, so their
-        # time ranges may not overlap: each point averages the seeds that reach it
-        assert max(s["vs_wall_s"]["landing_error_cm"]["n"]) >= 1
+            assert set(curve["landing_error_cm"]["n"]) == {1}
     assert (out / "comparison.png").stat().st_size > 10_000 and (out / "table.md").is_file()
     again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert again.returncode != 0 and "--overwrite" in again.stderr
@@ -202,7 +227,7 @@ def test_compare_writes_summary_and_plot(compared):
     resumed = subprocess.run([*cmd[:cmd.index("--")], "--resume", *cmd[cmd.index("--"):]],
                              cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
-    assert resumed.stdout.count("finished, kept") == 2 * len(ALGOS)  # nothing trains again
+    assert resumed.stdout.count("finished, kept") == len(ALGOS)  # nothing trains again
     assert {p: p.read_bytes() for p in out.rglob("metrics.jsonl")} == before
     assert json.loads((out / "summary.json").read_text()) == summary
 
