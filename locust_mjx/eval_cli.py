@@ -12,6 +12,7 @@ import numpy as np
 import tyro
 
 from locust_mjx import plots, render, scene
+from locust_mjx.aim import AIM_NAME, Aim
 from locust_mjx.evaluation import grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 
@@ -32,6 +33,9 @@ class EvalConfig:
     """obstacle centre (over) or platform near edge (up), m"""
     seeds: int = 3
     """noisy initial states per task"""
+    aim: bool = False
+    """show the policy targets moved by its directory's aim.json, an aim correction fitted in MJX
+    (python -m locust_mjx.aim); landings are measured from the real targets"""
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
@@ -56,7 +60,10 @@ def run(cfg: EvalConfig) -> int:
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs)
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
-        episodes = run_grid(policy, tasks, cfg.seeds)
+        aim = Aim.load(policy.directory / AIM_NAME) if cfg.aim else None
+        if aim is not None:
+            print(f"aim correction: {policy.directory / AIM_NAME}")
+        episodes = run_grid(policy, tasks, cfg.seeds, aim=aim)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
@@ -73,6 +80,7 @@ def run(cfg: EvalConfig) -> int:
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps({"policy": str(cfg.path), "summary": summary,
+                                        "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
     return 0
 

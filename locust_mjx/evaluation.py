@@ -11,6 +11,7 @@ import numpy as np
 
 from locust_mjx import features as F
 from locust_mjx import scene
+from locust_mjx.aim import Aim, shift_target
 from locust_mjx.config import EnvConfig
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.metrics import JumpMetrics, jump_metrics
@@ -26,16 +27,21 @@ class Episode:
     trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torque,
     # joint_pos, qpos
     layout: scene.Layout  # the obstacle and target of the episode
+    aim_dx: float = 0.0  # m: the aim correction the policy was shown (0: none)
 
     def to_dict(self) -> dict:
-        return {"task": dataclasses.asdict(self.task), "seed": self.seed, **self.metrics.to_dict()}
+        return {"task": dataclasses.asdict(self.task), "seed": self.seed,
+                "aim_dx_m": self.aim_dx, **self.metrics.to_dict()}
 
 
 def env_config_of(policy) -> EnvConfig:
     return from_json(EnvConfig, policy.env_config)
 
 
-def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episode:
+def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
+                aim_dx: float = 0.0) -> Episode:
+    """One deterministic episode; ``aim_dx`` (m) moves the target the policy is shown along x
+    (an aim correction, :mod:`locust_mjx.aim`), while the landing is measured from the real one."""
     obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
     if obs.shape[-1] != policy.net.obs_size:
         from locust_mjx.policy import PolicyError
@@ -45,7 +51,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episo
     info = twin.info
     rows = []
     for step in range(twin.cfg.episode_steps()):
-        action = policy(obs)
+        action = policy(shift_target(obs, aim_dx) if aim_dx else obs)
         obs, _, terminated, truncated, m = twin.step(action)
         rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
                      "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
@@ -62,7 +68,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int) -> Episo
                            float(info["start_pos"][2]), traj["env_flipped"])
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
-    return Episode(task, seed, metrics, traj, lay)
+    return Episode(task, seed, metrics, traj, lay, aim_dx)
 
 
 def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask]:
@@ -80,9 +86,11 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask
     return list(dict.fromkeys(tasks))
 
 
-def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None):
+def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,
+             aim: Aim | None = None):
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
-    return [run_episode(twin, policy, task, seed) for task in tasks for seed in range(seeds)]
+    return [run_episode(twin, policy, task, seed, aim.offset(task) if aim else 0.0)
+            for task in tasks for seed in range(seeds)]
 
 
 def summarize(episodes: list[Episode]) -> list[dict]:

@@ -50,6 +50,7 @@ class Policy:
         meta_path, params_path = directory / JSON_NAME, directory / PARAMS_NAME
         meta = read_format_json(meta_path, params_path, FORMAT, PolicyError,
                                 f"{directory} is not an exported policy or a run directory with one")
+        self.directory = directory
         self.meta, self.net = meta, NetworkConfig.from_json(meta["network"])
         self.actor = Actor(self.net.actor_hidden, self.net.action_size)
         template = {"actor": self.actor.init(jax.random.PRNGKey(0), jnp.zeros((1, self.net.obs_size))),

@@ -24,8 +24,8 @@ SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds
 ERROR_TOLERANCE_CM = 0.5
 
 
-def shipped_eval() -> dict:
-    return json.loads((SHIPPED / "eval" / "eval.json").read_text())
+def shipped_eval(name: str = "eval.json") -> dict:
+    return json.loads((SHIPPED / "eval" / name).read_text())
 
 
 def episode_key(ep: dict) -> tuple:
@@ -33,18 +33,22 @@ def episode_key(ep: dict) -> tuple:
 
 
 @pytest.mark.timeout(600)
-def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path):
+@pytest.mark.parametrize("aim", [False, True], ids=["policy", "with-aim"])
+def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
+    """The policy alone, and with its shipped aim correction (policy/aim.json)."""
     out = tmp_path / "eval.json"
     proc = subprocess.run([sys.executable, "eval.py", str(SHIPPED / "policy"), *SUBSET,
-                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)
+                           "--json", str(out), *(["--aim"] if aim else [])], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    shipped = {episode_key(e): e for e in shipped_eval()["episodes"]}
+    reference = shipped_eval("eval_aim.json" if aim else "eval.json")
+    assert (reference["aim"] is not None) is aim
+    shipped = {episode_key(e): e for e in reference["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 12
     for ep in fresh:
         ref = shipped[episode_key(ep)]
-        assert ep["task"] == ref["task"]
+        assert ep["task"] == ref["task"] and ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
 

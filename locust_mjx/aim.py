@@ -1,0 +1,202 @@
+"""Aim correction: the target a policy is shown, moved along x so that its jumps land on the
+real one.
+
+A goal-conditioned policy that lands 3 cm short at 60 cm lands on target when shown a target a
+little further. :func:`fit` measures that shift per task type and distance in MJX, the simulator
+the policy trained in, by fixed-point rounds: run noisy episodes with the current shifts, then
+move each shift by minus the mean signed miss along x. eval.py ``--aim`` applies the shifts in
+CPU MuJoCo, which they were not fitted on, so its table tests them. Between fitted distances a
+shift is interpolated linearly; beyond the ends it is held constant.
+
+    python -m locust_mjx.aim POLICY_DIR --types over down up --distances 0.4 0.5 0.6 0.7 \\
+        --seeds 16 --rounds 3                                   # writes POLICY_DIR/aim.json
+
+The correction removes a bias; it does not remove the spread of the landings from one noisy
+start to the next. That spread is the policy's own, for training to reduce.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from locust_mjx import features as F
+from locust_mjx.tasks import FixedTask
+
+FORMAT = "locust-mjx-aim/1"
+AIM_NAME = "aim.json"
+_SLOT = [name for name, _, _ in F.OBS_SLOTS].index("target")
+# the x component of the observation's "target - torso" slot, and that slot's scale
+TARGET_X = sum(size for _, size, _ in F.OBS_SLOTS[:_SLOT])
+TARGET_SCALE = F.OBS_SLOTS[_SLOT][2]
+
+
+class AimError(ValueError):
+    """An aim file that cannot be used; the message names the file and the problem."""
+
+
+def shift_target(obs, dx):
+    """Observations (one or a batch, numpy or jax) with the target moved ``dx`` m along x."""
+    if isinstance(obs, np.ndarray):
+        out = obs.copy()
+        out[..., TARGET_X] += dx * TARGET_SCALE
+        return out
+    return obs.at[..., TARGET_X].add(dx * TARGET_SCALE)
+
+
+@dataclass(frozen=True)
+class Aim:
+    """Shifts along x (m) per task type, at increasing distances (m)."""
+
+    distances: dict[str, tuple[float, ...]]
+    offsets: dict[str, tuple[float, ...]]
+    fitted: dict = field(default_factory=dict)
+    """how the shifts were measured: simulator, seeds, rounds, the last round's misses"""
+
+    def __post_init__(self):
+        if set(self.distances) != set(self.offsets) or not self.distances:
+            raise AimError("aim: distances and offsets must name the same, non-empty, task types")
+        for kind, d in self.distances.items():
+            o = self.offsets[kind]
+            if len(d) != len(o) or not d:
+                raise AimError(f"aim: {kind} has {len(d)} distances and {len(o)} offsets")
+            if np.any(np.diff(d) <= 0):
+                raise AimError(f"aim: {kind} distances {list(d)} do not increase")
+            if not all(math.isfinite(x) for x in (*d, *o)):
+                raise AimError(f"aim: {kind} has a value that is not finite")
+
+    def offset(self, task: FixedTask) -> float:
+        """The shift for a task: interpolated in distance, held constant beyond the fitted ones."""
+        if task.kind not in self.distances:
+            raise AimError(f"aim: fitted for {sorted(self.distances)}, not for {task.kind!r} "
+                           "tasks: fit it for them too (python -m locust_mjx.aim --types ...)")
+        return float(np.interp(task.distance, self.distances[task.kind], self.offsets[task.kind]))
+
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "fitted": self.fitted,
+                "types": {k: {"distance_m": list(self.distances[k]),
+                              "offset_m": list(self.offsets[k])} for k in self.distances}}
+
+    @classmethod
+    def load(cls, path: Path) -> Aim:
+        path = Path(path)
+        if not path.is_file():
+            raise AimError(f"{path} is missing: fit one with python -m locust_mjx.aim")
+        try:
+            data = json.loads(path.read_text())
+            if data.get("format") != FORMAT:
+                raise AimError(f"format {data.get('format')!r}, expected {FORMAT!r}")
+            types = data["types"]
+            return cls({k: tuple(map(float, v["distance_m"])) for k, v in types.items()},
+                       {k: tuple(map(float, v["offset_m"])) for k, v in types.items()},
+                       data.get("fitted", {}))
+        except (AimError, ValueError, KeyError, TypeError, AttributeError) as err:
+            raise AimError(f"{path} is not a usable aim file: {err}") from err
+
+
+def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
+                rounds: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Shifts after ``rounds`` updates ``shift -= measure(shift)``, where ``measure`` gives the
+    mean signed miss along x of each task at those shifts; also every round's misses. A policy
+    whose landing moves about as far as its target converges in a few rounds."""
+    shift, misses = np.asarray(start, float), []
+    for _ in range(rounds):
+        miss = np.asarray(measure(shift), float)
+        misses.append(miss)
+        shift = shift - miss
+    return shift, misses
+
+
+def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[np.ndarray], np.ndarray]:
+    """``measure`` for :func:`fixed_point`: the mean signed miss along x of ``seeds`` noisy MJX
+    episodes per task (deterministic policy; a new draw of starts each call, one compile)."""
+    import jax
+    import jax.numpy as jnp
+
+    from locust_mjx.config import EnvConfig
+    from locust_mjx.env import LocustEnv
+    from locust_mjx.serialize import from_json
+    from locust_mjx.training import episode_ends
+
+    env = LocustEnv(from_json(EnvConfig, policy.env_config))
+    batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
+    act = jax.vmap(policy._action, in_axes=(None, 0))
+    run = jax.jit(lambda params, shifts, key: episode_ends(
+        env, lambda obs: act(params, shift_target(obs, shifts)), batch, key, env.cfg.episode_steps()))
+    keys = iter(jax.random.split(key, 1000))
+
+    def measure(shift: np.ndarray) -> np.ndarray:
+        out = run(policy.params, jnp.repeat(jnp.asarray(shift, jnp.float32), seeds), next(keys))
+        if np.any(np.asarray(out["nonfinite"]) > 0):
+            raise RuntimeError("aim: an MJX episode diverged; the misses would be meaningless")
+        return np.asarray(out["overshoot"]).reshape(len(tasks), seeds).mean(axis=1)
+
+    return measure
+
+
+def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
+        key) -> Aim:
+    """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX."""
+    if seeds < 2 or rounds < 1:
+        raise ValueError(f"aim: seeds = {seeds} must be >= 2 and rounds = {rounds} >= 1")
+    ds = sorted(set(distances))
+    tasks = [FixedTask(k, d) for k in kinds for d in ds]
+    shift, misses = fixed_point(mjx_miss(policy, tasks, seeds, key), np.zeros(len(tasks)), rounds)
+    table = shift.reshape(len(kinds), len(ds))
+    fitted = {"simulator": "mjx", "seeds": seeds, "rounds": rounds,
+              "miss_m_per_round": [m.tolist() for m in misses],
+              "tasks": [[t.kind, t.distance] for t in tasks]}
+    return Aim({k: tuple(ds) for k in kinds},
+               {k: tuple(float(x) for x in table[i]) for i, k in enumerate(kinds)}, fitted)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    from locust_mjx.runtime import configure_cpu_runtime
+
+    top = argparse.ArgumentParser(description=__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("policy", type=Path, help="an exported policy directory")
+    top.add_argument("--types", nargs="+", default=["over", "down", "up"])
+    top.add_argument("--distances", nargs="+", type=float, default=[0.4, 0.5, 0.6, 0.7])
+    top.add_argument("--seeds", type=int, default=16, help="MJX episodes per task and round")
+    top.add_argument("--rounds", type=int, default=3)
+    top.add_argument("--seed", type=int, default=0, help="of the MJX initial-state noise")
+    top.add_argument("--overwrite", action="store_true", help="replace an existing aim.json")
+    args = top.parse_args(argv)
+    configure_cpu_runtime()
+    import jax
+
+    from locust_mjx.policy import Policy, PolicyError
+
+    out = args.policy / AIM_NAME
+    if out.exists() and not args.overwrite:
+        print(f"aim: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    try:
+        policy = Policy(args.policy)
+        aim = fit(policy, args.types, args.distances, args.seeds, args.rounds,
+                  jax.random.PRNGKey(args.seed))
+    except (PolicyError, ValueError) as err:
+        print(f"aim: {err}", file=sys.stderr)
+        return 2
+    misses = np.array(aim.fitted["miss_m_per_round"]) * 100
+    print("| task | shift | " + " | ".join(f"miss, round {i + 1}" for i in range(len(misses)))
+          + " |\n|---|---|" + "---|" * len(misses))
+    for i, (kind, d) in enumerate(aim.fitted["tasks"]):
+        row = " | ".join(f"{m:+.2f} cm" for m in misses[:, i])
+        print(f"| {kind} {100 * d:.0f} cm | {100 * aim.offset(FixedTask(kind, d)):+.2f} cm | {row} |")
+    out.write_text(json.dumps(aim.to_json(), indent=2))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
