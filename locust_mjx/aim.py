@@ -11,6 +11,7 @@ shift is interpolated linearly; beyond the ends it is held constant.
     python -m locust_mjx.aim POLICY_DIR --types over down up --distances 0.4 0.5 0.6 0.7 \\
         --seeds 16 --rounds 3                                   # writes POLICY_DIR/aim.json
 
+The shifts are fitted with the default obstacle (:class:`FixedTask`) and applied at any height.
 The correction removes a bias; it does not remove the spread of the landings from one noisy
 start to the next. That spread is the policy's own, for training to reduce.
 """
@@ -57,7 +58,8 @@ class Aim:
     distances: dict[str, tuple[float, ...]]
     offsets: dict[str, tuple[float, ...]]
     fitted: dict = field(default_factory=dict)
-    """how the shifts were measured: simulator, seeds, rounds, the last round's misses"""
+    """how the shifts were measured: simulator, seeds, rounds, every round's misses, the
+    obstacle they were fitted with"""
 
     def __post_init__(self):
         if set(self.distances) != set(self.offsets) or not self.distances:
@@ -91,19 +93,22 @@ class Aim:
         try:
             data = json.loads(path.read_text())
             if data.get("format") != FORMAT:
-                raise AimError(f"format {data.get('format')!r}, expected {FORMAT!r}")
+                raise ValueError(f"format {data.get('format')!r}, expected {FORMAT!r}")
             types = data["types"]
             return cls({k: tuple(map(float, v["distance_m"])) for k, v in types.items()},
                        {k: tuple(map(float, v["offset_m"])) for k, v in types.items()},
                        data.get("fitted", {}))
-        except (AimError, ValueError, KeyError, TypeError, AttributeError) as err:
+        except KeyError as err:
+            raise AimError(f"{path} is not a usable aim file: it has no {err} entry") from err
+        except (ValueError, TypeError, AttributeError) as err:  # AimError is a ValueError
             raise AimError(f"{path} is not a usable aim file: {err}") from err
 
 
 def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
                 rounds: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """Shifts after ``rounds`` updates ``shift -= measure(shift)``, where ``measure`` gives the
-    mean signed miss along x of each task at those shifts; also every round's misses. A policy
+    mean signed miss along x of each task at those shifts; also every round's misses (measured
+    before that round's update, so the returned shifts themselves are not measured). A policy
     whose landing moves about as far as its target converges in a few rounds."""
     shift, misses = np.asarray(start, float), []
     for _ in range(rounds):
@@ -126,15 +131,17 @@ def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[n
 
     env = LocustEnv(from_json(EnvConfig, policy.env_config))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
-    act = jax.vmap(policy._action, in_axes=(None, 0))
+    act = jax.vmap(policy.apply, in_axes=(None, 0))
     run = jax.jit(lambda params, shifts, key: episode_ends(
         env, lambda obs: act(params, shift_target(obs, shifts)), batch, key, env.cfg.episode_steps()))
-    keys = iter(jax.random.split(key, 1000))
+    calls = iter(range(sys.maxsize))
 
     def measure(shift: np.ndarray) -> np.ndarray:
-        out = run(policy.params, jnp.repeat(jnp.asarray(shift, jnp.float32), seeds), next(keys))
+        # episodes are task-major: seeds of task 0, then of task 1, ...
+        out = run(policy.params, jnp.repeat(jnp.asarray(shift, jnp.float32), seeds),
+                  jax.random.fold_in(key, next(calls)))
         if np.any(np.asarray(out["nonfinite"]) > 0):
-            raise RuntimeError("aim: an MJX episode diverged; the misses would be meaningless")
+            raise AimError("aim: an MJX episode diverged; its miss would be meaningless")
         return np.asarray(out["overshoot"]).reshape(len(tasks), seeds).mean(axis=1)
 
     return measure
@@ -149,9 +156,12 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     tasks = [FixedTask(k, d) for k in kinds for d in ds]
     shift, misses = fixed_point(mjx_miss(policy, tasks, seeds, key), np.zeros(len(tasks)), rounds)
     table = shift.reshape(len(kinds), len(ds))
+    default = FixedTask()
     fitted = {"simulator": "mjx", "seeds": seeds, "rounds": rounds,
               "miss_m_per_round": [m.tolist() for m in misses],
-              "tasks": [[t.kind, t.distance] for t in tasks]}
+              "tasks": [[t.kind, t.distance] for t in tasks],
+              "obstacle": {"height_m": default.height, "depth_m": default.depth,
+                           "obstacle_x_m": default.obstacle_x}}
     return Aim({k: tuple(ds) for k in kinds},
                {k: tuple(float(x) for x in table[i]) for i, k in enumerate(kinds)}, fitted)
 
@@ -176,12 +186,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from locust_mjx.policy import Policy, PolicyError
 
-    out = args.policy / AIM_NAME
-    if out.exists() and not args.overwrite:
-        print(f"aim: {out} exists; pass --overwrite to replace it", file=sys.stderr)
-        return 2
     try:
         policy = Policy(args.policy)
+        out = policy.directory / AIM_NAME  # a run directory's aim goes beside its policy
+        if out.exists() and not args.overwrite:
+            print(f"aim: {out} exists; pass --overwrite to replace it", file=sys.stderr)
+            return 2
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds,
                   jax.random.PRNGKey(args.seed))
     except (PolicyError, ValueError) as err:

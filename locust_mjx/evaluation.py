@@ -88,9 +88,11 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask
 
 def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,
              aim: Aim | None = None):
+    # every shift first, so that a type the aim lacks stops the grid before its first episode
+    shifts = [aim.offset(task) if aim else 0.0 for task in tasks]
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
-    return [run_episode(twin, policy, task, seed, aim.offset(task) if aim else 0.0)
-            for task in tasks for seed in range(seeds)]
+    return [run_episode(twin, policy, task, seed, dx)
+            for task, dx in zip(tasks, shifts, strict=True) for seed in range(seeds)]
 
 
 def summarize(episodes: list[Episode]) -> list[dict]:

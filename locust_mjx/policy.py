@@ -61,13 +61,14 @@ class Policy:
         except Exception as err:  # msgpack or shape errors: name the file
             raise PolicyError(f"{params_path} is corrupt or does not match {meta_path}: {err}") from err
         self.params = params
-        self._act = jax.jit(self._action)
+        self._act = jax.jit(self.apply)
 
     @property
     def env_config(self) -> dict:
         return self.meta["env"]
 
-    def _action(self, params, obs):
+    def apply(self, params, obs):
+        """Actions from raw observations: a pure function of the parameters, to jit or vmap."""
         norm = jnp.clip((obs - params["obs_mean"]) / jnp.sqrt(params["obs_var"] + 1e-6), -10, 10)
         mean, _ = self.actor.apply(params["actor"], norm)
         return jnp.tanh(mean)

@@ -69,6 +69,52 @@ def test_fixed_point_on_a_linear_plant():
     assert np.all(np.abs(misses[-1]) < np.abs(misses[0]) / 10)
 
 
+class ShownTarget:
+    """A stand-in policy whose every action is the target x it is shown."""
+
+    params = None
+
+    def __init__(self):
+        from locust_mjx.config import EnvConfig
+        from locust_mjx.serialize import to_json
+
+        self.env_config = to_json(EnvConfig())
+
+    def apply(self, params, obs):
+        return jnp.full(9, obs[A.TARGET_X])
+
+
+def plant(gain, nonfinite=0.0):
+    """episode_ends for a plant whose miss is gain x the target x shown (from 0) plus a bias
+    known per task, -0.05 x distance + 0.015 x type index."""
+    def episode_ends(env, act, tasks, key, episode_length):
+        shown = act(jnp.zeros((tasks.kind.shape[0], 62)))[:, 0]
+        return {"overshoot": gain * shown - 0.05 * tasks.distance + 0.015 * tasks.kind,
+                "nonfinite": jnp.full(tasks.kind.shape, nonfinite)}
+    return episode_ends
+
+
+def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
+    """Through mjx_miss and fit: the shifts reach the observation, in the task order of the
+    batch, and converge to -bias / gain per task."""
+    import jax
+
+    from locust_mjx import scene, training
+
+    monkeypatch.setattr(training, "episode_ends", plant(0.8))
+    aim = A.fit(ShownTarget(), ["up", "over"], [0.6, 0.4], seeds=3, rounds=8,
+                key=jax.random.PRNGKey(0))
+    assert aim.distances == {"up": (0.4, 0.6), "over": (0.4, 0.6)}
+    for kind in ("up", "over"):
+        bias = -0.05 * np.array([0.4, 0.6]) + 0.015 * scene.TASK_TYPES.index(kind)
+        np.testing.assert_allclose(aim.offsets[kind], -bias / 0.8 * (1 - 0.2**8), rtol=1e-4, atol=1e-6)
+    assert aim.fitted["tasks"] == [["up", 0.4], ["up", 0.6], ["over", 0.4], ["over", 0.6]]
+    assert len(aim.fitted["miss_m_per_round"]) == 8
+    monkeypatch.setattr(training, "episode_ends", plant(0.8, nonfinite=1.0))
+    with pytest.raises(A.AimError, match="diverged"):
+        A.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1, key=jax.random.PRNGKey(0))
+
+
 class Recorder:
     """A stand-in policy: no action, and a record of the target x it was shown."""
 
@@ -96,7 +142,7 @@ def test_eval_shows_the_moved_target_and_measures_the_real_one():
     assert b.to_dict()["aim_dx_m"] == 0.04 and a.to_dict()["aim_dx_m"] == 0.0
 
 
-def test_commands_refuse_a_missing_or_existing_aim_file(tmp_path, capsys):
+def test_commands_name_a_bad_aim_file_and_keep_an_existing_one(tmp_path, capsys):
     from locust_mjx.eval_cli import EvalConfig, run
 
     policy = tmp_path / "policy"
@@ -104,7 +150,15 @@ def test_commands_refuse_a_missing_or_existing_aim_file(tmp_path, capsys):
     (policy / A.AIM_NAME).unlink(missing_ok=True)
     assert run(EvalConfig(policy, seeds=1, aim=True)) == 2
     assert "aim.json is missing" in capsys.readouterr().err
-    (policy / A.AIM_NAME).write_text("{}")
-    assert A.main([str(policy)]) == 2
-    assert "--overwrite" in capsys.readouterr().err
-    assert (policy / A.AIM_NAME).read_text() == "{}"
+    (policy / A.AIM_NAME).write_text(json.dumps({"format": A.FORMAT}))
+    assert run(EvalConfig(policy, seeds=1, aim=True)) == 2
+    assert "has no 'types' entry" in capsys.readouterr().err
+    (policy / A.AIM_NAME).write_text(json.dumps(A.Aim({"up": (0.5,)}, {"up": (0.0,)}).to_json()))
+    assert run(EvalConfig(policy, types=("up", "over"), seeds=1, aim=True)) == 2
+    assert "not for 'over'" in capsys.readouterr().err
+    kept = (policy / A.AIM_NAME).read_text()
+    # a run directory: its aim is the one beside its exported policy, as eval.py reads it
+    for path in (policy, tmp_path):
+        assert A.main([str(path)]) == 2
+        assert f"{policy / A.AIM_NAME} exists" in capsys.readouterr().err
+    assert (policy / A.AIM_NAME).read_text() == kept

@@ -38,7 +38,7 @@ def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.
     whether the episode diverged (1.0; its first two columns are then NaN)."""
     env = LocustEnv(from_json(EnvConfig, policy.env_config))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
-    act = jax.vmap(policy._action, in_axes=(None, 0))
+    act = jax.vmap(policy.apply, in_axes=(None, 0))
     run = jax.jit(lambda params, key: episode_ends(env, lambda obs: act(params, obs), batch, key,
                                                    env.cfg.episode_steps()))
     out = run(policy.params, key)
