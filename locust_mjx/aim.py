@@ -2,10 +2,13 @@
 real one.
 
 A goal-conditioned policy that lands 3 cm short at 60 cm lands on target when shown a target a
-little further. :func:`fit` measures that shift per task type and distance in MJX, the simulator
-the policy trained in, by fixed-point rounds: run noisy episodes with the current shifts, then
-move each shift by minus the mean signed miss along x. eval.py ``--aim`` applies the shifts in
-CPU MuJoCo, which they were not fitted on, so its table tests them. Between fitted distances a
+little further. :func:`fit` measures that shift per task type and distance by fixed-point
+rounds: run noisy episodes with the current shifts, then move each shift by minus the mean
+signed miss along x. By default it fits in MJX, the simulator the policy trained in, so that
+eval.py ``--aim``, which applies the shifts in CPU MuJoCo, tests them in a simulator they were
+not fitted in. ``--simulator cpu`` fits in the CPU twin itself, on episode seeds from 1000 on,
+apart from the ones eval.py measures with; that also removes the part of the bias that comes
+from the gap between the simulators. Between fitted distances a
 shift is interpolated linearly; beyond the ends it is held constant.
 
     python -m locust_mjx.aim POLICY_DIR --types over down up --distances 0.4 0.5 0.6 0.7 \\
@@ -147,17 +150,52 @@ def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[n
     return measure
 
 
+def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
+             first_seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """``measure`` for :func:`fixed_point` in the CPU MuJoCo twin: eval.py's episodes, on seeds
+    ``first_seed`` onwards, ``seeds`` new ones per call (keep them apart from eval.py's 0, 1, ...,
+    which then measure the fit on starts it has not seen)."""
+    from locust_mjx import evaluation
+    from locust_mjx.cpu_env import CpuLocustEnv
+
+    twin = CpuLocustEnv(evaluation.env_config_of(policy))
+    calls = iter(range(sys.maxsize))
+
+    def miss(task, dx, seed):
+        m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
+        return m.landing_x - m.target_x
+
+    def measure(shift: np.ndarray) -> np.ndarray:
+        start = first_seed + next(calls) * seeds
+        return np.array([np.mean([miss(t, dx, start + k) for k in range(seeds)])
+                         for t, dx in zip(tasks, shift, strict=True)])
+
+    return measure
+
+
+SIMULATORS = ("mjx", "cpu")
+
+
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
-        key) -> Aim:
-    """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX."""
+        seed: int = 0, simulator: str = "mjx") -> Aim:
+    """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
+    keys its noise) or in the CPU twin (``seed`` is the first episode seed)."""
     if seeds < 2 or rounds < 1:
         raise ValueError(f"aim: seeds = {seeds} must be >= 2 and rounds = {rounds} >= 1")
+    if simulator not in SIMULATORS:
+        raise ValueError(f"aim: simulator {simulator!r}; choose from {SIMULATORS}")
     ds = sorted(set(distances))
     tasks = [FixedTask(k, d) for k in kinds for d in ds]
-    shift, misses = fixed_point(mjx_miss(policy, tasks, seeds, key), np.zeros(len(tasks)), rounds)
+    if simulator == "mjx":
+        import jax
+
+        measure = mjx_miss(policy, tasks, seeds, jax.random.PRNGKey(seed))
+    else:
+        measure = cpu_miss(policy, tasks, seeds, seed)
+    shift, misses = fixed_point(measure, np.zeros(len(tasks)), rounds)
     table = shift.reshape(len(kinds), len(ds))
     default = FixedTask()
-    fitted = {"simulator": "mjx", "seeds": seeds, "rounds": rounds,
+    fitted = {"simulator": simulator, "seed": seed, "seeds": seeds, "rounds": rounds,
               "miss_m_per_round": [m.tolist() for m in misses],
               "tasks": [[t.kind, t.distance] for t in tasks],
               "obstacle": {"height_m": default.height, "depth_m": default.depth,
@@ -176,24 +214,30 @@ def main(argv: list[str] | None = None) -> int:
     top.add_argument("policy", type=Path, help="an exported policy directory")
     top.add_argument("--types", nargs="+", default=["over", "down", "up"])
     top.add_argument("--distances", nargs="+", type=float, default=[0.4, 0.5, 0.6, 0.7])
-    top.add_argument("--seeds", type=int, default=16, help="MJX episodes per task and round")
+    top.add_argument("--seeds", type=int, default=16, help="episodes per task and round")
     top.add_argument("--rounds", type=int, default=3)
-    top.add_argument("--seed", type=int, default=0, help="of the MJX initial-state noise")
-    top.add_argument("--overwrite", action="store_true", help="replace an existing aim.json")
+    top.add_argument("--simulator", choices=SIMULATORS, default="mjx",
+                     help="where to fit: MJX, as trained, or the CPU twin that eval.py replays in")
+    top.add_argument("--seed", type=int, default=None,
+                     help="mjx: the key of the initial-state noise (default 0); cpu: the first "
+                          "episode seed (default 1000, apart from eval.py's 0, 1, ...)")
+    top.add_argument("--out", type=Path, default=None,
+                     help="where to write (default: aim.json beside the exported policy)")
+    top.add_argument("--overwrite", action="store_true", help="replace an existing aim file")
     args = top.parse_args(argv)
     configure_cpu_runtime()
-    import jax
-
     from locust_mjx.policy import Policy, PolicyError
 
     try:
         policy = Policy(args.policy)
-        out = policy.directory / AIM_NAME  # a run directory's aim goes beside its policy
+        # a run directory's aim goes beside its exported policy, where eval.py --aim reads it
+        out = args.out or policy.directory / AIM_NAME
         if out.exists() and not args.overwrite:
             print(f"aim: {out} exists; pass --overwrite to replace it", file=sys.stderr)
             return 2
-        aim = fit(policy, args.types, args.distances, args.seeds, args.rounds,
-                  jax.random.PRNGKey(args.seed))
+        seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
+        aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
+                  args.simulator)
     except (PolicyError, ValueError) as err:
         print(f"aim: {err}", file=sys.stderr)
         return 2
@@ -203,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     for i, (kind, d) in enumerate(aim.fitted["tasks"]):
         row = " | ".join(f"{m:+.2f} cm" for m in misses[:, i])
         print(f"| {kind} {100 * d:.0f} cm | {100 * aim.offset(FixedTask(kind, d)):+.2f} cm | {row} |")
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(aim.to_json(), indent=2))
     print(f"wrote {out}")
     return 0

@@ -34,8 +34,10 @@ class EvalConfig:
     seeds: int = 3
     """noisy initial states per task"""
     aim: bool = False
-    """show the policy targets moved by its directory's aim.json, an aim correction fitted in MJX
-    (python -m locust_mjx.aim); landings are measured from the real targets"""
+    """show the policy targets moved by its directory's aim.json, an aim correction fitted by
+    python -m locust_mjx.aim; landings are measured from the real targets"""
+    aim_file: Path | None = None
+    """another aim file to use instead of the policy directory's aim.json (implies --aim)"""
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
@@ -60,9 +62,10 @@ def run(cfg: EvalConfig) -> int:
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs)
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
-        aim = Aim.load(policy.directory / AIM_NAME) if cfg.aim else None
+        aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
+        aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
-            print(f"aim correction: {policy.directory / AIM_NAME}")
+            print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')})")
         episodes = run_grid(policy, tasks, cfg.seeds, aim=aim)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)

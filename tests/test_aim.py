@@ -97,13 +97,10 @@ def plant(gain, nonfinite=0.0):
 def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
     """Through mjx_miss and fit: the shifts reach the observation, in the task order of the
     batch, and converge to -bias / gain per task."""
-    import jax
-
     from locust_mjx import scene, training
 
     monkeypatch.setattr(training, "episode_ends", plant(0.8))
-    aim = A.fit(ShownTarget(), ["up", "over"], [0.6, 0.4], seeds=3, rounds=8,
-                key=jax.random.PRNGKey(0))
+    aim = A.fit(ShownTarget(), ["up", "over"], [0.6, 0.4], seeds=3, rounds=8)
     assert aim.distances == {"up": (0.4, 0.6), "over": (0.4, 0.6)}
     for kind in ("up", "over"):
         bias = -0.05 * np.array([0.4, 0.6]) + 0.015 * scene.TASK_TYPES.index(kind)
@@ -112,7 +109,33 @@ def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
     assert len(aim.fitted["miss_m_per_round"]) == 8
     monkeypatch.setattr(training, "episode_ends", plant(0.8, nonfinite=1.0))
     with pytest.raises(A.AimError, match="diverged"):
-        A.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1, key=jax.random.PRNGKey(0))
+        A.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1)
+
+
+def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
+    """--simulator cpu: eval.py's episodes with the shift, seeds first_seed onwards, disjoint
+    between rounds; the shifts converge as in MJX."""
+    from locust_mjx import evaluation
+
+    calls = []
+
+    def run_episode(twin, policy, task, seed, aim_dx=0.0):
+        calls.append((task.kind, seed))
+        target = task.distance
+        landing = target + 0.9 * aim_dx - 0.04 * task.distance  # gain 0.9, bias -0.04 d
+        return SimpleNamespace(metrics=SimpleNamespace(landing_x=landing, target_x=target))
+
+    monkeypatch.setattr(evaluation, "run_episode", run_episode)
+    aim = A.fit(ShownTarget(), ["down"], [0.5, 0.7], seeds=2, rounds=6, seed=1000,
+                simulator="cpu")
+    np.testing.assert_allclose(aim.offsets["down"],
+                               0.04 * np.array([0.5, 0.7]) / 0.9 * (1 - 0.1**6), rtol=1e-9)
+    seeds = [seed for _, seed in calls]
+    assert len(seeds) == 6 * 2 * 2 and min(seeds) == 1000
+    assert [sorted(set(seeds[i * 4:(i + 1) * 4])) for i in range(2)] == [[1000, 1001], [1002, 1003]]
+    assert aim.fitted["simulator"] == "cpu" and aim.fitted["seed"] == 1000
+    with pytest.raises(ValueError, match="simulator 'gpu'"):
+        A.fit(ShownTarget(), ["down"], [0.5], seeds=2, rounds=1, simulator="gpu")
 
 
 class Recorder:
@@ -150,6 +173,8 @@ def test_commands_name_a_bad_aim_file_and_keep_an_existing_one(tmp_path, capsys)
     (policy / A.AIM_NAME).unlink(missing_ok=True)
     assert run(EvalConfig(policy, seeds=1, aim=True)) == 2
     assert "aim.json is missing" in capsys.readouterr().err
+    assert run(EvalConfig(policy, seeds=1, aim_file=tmp_path / "cpu_aim.json")) == 2
+    assert "cpu_aim.json is missing" in capsys.readouterr().err
     (policy / A.AIM_NAME).write_text(json.dumps({"format": A.FORMAT}))
     assert run(EvalConfig(policy, seeds=1, aim=True)) == 2
     assert "has no 'types' entry" in capsys.readouterr().err

@@ -32,17 +32,23 @@ def episode_key(ep: dict) -> tuple:
     return ep["task"]["kind"], round(ep["task"]["distance"], 3), ep["seed"]
 
 
+AIMS = {"policy": ([], "eval.json"), "with-aim": (["--aim"], "eval_aim.json"),
+        "with-cpu-aim": (["--aim-file", str(SHIPPED / "aim_cpu.json")], "eval_aim_cpu.json")}
+
+
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("aim", [False, True], ids=["policy", "with-aim"])
+@pytest.mark.parametrize("aim", AIMS)
 def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
-    """The policy alone, and with its shipped aim correction (policy/aim.json)."""
+    """The policy alone, and with each shipped aim correction (fitted in MJX, policy/aim.json;
+    fitted in CPU MuJoCo, aim_cpu.json)."""
+    args, name = AIMS[aim]
     out = tmp_path / "eval.json"
     proc = subprocess.run([sys.executable, "eval.py", str(SHIPPED / "policy"), *SUBSET,
-                           "--json", str(out), *(["--aim"] if aim else [])], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+                           "--json", str(out), *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    reference = shipped_eval("eval_aim.json" if aim else "eval.json")
-    assert (reference["aim"] is not None) is aim
+    reference = shipped_eval(name)
+    assert (reference["aim"] is not None) is bool(args)
     shipped = {episode_key(e): e for e in reference["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 12
