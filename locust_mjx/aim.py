@@ -163,6 +163,8 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
 
     def miss(task, dx, seed):
         m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
+        if not np.isfinite(m.landing_x):
+            raise AimError(f"aim: the CPU episode of {task} with seed {seed} diverged")
         return m.landing_x - m.target_x
 
     def measure(shift: np.ndarray) -> np.ndarray:
@@ -232,6 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         policy = Policy(args.policy)
         # a run directory's aim goes beside its exported policy, where eval.py --aim reads it
         out = args.out or policy.directory / AIM_NAME
+        if out.is_dir():
+            raise AimError(f"aim: --out {out} is a directory; name a file")
         if out.exists() and not args.overwrite:
             print(f"aim: {out} exists; pass --overwrite to replace it", file=sys.stderr)
             return 2
@@ -239,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
                   args.simulator)
     except (PolicyError, ValueError) as err:
-        print(f"aim: {err}", file=sys.stderr)
+        print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2
     misses = np.array(aim.fitted["miss_m_per_round"]) * 100
     print("| task | shift | " + " | ".join(f"miss, round {i + 1}" for i in range(len(misses)))

@@ -130,9 +130,9 @@ def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
                 simulator="cpu")
     np.testing.assert_allclose(aim.offsets["down"],
                                0.04 * np.array([0.5, 0.7]) / 0.9 * (1 - 0.1**6), rtol=1e-9)
-    seeds = [seed for _, seed in calls]
-    assert len(seeds) == 6 * 2 * 2 and min(seeds) == 1000
-    assert [sorted(set(seeds[i * 4:(i + 1) * 4])) for i in range(2)] == [[1000, 1001], [1002, 1003]]
+    # round r: each task (2) on seeds 1000 + 2r and 1001 + 2r
+    assert [seed for _, seed in calls] == [1000 + 2 * r + k for r in range(6) for _ in range(2)
+                                           for k in range(2)]
     assert aim.fitted["simulator"] == "cpu" and aim.fitted["seed"] == 1000
     with pytest.raises(ValueError, match="simulator 'gpu'"):
         A.fit(ShownTarget(), ["down"], [0.5], seeds=2, rounds=1, simulator="gpu")
@@ -187,3 +187,32 @@ def test_commands_name_a_bad_aim_file_and_keep_an_existing_one(tmp_path, capsys)
         assert A.main([str(path)]) == 2
         assert f"{policy / A.AIM_NAME} exists" in capsys.readouterr().err
     assert (policy / A.AIM_NAME).read_text() == kept
+
+
+def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
+    """--simulator cpu starts at seed 1000 unless told; --out writes there and nowhere else, and
+    an existing file is kept without --overwrite."""
+    policy = tmp_path / "policy"
+    shutil.copytree(ROOT / "results" / "gpu_all" / "policy", policy)
+    (policy / A.AIM_NAME).unlink(missing_ok=True)
+    seen = []
+
+    def fit(policy, kinds, distances, seeds, rounds, seed, simulator):
+        seen.append((simulator, seed))
+        return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
+                     {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
+
+    monkeypatch.setattr(A, "fit", fit)
+    out = tmp_path / "fits" / "cpu.json"
+    assert A.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 0
+    assert A.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert A.Aim.load(out).offsets["down"] == (1.0,)
+    assert A.main([str(policy), "--simulator", "cpu", "--seed", "7", "--out", str(out),
+                   "--overwrite"]) == 0
+    assert A.main([str(policy), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert A.main([str(policy)]) == 0
+    assert seen == [("cpu", 1000), ("cpu", 7), ("mjx", 0)]
+    assert A.Aim.load(out).offsets["down"] == (2.0,)
+    assert A.Aim.load(policy / A.AIM_NAME).offsets["down"] == (3.0,)
