@@ -21,6 +21,7 @@ start to the next. That spread is the policy's own, for training to reduce.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import sys
@@ -121,27 +122,35 @@ def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
     return shift, misses
 
 
-def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[np.ndarray], np.ndarray]:
-    """``measure`` for :func:`fixed_point`: the mean signed miss along x of ``seeds`` noisy MJX
-    episodes per task (deterministic policy; a new draw of starts each call, one compile)."""
+def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
+    """A jitted ``run(shifts, key)``: :func:`~locust_mjx.training.episode_ends` of ``policy``
+    (deterministic) in MJX on ``seeds`` noisy starts per task, task-major (the seeds of task 0,
+    then of task 1, ...), each episode shown its target moved by its entry of ``shifts`` (m)."""
     import jax
     import jax.numpy as jnp
 
-    from locust_mjx.config import EnvConfig
+    from locust_mjx import training
     from locust_mjx.env import LocustEnv
-    from locust_mjx.serialize import from_json
-    from locust_mjx.training import episode_ends
+    from locust_mjx.evaluation import env_config_of
 
-    env = LocustEnv(from_json(EnvConfig, policy.env_config))
+    env = LocustEnv(env_config_of(policy))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
     act = jax.vmap(policy.apply, in_axes=(None, 0))
-    run = jax.jit(lambda params, shifts, key: episode_ends(
+    run = jax.jit(lambda params, shifts, key: training.episode_ends(
         env, lambda obs: act(params, shift_target(obs, shifts)), batch, key, env.cfg.episode_steps()))
-    calls = iter(range(sys.maxsize))
+    return lambda shifts, key: run(policy.params, shifts, key)
+
+
+def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[np.ndarray], np.ndarray]:
+    """``measure`` for :func:`fixed_point`: the mean signed miss along x of ``seeds`` noisy MJX
+    episodes per task (a new draw of starts each call, one compile)."""
+    import jax
+    import jax.numpy as jnp
+
+    run, calls = mjx_episodes(policy, tasks, seeds), itertools.count()
 
     def measure(shift: np.ndarray) -> np.ndarray:
-        # episodes are task-major: seeds of task 0, then of task 1, ...
-        out = run(policy.params, jnp.repeat(jnp.asarray(shift, jnp.float32), seeds),
+        out = run(jnp.repeat(jnp.asarray(shift, jnp.float32), seeds),
                   jax.random.fold_in(key, next(calls)))
         if np.any(np.asarray(out["nonfinite"]) > 0):
             raise AimError("aim: an MJX episode diverged; its miss would be meaningless")
@@ -158,8 +167,7 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
     from locust_mjx import evaluation
     from locust_mjx.cpu_env import CpuLocustEnv
 
-    twin = CpuLocustEnv(evaluation.env_config_of(policy))
-    calls = iter(range(sys.maxsize))
+    twin, calls = CpuLocustEnv(evaluation.env_config_of(policy)), itertools.count()
 
     def miss(task, dx, seed):
         m = evaluation.run_episode(twin, policy, task, seed, dx).metrics

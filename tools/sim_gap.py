@@ -25,23 +25,15 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from locust_mjx.config import EnvConfig  # noqa: E402
-from locust_mjx.env import LocustEnv  # noqa: E402
+from locust_mjx.aim import mjx_episodes  # noqa: E402
 from locust_mjx.policy import Policy  # noqa: E402
-from locust_mjx.serialize import from_json  # noqa: E402
 from locust_mjx.tasks import FixedTask  # noqa: E402
-from locust_mjx.training import episode_ends  # noqa: E402
 
 
 def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:
     """(len(tasks) * seeds, 3): landing x minus target x and the horizontal miss, in m, and
     whether the episode diverged (1.0; its first two columns are then NaN)."""
-    env = LocustEnv(from_json(EnvConfig, policy.env_config))
-    batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
-    act = jax.vmap(policy.apply, in_axes=(None, 0))
-    run = jax.jit(lambda params, key: episode_ends(env, lambda obs: act(params, obs), batch, key,
-                                                   env.cfg.episode_steps()))
-    out = run(policy.params, key)
+    out = mjx_episodes(policy, tasks, seeds)(jnp.zeros(len(tasks) * seeds), key)
     bad = np.asarray(out["nonfinite"]) > 0
     landed = [np.where(bad, np.nan, np.asarray(out[k])) for k in ("overshoot", "distance")]
     return np.stack([*landed, bad.astype(np.float64)], axis=1)
