@@ -84,6 +84,14 @@ class Aim:
                            "tasks: fit it for them too (python -m locust_mjx.aim --types ...)")
         return float(np.interp(task.distance, self.distances[task.kind], self.offsets[task.kind]))
 
+    def cpu_seeds(self) -> range:
+        """The CPU twin's episode seeds the shifts were fitted on (empty for an MJX fit): an
+        evaluation on any of them measures the fit's own episodes."""
+        f = self.fitted
+        if f.get("simulator") != "cpu" or not all(k in f for k in ("seed", "seeds", "rounds")):
+            return range(0)
+        return range(int(f["seed"]), int(f["seed"]) + int(f["seeds"]) * int(f["rounds"]))
+
     def to_json(self) -> dict:
         return {"format": FORMAT, "fitted": self.fitted,
                 "types": {k: {"distance_m": list(self.distances[k]),

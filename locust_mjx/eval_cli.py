@@ -66,6 +66,7 @@ def run(cfg: EvalConfig) -> int:
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')})")
+            warn_seed_overlap(aim, cfg.seeds)
         episodes = run_grid(policy, tasks, cfg.seeds, aim=aim)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
@@ -86,6 +87,18 @@ def run(cfg: EvalConfig) -> int:
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
     return 0
+
+
+def warn_seed_overlap(aim: Aim, seeds: int) -> None:
+    """Say so when a CPU-fitted aim saw some of the episodes (seeds 0 .. seeds-1) this run
+    measures: those rows are then not a test of the correction on unseen starts."""
+    fitted = aim.cpu_seeds()
+    shared = [s for s in range(seeds) if s in fitted]
+    if shared:
+        print(f"eval.py: warning: the aim was fitted in CPU MuJoCo on seeds {fitted.start}-"
+              f"{fitted.stop - 1}, {len(shared)} of this run's seeds 0-{seeds - 1} among them: "
+              "those episodes are the fit's own (refit with python -m locust_mjx.aim --simulator "
+              "cpu --seed 1000)", file=sys.stderr)
 
 
 def episode_name(ep) -> str:

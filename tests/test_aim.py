@@ -59,6 +59,22 @@ def test_aim_file_round_trip_and_errors(tmp_path):
         A.Aim.load(path)
 
 
+def test_eval_names_a_cpu_fit_that_saw_its_seeds(capsys):
+    from locust_mjx.eval_cli import warn_seed_overlap
+
+    shifts = ({"up": (0.5,)}, {"up": (0.0,)})
+    cpu = A.Aim(*shifts, {"simulator": "cpu", "seed": 8, "seeds": 2, "rounds": 3})
+    assert cpu.cpu_seeds() == range(8, 14)
+    warn_seed_overlap(cpu, 8)  # eval seeds 0-7: none of 8-13
+    assert capsys.readouterr().err == ""
+    warn_seed_overlap(cpu, 10)  # 8 and 9 were the fit's
+    assert "seeds 8-13, 2 of this run's seeds 0-9" in capsys.readouterr().err
+    mjx = A.Aim(*shifts, {"simulator": "mjx", "seed": 0, "seeds": 16, "rounds": 3})
+    assert mjx.cpu_seeds() == range(0)  # MJX noise keys are not CPU episode seeds
+    warn_seed_overlap(mjx, 10)
+    assert capsys.readouterr().err == ""
+
+
 def test_fixed_point_on_a_linear_plant():
     """Miss = gain * shift + bias: after k rounds from 0 the shift is -bias / gain times
     (1 - (1 - gain)^k), by hand; it converges for 0 < gain < 2."""
