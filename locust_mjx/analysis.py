@@ -176,3 +176,28 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
                     "yes" if meets_target(r) else "no"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+
+def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:
+    """Per task, for each labelled eval summary: the mean landing error and the miss split along
+    x (mean overshoot, standard deviation) and across it (mean sideways miss, standard
+    deviation). Needs summaries written since eval.py splits the miss."""
+    head = ["type", "distance"]
+    for label in summaries:
+        head += [f"{label}: mean error", "along x: mean", "along x: sd", "across: mean",
+                 "across: sd"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    keyed = [{(r["type"], r["distance_m"]): r for r in rows} for rows in summaries.values()]
+    for key in keyed[0]:
+        cells = [key[0], _cm(key[1])]
+        for rows in keyed:
+            r = rows[key]
+            if "lateral_sd_cm" not in r:
+                raise ValueError(f"{key}: this eval summary predates the split of the miss; "
+                                 "rerun eval.py --json")
+            cells += [f"{r['mean_error_cm']:.2f} cm", f"{r['mean_overshoot_cm']:+.2f} cm",
+                      f"{r['along_sd_cm']:.2f} cm", f"{r['lateral_mean_cm']:+.2f} cm",
+                      f"{r['lateral_sd_cm']:.2f} cm"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

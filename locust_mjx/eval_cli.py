@@ -73,11 +73,13 @@ def run(cfg: EvalConfig) -> int:
         return 2
     summary = summarize(episodes)
     print(f"{'type':<6} {'dist m':>6} {'h m':>5} {'depth':>5} {'x m':>5} {'n':>3} {'mean cm':>8} "
-          f"{'max cm':>7} {'mean %':>7} {'over cm':>7} {'success':>7} {'flips':>5} {'hits':>4}")
+          f"{'max cm':>7} {'mean %':>7} {'over cm':>7} {'sd x':>5} {'side cm':>7} {'sd y':>5} "
+          f"{'success':>7} {'flips':>5} {'hits':>4}")
     for r in summary:
         print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['height_m']:>5.2f} {r['depth_m']:>5.2f} "
               f"{r['obstacle_x_m']:>5.2f} {r['episodes']:>3} {r['mean_error_cm']:>8.2f} "
               f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['mean_overshoot_cm']:>+7.2f} "
+              f"{r['along_sd_cm']:>5.2f} {r['lateral_mean_cm']:>+7.2f} {r['lateral_sd_cm']:>5.2f} "
               f"{r['success_rate']:>7.2f} "
               f"{r['flips']:>5} {r['hits']:>4}")
     write_outputs(cfg, episodes)

@@ -97,7 +97,8 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
 
 def summarize(episodes: list[Episode]) -> list[dict]:
     """Per task (type, distance, obstacle height, depth and position): mean and max landing
-    error, mean overshoot along x, success rate, flips, hits."""
+    error; the miss split along x (mean overshoot, its spread from one start to the next) and
+    across it (mean sideways miss, its spread); success rate, flips, hits."""
     groups: dict[FixedTask, list[Episode]] = {}
     for ep in episodes:
         groups.setdefault(ep.task, []).append(ep)
@@ -105,13 +106,17 @@ def summarize(episodes: list[Episode]) -> list[dict]:
     for task in sorted(groups, key=dataclasses.astuple):  # kind, distance, height, depth, x
         eps = groups[task]
         err = np.array([e.metrics.error_cm for e in eps])
+        along = np.array([100 * (e.metrics.landing_x - e.metrics.target_x) for e in eps])
+        across = np.array([100 * (e.metrics.landing_y - e.metrics.target_y) for e in eps])
         rows.append({"type": task.kind, "distance_m": task.distance, "height_m": task.height,
                      "depth_m": task.depth, "obstacle_x_m": task.obstacle_x, "episodes": len(eps),
                      "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
                      "mean_error_pct": float(np.mean([e.metrics.error_pct for e in eps])),
                      # signed, along x: negative where the jumps fall short of the target
-                     "mean_overshoot_cm": float(np.mean([100 * (e.metrics.landing_x - e.metrics.target_x)
-                                                         for e in eps])),
+                     "mean_overshoot_cm": float(along.mean()), "along_sd_cm": float(along.std()),
+                     # signed, across: positive to the robot's left (+y)
+                     "lateral_mean_cm": float(across.mean()),
+                     "lateral_sd_cm": float(across.std()),
                      "success_rate": float(np.mean([e.metrics.success for e in eps])),
                      "flips": int(sum(e.metrics.flipped for e in eps)),
                      "hits": int(sum(e.metrics.obstacle_hit for e in eps))})

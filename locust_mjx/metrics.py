@@ -20,6 +20,7 @@ FLIP_ANGLE = np.pi / 2  # |roll| or |pitch| past 90 degrees is a flip
 @dataclass(frozen=True)
 class JumpMetrics:
     target_x: float
+    target_y: float
     landing_x: float  # torso x where the body comes to rest (the last sample)
     landing_y: float
     error_cm: float  # horizontal distance from the rest point to the target
@@ -90,7 +91,8 @@ def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_
     flip = flipped(rpy) or (env_flipped is not None and bool(np.any(np.asarray(env_flipped) > 0)))
     hit = bool(np.any(np.asarray(obstacle_hit) > 0))
     return JumpMetrics(
-        target_x=float(target[0]), landing_x=float(pos[-1, 0]), landing_y=float(pos[-1, 1]),
+        target_x=float(target[0]), target_y=float(target[1]), landing_x=float(pos[-1, 0]),
+        landing_y=float(pos[-1, 1]),
         error_cm=100 * error, error_pct=100 * error / distance,
         max_roll_deg=float(np.degrees(np.max(np.abs(rpy[:, 0])))),
         max_pitch_deg=float(np.degrees(np.max(np.abs(rpy[:, 1])))), flipped=flip,

@@ -9,18 +9,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from locust_mjx import analysis
 from locust_mjx import metrics as M
 from locust_mjx.features import LANDING, SOARING, TAKEOFF
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def hand_trajectory(final_x=0.52, flip=False, hit=False):
+def hand_trajectory(final_x=0.52, flip=False, hit=False, final_y=0.0):
     """A 1 s jump sampled at 10 ms: take-off at 0.10 s, flight to 0.50 s, then still."""
     t = np.arange(1, 101) * 0.01
     x = np.clip((t - 0.1) / 0.4, 0, 1) * final_x
     z = 0.065 + np.where((t > 0.1) & (t < 0.5), 1.6 * (t - 0.1) * (0.5 - t), 0.0)
-    pos = np.stack([x, np.zeros_like(t), z], axis=1)
+    pos = np.stack([x, x / final_x * final_y, z], axis=1)
     rpy = np.zeros((t.size, 3))
     if flip:
         rpy[60:, 1] = np.deg2rad(120)
@@ -185,6 +186,28 @@ def test_summary_keeps_tasks_of_other_heights_apart():
     assert (low["flips"], high["flips"]) == (0, 1)
     assert high["mean_error_pct"] == pytest.approx(6.0, abs=1e-5)  # 3 cm of 50 cm
     assert high["mean_overshoot_cm"] == pytest.approx(3.0, abs=1e-5)  # both land beyond
+
+
+def test_summary_splits_the_miss_along_and_across():
+    from locust_mjx.evaluation import Episode, summarize
+    from locust_mjx.tasks import FixedTask
+
+    # target (0.5, 0): rests at (0.53, +0.04) and (0.49, -0.02), i.e. 5 cm and ~2.24 cm off
+    eps = [Episode(FixedTask("over", 0.5), s, metrics_of(final_x=x, final_y=y), {}, None)
+           for s, (x, y) in enumerate([(0.53, 0.04), (0.49, -0.02)])]
+    (row,) = summarize(eps)
+    assert eps[0].metrics.target_y == 0.0
+    assert row["mean_error_cm"] == pytest.approx((5.0 + math.sqrt(5.0)) / 2, abs=1e-5)
+    assert row["mean_overshoot_cm"] == pytest.approx(1.0, abs=1e-5)  # (+3 - 1) / 2
+    assert row["along_sd_cm"] == pytest.approx(2.0, abs=1e-5)  # +3 and -1 around +1
+    assert row["lateral_mean_cm"] == pytest.approx(1.0, abs=1e-5)  # (+4 - 2) / 2
+    assert row["lateral_sd_cm"] == pytest.approx(3.0, abs=1e-5)  # +4 and -2 around +1
+    table = analysis.miss_components_markdown({"a": [row], "b": [row]}).splitlines()
+    assert len(table) == 3 and table[0].count("along x: sd") == 2
+    assert table[2].startswith("| over | 50 cm | 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm |")
+    del row["lateral_sd_cm"]  # an eval file from before the split
+    with pytest.raises(ValueError, match="predates the split"):
+        analysis.miss_components_markdown({"a": [row]})
 
 
 def test_tasks_at_target_by_hand():

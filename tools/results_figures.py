@@ -75,6 +75,16 @@ def eval_table(args) -> None:
     print(f"\n{at} of {len(summary)} rows at the target")
 
 
+def miss_table(args) -> None:
+    summaries = {}
+    for item in args.evals:
+        label, sep, path = item.partition("=")
+        if not sep:
+            raise SystemExit(f"miss-table: {item!r} is not LABEL=EVAL_JSON")
+        summaries[label] = analysis.load_eval(Path(path))["summary"]
+    print(analysis.miss_components_markdown(summaries))
+
+
 def main() -> None:
     top = argparse.ArgumentParser(description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -89,6 +99,9 @@ def main() -> None:
     t = sub.add_parser("eval-table", help="accuracy table of eval.py --json files")
     t.add_argument("evals", nargs="+", type=Path, metavar="EVAL_JSON")
     t.set_defaults(func=eval_table)
+    m = sub.add_parser("miss-table", help="the landing miss split along x and across it")
+    m.add_argument("evals", nargs="+", metavar="LABEL=EVAL_JSON")
+    m.set_defaults(func=miss_table)
     p = sub.add_parser("roll-energy", help="JCA vs JCA* roll, walking vs jumping energy")
     p.set_defaults(func=roll_energy)
     p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))
