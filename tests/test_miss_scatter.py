@@ -1,0 +1,51 @@
+"""tools/miss_scatter.py's statistics on made-up episodes whose answers are known."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from locust_mjx.tasks import FixedTask
+
+_spec = importlib.util.spec_from_file_location(
+    "miss_scatter", Path(__file__).resolve().parents[1] / "tools" / "miss_scatter.py")
+ms = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ms)
+
+
+def made_up(rng, count, bias):
+    """Initial states with noise in every slot but the start position; misses: along x a fixed
+    linear function of the state plus a per-task bias, across pure noise."""
+    states = rng.normal(size=(count, ms.N_STATE)) * 0.01
+    states[:, :3] = 0.0
+    w = np.linspace(-1.0, 1.0, ms.N_STATE)
+    misses = np.stack([states @ w + bias, rng.normal(size=count) * 0.01], axis=1)
+    return states, misses
+
+
+def test_ridge_r2_finds_a_linear_miss_and_not_noise():
+    rng = np.random.default_rng(0)
+    fit = [made_up(rng, 400, b) for b in (0.0, 0.05)]
+    test = [made_up(rng, 200, b) for b in (-0.02, 0.1)]  # new biases: only the spread is fitted
+    along, across = ms.ridge_r2(fit, test, lam=1.0)
+    assert along == pytest.approx(1.0, abs=1e-3)
+    assert -0.1 < across < 0.05
+
+
+def test_yaw_slope_of_a_kept_heading_error():
+    rng = np.random.default_rng(1)
+    tasks = [FixedTask("over", 0.4), FixedTask("over", 0.7)]
+    per_task = []
+    for task in tasks:
+        yaw = rng.normal(size=50) * 0.03
+        states = np.zeros((50, ms.N_STATE))
+        quat = 3  # the quaternion follows the 3 position slots
+        states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+        # half the initial heading error kept over the jump, plus a sideways offset of 1 cm
+        misses = np.stack([np.zeros(50), 0.5 * task.distance * yaw + 0.01], axis=1)
+        per_task.append((states, misses))
+    slope, yaw_sd = ms.yaw_slope(per_task, tasks)
+    assert slope == pytest.approx(0.5, abs=1e-9)
+    yaws = np.concatenate([2 * np.arctan2(s[:, 6], s[:, 3]) for s, _ in per_task])
+    assert yaw_sd == pytest.approx(np.concatenate([y - y.mean() for y in np.split(yaws, 2)]).std())

@@ -1,0 +1,121 @@
+"""How much of a policy's landing scatter its initial state predicts, in CPU MuJoCo.
+
+Runs eval.py's episodes (optionally with an aim correction) on two disjoint sets of seeds, fits a
+ridge regression of each task-centred miss (along x, across) on the task-centred initial
+observation (pose, velocities, joint angles and speeds) over the first set, and reports the
+share of the second set's variance it explains (R^2 on unseen starts), with the slope of the
+sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected).
+A high R^2 would mean a correction computed from the initial state could remove the scatter; a
+low one means the scatter arises during the jump, for training to reduce.
+
+    python tools/miss_scatter.py results/gpu_all/policy --aim-file results/gpu_all/aim_cpu.json \\
+        --fit-seeds 1000 40 --test-seeds 2000 20
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from locust_mjx import evaluation
+from locust_mjx import features as F
+from locust_mjx.aim import Aim
+from locust_mjx.cpu_env import CpuLocustEnv
+from locust_mjx.policy import Policy
+from locust_mjx.tasks import FixedTask
+
+STATE = ("position", "quat", "lin_vel", "ang_vel", "joint_pos", "joint_vel")
+N_STATE = sum(size for name, size, _ in F.OBS_SLOTS if name in STATE)
+assert [name for name, _, _ in F.OBS_SLOTS[:len(STATE)]] == list(STATE)  # the observation's head
+
+
+def episodes(policy, aim, tasks, first: int, count: int):
+    """Per task: initial state observations (count, N_STATE) and misses (count, 2), m."""
+    twin = CpuLocustEnv(evaluation.env_config_of(policy))
+    out = []
+    for task in tasks:
+        dx = aim.offset(task) if aim is not None else 0.0
+        states, misses = [], []
+        for seed in range(first, first + count):
+            states.append(np.asarray(twin.reset(jax.random.PRNGKey(seed), task.to_task()))[:N_STATE])
+            m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
+            misses.append([m.landing_x - m.target_x, m.landing_y - m.target_y])
+        out.append((np.array(states), np.array(misses)))
+    return out
+
+
+def centred(per_task):
+    """Stack the tasks, each centred on its own mean (the bias is the aim's, not the scatter's)."""
+    xs = np.concatenate([s - s.mean(0) for s, _ in per_task])
+    ys = np.concatenate([m - m.mean(0) for _, m in per_task])
+    return xs, ys
+
+
+def ridge_r2(fit, test, lam: float) -> np.ndarray:
+    """R^2 on ``test`` of a ridge fit on ``fit`` (standardised inputs), per miss component."""
+    (xf, yf), (xt, yt) = centred(fit), centred(test)
+    sd = xf.std(0)
+    keep = sd > 1e-9  # slots with no noise (the start position) carry nothing
+    zf, zt = xf[:, keep] / sd[keep], xt[:, keep] / sd[keep]
+    w = np.linalg.solve(zf.T @ zf + lam * np.eye(zf.shape[1]), zf.T @ yf)
+    return 1 - ((yt - zt @ w) ** 2).sum(0) / (yt ** 2).sum(0)
+
+
+def yaw_slope(per_task, tasks) -> tuple[float, float]:
+    """Least-squares slope of the sideways miss on distance x initial yaw, and the standard
+    deviation of the initial yaw (rad)."""
+    quat_at = [name for name, _, _ in F.OBS_SLOTS].index("quat")
+    start = sum(size for _, size, _ in F.OBS_SLOTS[:quat_at])
+    lever, side, yaws = [], [], []
+    for task, (states, misses) in zip(tasks, per_task, strict=True):
+        w, x, y, z = states[:, start:start + 4].T
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        lever.append(task.distance * (yaw - yaw.mean()))
+        side.append(misses[:, 1] - misses[:, 1].mean())
+        yaws.append(yaw - yaw.mean())
+    lever, side = np.concatenate(lever), np.concatenate(side)
+    return float(lever @ side / (lever @ lever)), float(np.concatenate(yaws).std())
+
+
+def main() -> None:
+    top = argparse.ArgumentParser(description=__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("policy", type=Path)
+    top.add_argument("--aim-file", type=Path, default=None)
+    top.add_argument("--types", nargs="+", default=["over", "down", "up"])
+    top.add_argument("--distances", nargs="+", type=float, default=[0.4, 0.5, 0.6, 0.7])
+    top.add_argument("--fit-seeds", nargs=2, type=int, default=[1000, 40], metavar=("FIRST", "N"))
+    top.add_argument("--test-seeds", nargs=2, type=int, default=[2000, 20], metavar=("FIRST", "N"))
+    top.add_argument("--ridge", nargs="+", type=float, default=[1.0, 10.0, 100.0, 1000.0],
+                     help="ridge penalties to try (standardised inputs); each is reported")
+    args = top.parse_args()
+    fit_first, fit_n = args.fit_seeds
+    test_first, test_n = args.test_seeds
+    if fit_first < test_first + test_n and test_first < fit_first + fit_n:
+        raise SystemExit("miss_scatter: --fit-seeds and --test-seeds overlap")
+    policy = Policy(args.policy)
+    aim = Aim.load(args.aim_file) if args.aim_file is not None else None
+    tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
+    fit = episodes(policy, aim, tasks, fit_first, fit_n)
+    test = episodes(policy, aim, tasks, test_first, test_n)
+    print("| type | distance | along x: sd | across: sd |\n|---|---|---|---|")
+    for task, (_, misses) in zip(tasks, test, strict=True):
+        sd = 100 * misses.std(0)
+        print(f"| {task.kind} | {100 * task.distance:.0f} cm | {sd[0]:.2f} cm | {sd[1]:.2f} cm |")
+    print(f"\ninitial state -> miss, ridge fit on {fit_n} seeds per task, R^2 on {test_n} unseen:")
+    for lam in args.ridge:
+        r2 = ridge_r2(fit, test, lam)
+        print(f"  ridge {lam:g}: along x {r2[0]:.2f}, across {r2[1]:.2f}")
+    slope, yaw_sd = yaw_slope(test, tasks)
+    print(f"sideways miss per (distance x initial yaw): {slope:.2f} "
+          "(1: the initial heading error is kept, 0: corrected)")
+    far = max(args.distances)
+    print(f"initial yaw sd {yaw_sd:.3f} rad: a sideways sd of {100 * slope * far * yaw_sd:.2f} cm "
+          f"at {100 * far:.0f} cm comes from it")
+
+
+if __name__ == "__main__":
+    main()
