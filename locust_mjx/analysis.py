@@ -160,8 +160,9 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
     """The evaluation summary as the markdown table of the README and docs/results.md. An
     obstacle's depth and position get columns where they vary; fields that older eval files
     lack (height, overshoot) show as "-"."""
-    extra = [(key, name) for key, name in (("depth_m", "depth"), ("obstacle_x_m", "obstacle x"))
-             if len({r.get(key) for r in summary}) > 1]
+    extra = [(key, name) for key, name in (("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
+                                           ("lateral_m", "sideways target"))
+             if len({r.get(key, 0.0 if key == "lateral_m" else None) for r in summary}) > 1]
     head = (["type", "distance", "height"] + [name for _, name in extra]
             + ["episodes", "mean error", "max error", "mean error / distance", "mean overshoot",
                "successful episodes", "flips", "torso hits", "at target"])
@@ -183,14 +184,16 @@ def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:
     """Per task, for each labelled eval summary: the mean landing error and the miss split along
     x (mean overshoot, standard deviation) and across it (mean sideways miss, standard
     deviation). Needs summaries written since eval.py splits the miss."""
-    head = ["type", "distance"]
+    keyed = [{(r["type"], r["distance_m"], r.get("lateral_m", 0.0)): r for r in rows}
+             for rows in summaries.values()]
+    sideways = any(key[2] for key in keyed[0])  # a column for the target's offset where it has one
+    head = ["type", "distance"] + (["sideways target"] if sideways else [])
     for label in summaries:
         head += [f"{label}: mean error", "along x: mean", "along x: sd", "across: mean",
                  "across: sd"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    keyed = [{(r["type"], r["distance_m"]): r for r in rows} for rows in summaries.values()]
     for key in keyed[0]:
-        cells = [key[0], _cm(key[1])]
+        cells = [key[0], _cm(key[1])] + ([_cm(key[2])] if sideways else [])
         for rows in keyed:
             r = rows[key]
             if "lateral_sd_cm" not in r:

@@ -18,6 +18,10 @@ def _nonempty_leaves(tree) -> dict:
     return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if jax.numpy.size(x) > 0}
 
 
+class CheckpointError(ValueError):
+    """A checkpoint that does not fit this version's training state; the message names it."""
+
+
 class Checkpointer:
     def __init__(self, directory: Path, max_to_keep: int = 3):
         options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
@@ -36,7 +40,15 @@ class Checkpointer:
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.manager.directory}")
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _nonempty_leaves(like))
-        saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        try:
+            saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        except ValueError as err:  # orbax: the saved and the expected trees differ
+            raise CheckpointError(
+                f"the checkpoint at step {step} in {self.manager.directory} does not fit this "
+                "run's training state (written by another version of locust-mjx, or another "
+                "configuration): resume it with the version that wrote it, or start a new run "
+                f"from its learner snapshot with train.py --warm-start. orbax: {str(err)[:300]}"
+            ) from err
         leaves, treedef = jax.tree.flatten(like)
         return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
 

@@ -26,7 +26,8 @@ def _quat_from_euler(roll, pitch, yaw):
 
 def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
     """(qpos, qvel, layout) at the start of an episode, with the configured noise (JAX)."""
-    lay = scene.layout(task.kind, task.distance, task.height, task.depth, task.obstacle_x, xp=jnp)
+    lay = scene.layout(task.kind, task.distance, task.height, task.depth, task.obstacle_x,
+                       task.lateral, xp=jnp)
     n = cfg.noise
     k = jax.random.split(key, 7)
 

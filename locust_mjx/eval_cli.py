@@ -31,6 +31,8 @@ class EvalConfig:
     """obstacle depths along x, m (over)"""
     obstacle_xs: tuple[float, ...] = (0.2,)
     """obstacle centre (over) or platform near edge (up), m"""
+    laterals: tuple[float, ...] = (0.0,)
+    """sideways target offsets (y), m; 0: straight ahead"""
     seeds: int = 3
     """noisy initial states per task"""
     aim: bool = False
@@ -59,7 +61,8 @@ def run(cfg: EvalConfig) -> int:
             return 2
     try:
         policy = Policy(cfg.path)
-        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs)
+        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
+                           cfg.laterals)
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
         aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
@@ -72,12 +75,13 @@ def run(cfg: EvalConfig) -> int:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
     summary = summarize(episodes)
-    print(f"{'type':<6} {'dist m':>6} {'h m':>5} {'depth':>5} {'x m':>5} {'n':>3} {'mean cm':>8} "
+    print(f"{'type':<6} {'dist m':>6} {'h m':>5} {'depth':>5} {'x m':>5} {'y m':>5} {'n':>3} {'mean cm':>8} "
           f"{'max cm':>7} {'mean %':>7} {'over cm':>7} {'sd x':>5} {'side cm':>7} {'sd y':>5} "
           f"{'success':>7} {'flips':>5} {'hits':>4}")
     for r in summary:
         print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['height_m']:>5.2f} {r['depth_m']:>5.2f} "
-              f"{r['obstacle_x_m']:>5.2f} {r['episodes']:>3} {r['mean_error_cm']:>8.2f} "
+              f"{r['obstacle_x_m']:>5.2f} {r['lateral_m']:>+5.2f} {r['episodes']:>3} "
+              f"{r['mean_error_cm']:>8.2f} "
               f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['mean_overshoot_cm']:>+7.2f} "
               f"{r['along_sd_cm']:>5.2f} {r['lateral_mean_cm']:>+7.2f} {r['lateral_sd_cm']:>5.2f} "
               f"{r['success_rate']:>7.2f} "
@@ -105,7 +109,8 @@ def warn_seed_overlap(aim: Aim, seeds: int) -> None:
 
 def episode_name(ep) -> str:
     t = ep.task
-    return f"{t.kind}_d{t.distance:.2f}_h{t.height:.2f}_s{ep.seed}"
+    side = f"_y{t.lateral:+.2f}" if t.lateral else ""
+    return f"{t.kind}_d{t.distance:.2f}{side}_h{t.height:.2f}_s{ep.seed}"
 
 
 def write_outputs(cfg: EvalConfig, episodes) -> None:

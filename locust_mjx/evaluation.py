@@ -71,16 +71,17 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
     return Episode(task, seed, metrics, traj, lay, aim_dx)
 
 
-def grid_tasks(types, distances, heights, depths, obstacle_xs) -> list[FixedTask]:
+def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) -> list[FixedTask]:
     """Every combination; a combination that is not a valid task (an obstacle that does not fit
     before the target, say) is skipped."""
     unknown = [k for k in types if k not in scene.TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
     tasks = []
-    for kind, d, h, depth, x in itertools.product(types, distances, heights, depths, obstacle_xs):
+    for kind, d, h, depth, x, y in itertools.product(types, distances, heights, depths, obstacle_xs,
+                                                     laterals):
         try:
-            tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x))
+            tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x, y))
         except ValueError:
             continue
     return list(dict.fromkeys(tasks))
@@ -96,7 +97,8 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
 
 
 def summarize(episodes: list[Episode]) -> list[dict]:
-    """Per task (type, distance, obstacle height, depth and position): mean and max landing
+    """Per task (type, distance, obstacle height, depth and position, sideways target offset):
+    mean and max landing
     error; the miss split along x (mean overshoot, its spread from one start to the next) and
     across it (mean sideways miss, its spread); success rate, flips, hits."""
     groups: dict[FixedTask, list[Episode]] = {}
@@ -109,7 +111,8 @@ def summarize(episodes: list[Episode]) -> list[dict]:
         along = np.array([100 * (e.metrics.landing_x - e.metrics.target_x) for e in eps])
         across = np.array([100 * (e.metrics.landing_y - e.metrics.target_y) for e in eps])
         rows.append({"type": task.kind, "distance_m": task.distance, "height_m": task.height,
-                     "depth_m": task.depth, "obstacle_x_m": task.obstacle_x, "episodes": len(eps),
+                     "depth_m": task.depth, "obstacle_x_m": task.obstacle_x,
+                     "lateral_m": task.lateral, "episodes": len(eps),
                      "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
                      "mean_error_pct": float(np.mean([e.metrics.error_pct for e in eps])),
                      # signed, along x: negative where the jumps fall short of the target

@@ -54,8 +54,9 @@ def max_box_half(model: mujoco.MjModel) -> np.ndarray:
     return model.geom_size[model.geom(C.OBSTACLE_GEOM).id].copy()
 
 
-def layout(task_type, distance, height, depth, obstacle_x, xp=np) -> Layout:
-    """Scene fields for a task; ``task_type`` is an index into :data:`TASK_TYPES`."""
+def layout(task_type, distance, height, depth, obstacle_x, lateral=0.0, xp=np) -> Layout:
+    """Scene fields for a task; ``task_type`` is an index into :data:`TASK_TYPES`; ``lateral``
+    moves the target sideways (y)."""
     zero = xp.zeros_like(xp.asarray(distance, dtype=float))
     is_ = {k: task_type == i for i, k in enumerate(TASK_TYPES)}
     # box centre x and length along x, per type
@@ -68,7 +69,7 @@ def layout(task_type, distance, height, depth, obstacle_x, xp=np) -> Layout:
     box_pos = xp.stack([cx, zero, cz], axis=-1)
     box_half = xp.stack([length / 2, zero + OBSTACLE_HALF_WIDTH, half_z], axis=-1)
     target_z = xp.where(is_["up"], height, zero)
-    target_pos = xp.stack([distance + zero, zero, target_z], axis=-1)
+    target_pos = xp.stack([distance + zero, lateral + zero, target_z], axis=-1)
     start_z = xp.where(is_["down"], height, zero)
     return Layout(box_pos, box_half, target_pos, start_z)
 

@@ -3,7 +3,8 @@
 A task is a type (``flat``, ``over``, ``down``, ``up``; see :mod:`locust_mjx.scene`), a target
 distance along x from the robot's start, and the obstacle's height, depth (along x) and position
 (``obstacle_x``: the box centre for ``over``, the platform's near edge for ``up``; unused for
-``flat`` and ``down``).
+``flat`` and ``down``), and the target's sideways offset (``lateral``, along y; 0 by default, the
+target straight ahead).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from flax import struct
 from locust_mjx.scene import PLATFORM_LENGTH, TASK_TYPES
 
 CLEARANCE = 0.05  # an obstacle ends at least this far before the target
+MAX_LATERAL = 0.2  # m: a sideways target stays well on the 0.6 m wide obstacle / platform
 ROBOT_FRONT = 0.08  # and starts beyond the robot's front feet
 
 
@@ -29,6 +31,7 @@ class Task:
     height: jax.Array
     depth: jax.Array
     obstacle_x: jax.Array
+    lateral: jax.Array  # target y, m
 
 
 @dataclass(frozen=True)
@@ -45,13 +48,16 @@ class TaskRanges:
     """depth of an ``over`` obstacle along x"""
     obstacle_x: tuple[float, float] = (0.15, 0.45)
     """``over``: obstacle centre; ``up``: platform near edge"""
+    lateral: tuple[float, float] = (0.0, 0.0)
+    """target offset along y (sideways); (0, 0): always straight ahead"""
 
     def __post_init__(self):
         bad = [t for t in self.types if t not in TASK_TYPES]
         if bad or not self.types:
             raise ValueError(f"unknown task type(s) {bad or list(self.types)}; choose from {TASK_TYPES}")
         for name, limits in (("distance", (0.1, 1.5)), ("height", (0.0, 0.2)),
-                             ("depth", (0.01, 1.0)), ("obstacle_x", (0.1, 1.0))):
+                             ("depth", (0.01, 1.0)), ("obstacle_x", (0.1, 1.0)),
+                             ("lateral", (-MAX_LATERAL, MAX_LATERAL))):
             lo, hi = getattr(self, name)
             if not limits[0] <= lo <= hi <= limits[1]:
                 raise ValueError(f"TaskRanges.{name} = {(lo, hi)} must satisfy "
@@ -70,6 +76,7 @@ class FixedTask:
     height: float = 0.06
     depth: float = 0.06
     obstacle_x: float = field(default=0.2)
+    lateral: float = 0.0
 
     def __post_init__(self):
         if self.kind not in TASK_TYPES:
@@ -78,6 +85,9 @@ class FixedTask:
             raise ValueError(f"task distance {self.distance} m is outside 0.1-1.5 m")
         if not 0.0 <= self.height <= 0.2:
             raise ValueError(f"task height {self.height} m is outside 0-0.2 m")
+        if not -MAX_LATERAL <= self.lateral <= MAX_LATERAL:
+            raise ValueError(f"task lateral offset {self.lateral} m is outside "
+                             f"-{MAX_LATERAL}-{MAX_LATERAL} m")
         if self.kind == "over":
             if not 0.01 <= self.depth <= 1.0:
                 raise ValueError(f"task depth {self.depth} m is outside 0.01-1.0 m")
@@ -97,7 +107,7 @@ class FixedTask:
     def to_task(self) -> Task:
         return Task(kind=jnp.int32(TASK_TYPES.index(self.kind)), distance=jnp.float32(self.distance),
                     height=jnp.float32(self.height), depth=jnp.float32(self.depth),
-                    obstacle_x=jnp.float32(self.obstacle_x))
+                    obstacle_x=jnp.float32(self.obstacle_x), lateral=jnp.float32(self.lateral))
 
 
 def sample_task(key: jax.Array, ranges: TaskRanges) -> Task:
@@ -118,4 +128,8 @@ def sample_task(key: jax.Array, ranges: TaskRanges) -> Task:
     edge = jnp.clip(ranges.obstacle_x[0] + u * (ranges.obstacle_x[1] - ranges.obstacle_x[0]),
                     ROBOT_FRONT, distance - CLEARANCE)
     obstacle_x = jnp.where(kind == TASK_TYPES.index("up"), edge, centre)
-    return Task(kind=kind, distance=distance, height=height, depth=depth, obstacle_x=obstacle_x)
+    # a key of its own, so that the other fields are drawn as before the sideways offset existed
+    lateral = jax.random.uniform(jax.random.fold_in(key, 5), (), minval=ranges.lateral[0],
+                                 maxval=ranges.lateral[1])
+    return Task(kind=kind, distance=distance, height=height, depth=depth, obstacle_x=obstacle_x,
+                lateral=lateral)

@@ -37,6 +37,44 @@ def test_auto_reset_starts_a_fresh_task():
     assert np.all(np.asarray(state.info["steps"]) == 1)
 
 
+def test_sideways_targets_leave_the_other_task_fields_as_drawn_before():
+    from locust_mjx.tasks import sample_task
+
+    keys = jax.random.split(jax.random.PRNGKey(3), 64)
+    ahead = jax.vmap(lambda k: sample_task(k, TaskRanges()))(keys)
+    side = jax.vmap(lambda k: sample_task(k, TaskRanges(lateral=(-0.1, 0.1))))(keys)
+    assert np.all(np.asarray(ahead.lateral) == 0.0)
+    for name in ("kind", "distance", "height", "depth", "obstacle_x"):
+        np.testing.assert_array_equal(getattr(ahead, name), getattr(side, name))
+    lateral = np.asarray(side.lateral)
+    assert np.all(np.abs(lateral) <= 0.1) and lateral.min() < -0.05 and lateral.max() > 0.05
+
+
+def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
+    from locust_mjx import evaluation
+    from locust_mjx import features as F
+
+    twin = CpuLocustEnv(EnvConfig(episode_seconds=0.02))
+    obs = twin.reset(jax.random.PRNGKey(0), FixedTask("over", 0.5, lateral=-0.08).to_task())
+    assert twin.info["target_pos"][:2] == pytest.approx([0.5, -0.08])
+    slot = [name for name, _, _ in F.OBS_SLOTS].index("target")
+    start = sum(size for _, size, _ in F.OBS_SLOTS[:slot])
+    torso = twin.data.qpos[:3]
+    assert obs[start:start + 2] == pytest.approx([0.5 - torso[0], -0.08 - torso[1]], abs=1e-5)
+
+    class Still:  # zero torques: the robot stays near the start, 0.5 m and 8 cm off the target
+        net = type("Net", (), {"obs_size": obs.size})
+
+        def __call__(self, obs):
+            return np.zeros(9)
+
+    ep = evaluation.run_episode(twin, Still(), FixedTask("over", 0.5, lateral=-0.08), 0)
+    m = ep.metrics
+    assert (m.target_x, m.target_y) == pytest.approx((0.5, -0.08))
+    assert m.error_cm == pytest.approx(100 * np.hypot(m.landing_x - 0.5, m.landing_y + 0.08))
+    assert m.error_cm > 40
+
+
 def test_walking_task_runs_on_flat_ground():
     twin = CpuLocustEnv(walk_config(noise=InitNoise(0, 0, 0, 0, 0, 0, 0)))
     twin.reset(jax.random.PRNGKey(0))
@@ -57,6 +95,8 @@ def test_walking_task_runs_on_flat_ground():
     (lambda: TaskRanges(types=("over", "sideways")), "sideways"),
     (lambda: TaskRanges(distance=(0.8, 0.4)), "distance = (0.8, 0.4)"),
     (lambda: TaskRanges(height=(0.0, 0.5)), "height = (0.0, 0.5)"),
+    (lambda: TaskRanges(lateral=(0.0, 0.5)), "lateral = (0.0, 0.5)"),
+    (lambda: FixedTask(lateral=-0.3), "lateral offset -0.3"),
     (lambda: FixedTask(kind="hop"), "unknown task type 'hop'"),
     (lambda: FixedTask(kind="over", distance=0.3, obstacle_x=0.3), "not before the target"),
     (lambda: FixedTask(kind="over", obstacle_x=0.05), "overlaps the robot"),

@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -96,6 +97,18 @@ def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: 
     best_json.write_text("{")
     with pytest.raises(ValueError, match="policy-best/policy.json is corrupt"):
         Run(dataclasses.replace(run.cfg, resume=run.run_dir)).train()
+
+
+def test_a_checkpoint_of_another_training_state_is_named(tmp_path):
+    from locust_mjx.checkpoint import CheckpointError
+
+    saved = Checkpointer(tmp_path / "c")
+    saved.save(3, {"a": jnp.zeros(4), "b": jnp.ones((4, 3))})
+    saved.close()
+    with pytest.raises(CheckpointError, match="step 3 .* does not fit .* --warm-start"):
+        # a state with one more leaf, as after a new field of the task
+        Checkpointer(tmp_path / "c").restore({"a": jnp.zeros(4), "a2": jnp.zeros(4),
+                                              "b": jnp.ones((4, 3))})
 
 
 def test_existing_run_dir_is_not_overwritten(tmp_path):
