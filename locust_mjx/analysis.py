@@ -179,28 +179,39 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
     return "\n".join(lines)
 
 
+TASK_COLUMNS = (("height_m", "height"), ("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
+                ("lateral_m", "sideways target"))
+
+
+def _task_key(row: dict) -> tuple:
+    return (row["type"], row["distance_m"],
+            *(row.get(key, 0.0 if key == "lateral_m" else None) for key, _ in TASK_COLUMNS))
+
 
 def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:
     """Per task, for each labelled eval summary: the mean landing error and the miss split along
     x (mean overshoot, standard deviation) and across it (mean sideways miss, standard
-    deviation). Needs summaries written since eval.py splits the miss."""
-    keyed = [{(r["type"], r["distance_m"], r.get("lateral_m", 0.0)): r for r in rows}
-             for rows in summaries.values()]
-    sideways = any(key[2] for key in keyed[0])  # a column for the target's offset where it has one
-    head = ["type", "distance"] + (["sideways target"] if sideways else [])
+    deviation); a task a file lacks shows as "-". Needs summaries written since eval.py splits
+    the miss (a ValueError names an older one)."""
+    for label, rows in summaries.items():
+        if any("lateral_sd_cm" not in r for r in rows):
+            raise ValueError(f"{label}: this eval summary predates the split of the miss; rerun "
+                             "eval.py --json")
+    keyed = [{_task_key(r): r for r in rows} for rows in summaries.values()]
+    tasks = list(dict.fromkeys(k for rows in keyed for k in rows))
+    varying = [i for i in range(len(TASK_COLUMNS)) if len({k[2 + i] for k in tasks}) > 1]
+    head = ["type", "distance"] + [TASK_COLUMNS[i][1] for i in varying]
     for label in summaries:
         head += [f"{label}: mean error", "along x: mean", "along x: sd", "across: mean",
                  "across: sd"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for key in keyed[0]:
-        cells = [key[0], _cm(key[1])] + ([_cm(key[2])] if sideways else [])
+    for key in tasks:
+        cells = [key[0], _cm(key[1])] + [_cm(key[2 + i]) for i in varying]
         for rows in keyed:
-            r = rows[key]
-            if "lateral_sd_cm" not in r:
-                raise ValueError(f"{key}: this eval summary predates the split of the miss; "
-                                 "rerun eval.py --json")
-            cells += [f"{r['mean_error_cm']:.2f} cm", f"{r['mean_overshoot_cm']:+.2f} cm",
-                      f"{r['along_sd_cm']:.2f} cm", f"{r['lateral_mean_cm']:+.2f} cm",
-                      f"{r['lateral_sd_cm']:.2f} cm"]
+            r = rows.get(key)
+            cells += (["-"] * 5 if r is None else
+                      [f"{r['mean_error_cm']:.2f} cm", f"{r['mean_overshoot_cm']:+.2f} cm",
+                       f"{r['along_sd_cm']:.2f} cm", f"{r['lateral_mean_cm']:+.2f} cm",
+                       f"{r['lateral_sd_cm']:.2f} cm"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -192,19 +192,26 @@ def test_summary_splits_the_miss_along_and_across():
     from locust_mjx.evaluation import Episode, summarize
     from locust_mjx.tasks import FixedTask
 
-    # target (0.5, 0): rests at (0.53, +0.04) and (0.49, -0.02), i.e. 5 cm and ~2.24 cm off
-    eps = [Episode(FixedTask("over", 0.5), s, metrics_of(final_x=x, final_y=y), {}, None)
-           for s, (x, y) in enumerate([(0.53, 0.04), (0.49, -0.02)])]
+    def episode(seed, x, y):  # a target 1 cm to the left: (0.5, 0.01)
+        traj = hand_trajectory(final_x=x, final_y=y)
+        m = M.jump_metrics(*traj, target=[0.5, 0.01, 0], start=[0, 0, 0], start_z=0.0)
+        return Episode(FixedTask("over", 0.5, lateral=0.01), seed, m, {}, None)
+
+    # rests at (0.53, +0.05) and (0.49, -0.01): off by (+3, +4) and (-1, -2) cm
+    eps = [episode(0, 0.53, 0.05), episode(1, 0.49, -0.01)]
     (row,) = summarize(eps)
-    assert eps[0].metrics.target_y == 0.0
+    assert eps[0].metrics.target_y == pytest.approx(0.01) and row["lateral_m"] == 0.01
     assert row["mean_error_cm"] == pytest.approx((5.0 + math.sqrt(5.0)) / 2, abs=1e-5)
     assert row["mean_overshoot_cm"] == pytest.approx(1.0, abs=1e-5)  # (+3 - 1) / 2
     assert row["along_sd_cm"] == pytest.approx(2.0, abs=1e-5)  # +3 and -1 around +1
     assert row["lateral_mean_cm"] == pytest.approx(1.0, abs=1e-5)  # (+4 - 2) / 2
     assert row["lateral_sd_cm"] == pytest.approx(3.0, abs=1e-5)  # +4 and -2 around +1
-    table = analysis.miss_components_markdown({"a": [row], "b": [row]}).splitlines()
-    assert len(table) == 3 and table[0].count("along x: sd") == 2
-    assert table[2].startswith("| over | 50 cm | 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm |")
+    other = {**row, "distance_m": 0.6, "mean_error_cm": 1.0}
+    table = analysis.miss_components_markdown({"a": [row, other], "b": [row]}).splitlines()
+    assert len(table) == 4 and table[0].count("along x: sd") == 2
+    assert table[2] == ("| over | 50 cm | 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm "
+                        "| 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm |")
+    assert table[3].startswith("| over | 60 cm | 1.00 cm |") and table[3].endswith("| - | - |")
     del row["lateral_sd_cm"]  # an eval file from before the split
     with pytest.raises(ValueError, match="predates the split"):
         analysis.miss_components_markdown({"a": [row]})

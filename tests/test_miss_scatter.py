@@ -15,8 +15,8 @@ _spec.loader.exec_module(ms)
 
 
 def made_up(rng, count, bias):
-    """Initial states with noise in every slot but the start position; misses: along x a fixed
-    linear function of the state plus a per-task bias, across pure noise."""
+    """Initial states with noise in every slot but the torso - start position (0 at a reset);
+    misses: along x a fixed linear function of the state plus a per-task bias, across noise."""
     states = rng.normal(size=(count, ms.N_STATE)) * 0.01
     states[:, :3] = 0.0
     w = np.linspace(-1.0, 1.0, ms.N_STATE)
@@ -26,11 +26,25 @@ def made_up(rng, count, bias):
 
 def test_ridge_r2_finds_a_linear_miss_and_not_noise():
     rng = np.random.default_rng(0)
-    fit = [made_up(rng, 400, b) for b in (0.0, 0.05)]
+    fit = [made_up(rng, 1000, b) for b in (0.0, 0.05)]
     test = [made_up(rng, 200, b) for b in (-0.02, 0.1)]  # new biases: only the spread is fitted
-    along, across = ms.ridge_r2(fit, test, lam=1.0)
+    along, across = ms.ridge_r2(fit, test, [0.4, 0.7], lam=1.0)
     assert along == pytest.approx(1.0, abs=1e-3)
     assert -0.1 < across < 0.05
+
+
+def test_ridge_r2_finds_a_sensitivity_that_grows_with_distance():
+    rng = np.random.default_rng(2)
+    distances = [0.4, 0.7]
+    w = np.linspace(-1.0, 1.0, ms.N_STATE)
+
+    def task(d, count):
+        states, _ = made_up(rng, count, 0.0)
+        return states, np.stack([d * (states @ w), np.zeros(count)], axis=1)
+
+    fit = [task(d, 400) for d in distances]
+    test = [task(d, 200) for d in distances]
+    assert ms.ridge_r2(fit, test, distances, lam=1.0)[0] == pytest.approx(1.0, abs=1e-3)
 
 
 def test_yaw_slope_of_a_kept_heading_error():

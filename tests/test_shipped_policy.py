@@ -67,6 +67,9 @@ def test_the_docs_show_the_shipped_table():
     table = analysis.accuracy_table_markdown(summary)
     for doc in ("README.md", "docs/results.md"):
         assert table in (ROOT / doc).read_text(), f"{doc} does not hold the shipped eval table"
+    split = analysis.miss_components_markdown({
+        "policy alone": summary, "CPU-fitted aim": shipped_eval("eval_aim_cpu.json")["summary"]})
+    assert split in (ROOT / "docs" / "results.md").read_text(), "docs/results.md: the miss split"
 
 
 def test_meets_target_by_hand():

@@ -1,12 +1,14 @@
 """How much of a policy's landing scatter its initial state predicts, in CPU MuJoCo.
 
 Runs eval.py's episodes (optionally with an aim correction) on two disjoint sets of seeds, fits a
-ridge regression of each task-centred miss (along x, across) on the task-centred initial
-observation (pose, velocities, joint angles and speeds) over the first set, and reports the
+ridge regression of each task-centred miss (along x, across) on the task-centred initial state
+(the start's x, y offset, the attitude, velocities, joint angles and speeds, each also times the
+target distance, so that a sensitivity may grow with it) over the first set, and reports the
 share of the second set's variance it explains (R^2 on unseen starts), with the slope of the
 sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected).
-A high R^2 would mean a correction computed from the initial state could remove the scatter; a
-low one means the scatter arises during the jump, for training to reduce.
+The episodes are deterministic, so each landing is a function of its initial state; a high R^2
+would mean a correction computed linearly from that state could remove the scatter, a low one
+that it cannot (the landing depends on the start in a way no linear map captures).
 
     python tools/miss_scatter.py results/gpu_all/policy --aim-file results/gpu_all/aim_cpu.json \\
         --fit-seeds 1000 40 --test-seeds 2000 20
@@ -25,40 +27,53 @@ from locust_mjx import features as F
 from locust_mjx.aim import Aim
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.policy import Policy
+from locust_mjx.runtime import configure_cpu_runtime
 from locust_mjx.tasks import FixedTask
 
-STATE = ("position", "quat", "lin_vel", "ang_vel", "joint_pos", "joint_vel")
-N_STATE = sum(size for name, size, _ in F.OBS_SLOTS if name in STATE)
-assert [name for name, _, _ in F.OBS_SLOTS[:len(STATE)]] == list(STATE)  # the observation's head
+OBS_HEAD = ("position", "quat", "lin_vel", "ang_vel", "joint_pos", "joint_vel")
+N_OBS_HEAD = sum(size for name, size, _ in F.OBS_SLOTS if name in OBS_HEAD)
+assert [name for name, _, _ in F.OBS_SLOTS[:len(OBS_HEAD)]] == list(OBS_HEAD)  # the obs's head
+# the observation's position is torso - start, 0 at the reset: the start's own noisy x, y
+# (from the start point of the scene) follow the head
+N_STATE = N_OBS_HEAD + 2
+
+
+def initial_state(twin: CpuLocustEnv, task: FixedTask, seed: int) -> np.ndarray:
+    obs = np.asarray(twin.reset(jax.random.PRNGKey(seed), task.to_task()))
+    return np.concatenate([obs[:N_OBS_HEAD], np.asarray(twin.info["start_pos"])[:2]])
 
 
 def episodes(policy, aim, tasks, first: int, count: int):
-    """Per task: initial state observations (count, N_STATE) and misses (count, 2), m."""
+    """Per task: initial states (count, N_STATE) and misses along x and y (count, 2), m."""
     twin = CpuLocustEnv(evaluation.env_config_of(policy))
     out = []
     for task in tasks:
         dx = aim.offset(task) if aim is not None else 0.0
         states, misses = [], []
         for seed in range(first, first + count):
-            states.append(np.asarray(twin.reset(jax.random.PRNGKey(seed), task.to_task()))[:N_STATE])
+            states.append(initial_state(twin, task, seed))  # run_episode resets to the same state
             m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
+            if not (np.isfinite(m.landing_x) and np.isfinite(m.landing_y)):
+                raise SystemExit(f"miss_scatter: the episode of {task} with seed {seed} diverged")
             misses.append([m.landing_x - m.target_x, m.landing_y - m.target_y])
         out.append((np.array(states), np.array(misses)))
     return out
 
 
-def centred(per_task):
-    """Stack the tasks, each centred on its own mean (the bias is the aim's, not the scatter's)."""
-    xs = np.concatenate([s - s.mean(0) for s, _ in per_task])
+def centred(per_task, distances):
+    """Stack the tasks, each centred on its own mean (the bias is the aim's, not the scatter's);
+    the inputs are the state and the state times the task's distance."""
+    xs = np.concatenate([np.hstack([s - s.mean(0), d * (s - s.mean(0))])
+                         for (s, _), d in zip(per_task, distances, strict=True)])
     ys = np.concatenate([m - m.mean(0) for _, m in per_task])
     return xs, ys
 
 
-def ridge_r2(fit, test, lam: float) -> np.ndarray:
+def ridge_r2(fit, test, distances, lam: float) -> np.ndarray:
     """R^2 on ``test`` of a ridge fit on ``fit`` (standardised inputs), per miss component."""
-    (xf, yf), (xt, yt) = centred(fit), centred(test)
+    (xf, yf), (xt, yt) = centred(fit, distances), centred(test, distances)
     sd = xf.std(0)
-    keep = sd > 1e-9  # slots with no noise (the start position) carry nothing
+    keep = sd > 1e-9  # slots with no noise (the torso - start position at the reset) carry nothing
     zf, zt = xf[:, keep] / sd[keep], xt[:, keep] / sd[keep]
     w = np.linalg.solve(zf.T @ zf + lam * np.eye(zf.shape[1]), zf.T @ yf)
     return 1 - ((yt - zt @ w) ** 2).sum(0) / (yt ** 2).sum(0)
@@ -92,12 +107,15 @@ def main() -> None:
     top.add_argument("--ridge", nargs="+", type=float, default=[1.0, 10.0, 100.0, 1000.0],
                      help="ridge penalties to try (standardised inputs); each is reported")
     args = top.parse_args()
+    configure_cpu_runtime()
     fit_first, fit_n = args.fit_seeds
     test_first, test_n = args.test_seeds
     if fit_first < test_first + test_n and test_first < fit_first + fit_n:
         raise SystemExit("miss_scatter: --fit-seeds and --test-seeds overlap")
     policy = Policy(args.policy)
     aim = Aim.load(args.aim_file) if args.aim_file is not None else None
+    if aim is not None and set(aim.cpu_seeds()) & set(range(test_first, test_first + test_n)):
+        print("miss_scatter: note: the aim was fitted on some of the test seeds", flush=True)
     tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
     fit = episodes(policy, aim, tasks, fit_first, fit_n)
     test = episodes(policy, aim, tasks, test_first, test_n)
@@ -107,7 +125,7 @@ def main() -> None:
         print(f"| {task.kind} | {100 * task.distance:.0f} cm | {sd[0]:.2f} cm | {sd[1]:.2f} cm |")
     print(f"\ninitial state -> miss, ridge fit on {fit_n} seeds per task, R^2 on {test_n} unseen:")
     for lam in args.ridge:
-        r2 = ridge_r2(fit, test, lam)
+        r2 = ridge_r2(fit, test, [t.distance for t in tasks], lam)
         print(f"  ridge {lam:g}: along x {r2[0]:.2f}, across {r2[1]:.2f}")
     slope, yaw_sd = yaw_slope(test, tasks)
     print(f"sideways miss per (distance x initial yaw): {slope:.2f} "

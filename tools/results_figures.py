@@ -82,7 +82,10 @@ def miss_table(args) -> None:
         if not sep:
             raise SystemExit(f"miss-table: {item!r} is not LABEL=EVAL_JSON")
         summaries[label] = analysis.load_eval(Path(path))["summary"]
-    print(analysis.miss_components_markdown(summaries))
+    try:
+        print(analysis.miss_components_markdown(summaries))
+    except ValueError as err:
+        raise SystemExit(f"miss-table: {err}") from err
 
 
 def main() -> None:
