@@ -14,7 +14,8 @@ shift is interpolated linearly; beyond the ends it is held constant.
     python -m locust_mjx.aim POLICY_DIR --types over down up --distances 0.4 0.5 0.6 0.7 \\
         --seeds 16 --rounds 3                                   # writes POLICY_DIR/aim.json
 
-The shifts are fitted with the default obstacle (:class:`FixedTask`) and applied at any height.
+The shifts are fitted with the default obstacle (:class:`FixedTask`), the target straight ahead,
+and applied at any height and sideways offset (they move the target along x only).
 The correction removes a bias; it does not remove the spread of the landings from one noisy
 start to the next. That spread is the policy's own, for training to reduce.
 """

@@ -40,17 +40,29 @@ class Checkpointer:
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.manager.directory}")
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _nonempty_leaves(like))
-        try:
-            saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
-        except ValueError as err:  # orbax: the saved and the expected trees differ
-            raise CheckpointError(
-                f"the checkpoint at step {step} in {self.manager.directory} does not fit this "
-                "run's training state (written by another version of locust-mjx, or another "
-                "configuration): resume it with the version that wrote it, or start a new run "
-                f"from its learner snapshot with train.py --warm-start. orbax: {str(err)[:300]}"
-            ) from err
+        self._check_fits(step, abstract)
+        saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         leaves, treedef = jax.tree.flatten(like)
         return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
+
+    def _check_fits(self, step: int, abstract: dict) -> None:
+        """Refuse, naming the first difference, a checkpoint whose leaves (keyed by position)
+        are not this run's: one written by another version of the training state (a new task
+        field, say) or another configuration."""
+        meta = ocp.StandardCheckpointer().metadata(Path(self.manager.directory) / str(step) / "default")
+        saved = {k: tuple(v.shape) for k, v in getattr(meta, "item_metadata", meta).items()}
+        expected = {k: tuple(v.shape) for k, v in abstract.items()}
+        if saved == expected:
+            return
+        diff = next(k for k in sorted(set(saved) | set(expected), key=int)
+                     if saved.get(k) != expected.get(k))
+        raise CheckpointError(
+            f"the checkpoint at step {step} in {self.manager.directory} does not fit this run's "
+            f"training state: {len(saved)} saved arrays against {len(expected)} expected, the "
+            f"first difference at leaf {diff} (saved {saved.get(diff)}, expected "
+            f"{expected.get(diff)}). It was written by another version of locust-mjx or another "
+            "configuration: resume it with the version that wrote it, or (SAC, DDPG) start a new "
+            "run from its learner snapshot with train.py --warm-start.")
 
     def close(self) -> None:
         self.manager.close()

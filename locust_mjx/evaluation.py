@@ -16,7 +16,7 @@ from locust_mjx.config import EnvConfig
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.metrics import JumpMetrics, jump_metrics
 from locust_mjx.serialize import from_json
-from locust_mjx.tasks import FixedTask
+from locust_mjx.tasks import MAX_LATERAL, FixedTask
 
 
 @dataclass
@@ -77,6 +77,10 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) 
     unknown = [k for k in types if k not in scene.TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
+    # an offset out of range fails every task it is in: name it rather than skip them all
+    for y in laterals:
+        if not abs(y) <= MAX_LATERAL:
+            raise ValueError(f"sideways target offset {y} m is outside +-{MAX_LATERAL} m")
     tasks = []
     for kind, d, h, depth, x, y in itertools.product(types, distances, heights, depths, obstacle_xs,
                                                      laterals):

@@ -86,8 +86,7 @@ class FixedTask:
         if not 0.0 <= self.height <= 0.2:
             raise ValueError(f"task height {self.height} m is outside 0-0.2 m")
         if not -MAX_LATERAL <= self.lateral <= MAX_LATERAL:
-            raise ValueError(f"task lateral offset {self.lateral} m is outside "
-                             f"-{MAX_LATERAL}-{MAX_LATERAL} m")
+            raise ValueError(f"task lateral offset {self.lateral} m is outside +-{MAX_LATERAL} m")
         if self.kind == "over":
             if not 0.01 <= self.depth <= 1.0:
                 raise ValueError(f"task depth {self.depth} m is outside 0.01-1.0 m")
@@ -129,6 +128,8 @@ def sample_task(key: jax.Array, ranges: TaskRanges) -> Task:
                     ROBOT_FRONT, distance - CLEARANCE)
     obstacle_x = jnp.where(kind == TASK_TYPES.index("up"), edge, centre)
     # a key of its own, so that the other fields are drawn as before the sideways offset existed
+    # (fold_in(key, i) can equal a split key of index i: if the split above grows past 5 keys,
+    # fold in a larger number)
     lateral = jax.random.uniform(jax.random.fold_in(key, 5), (), minval=ranges.lateral[0],
                                  maxval=ranges.lateral[1])
     return Task(kind=kind, distance=distance, height=height, depth=depth, obstacle_x=obstacle_x,

@@ -48,6 +48,18 @@ def test_sideways_targets_leave_the_other_task_fields_as_drawn_before():
         np.testing.assert_array_equal(getattr(ahead, name), getattr(side, name))
     lateral = np.asarray(side.lateral)
     assert np.all(np.abs(lateral) <= 0.1) and lateral.min() < -0.05 and lateral.max() > 0.05
+    # kind, distance, height, depth, obstacle_x as the sampler before sideways targets (commit
+    # 60d52bd) drew them from these keys
+    before = [[2, 0.502548098564148, 0.0593138262629509, 0.052486006170511246, 0.26636046171188354],
+              [2, 0.4684165418148041, 0.09190821647644043, 0.1459587663412094, 0.3129199147224426],
+              [3, 0.6471043825149536, 0.1134953647851944, 0.16107697784900665, 0.3149110674858093],
+              [3, 0.35362258553504944, 0.08739632368087769, 0.22362257540225983,
+               0.3017619848251343]]
+    drawn = jax.vmap(lambda k: sample_task(k, TaskRanges(lateral=(-0.1, 0.1))))(
+        jax.random.split(jax.random.PRNGKey(3), 4))
+    now = np.stack([np.asarray(getattr(drawn, f), np.float64)
+                    for f in ("kind", "distance", "height", "depth", "obstacle_x")], axis=1)
+    np.testing.assert_allclose(now, np.array(before), rtol=1e-6)  # batched: last-bit rounding
 
 
 def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
@@ -57,6 +69,10 @@ def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
     twin = CpuLocustEnv(EnvConfig(episode_seconds=0.02))
     obs = twin.reset(jax.random.PRNGKey(0), FixedTask("over", 0.5, lateral=-0.08).to_task())
     assert twin.info["target_pos"][:2] == pytest.approx([0.5, -0.08])
+    from locust_mjx import scene
+
+    _, marker = scene.mocap_ids(twin.model)
+    assert twin.data.mocap_pos[marker][:2] == pytest.approx([0.5, -0.08])  # the scene's marker
     slot = [name for name, _, _ in F.OBS_SLOTS].index("target")
     start = sum(size for _, size, _ in F.OBS_SLOTS[:slot])
     torso = twin.data.qpos[:3]
@@ -73,6 +89,15 @@ def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
     assert (m.target_x, m.target_y) == pytest.approx((0.5, -0.08))
     assert m.error_cm == pytest.approx(100 * np.hypot(m.landing_x - 0.5, m.landing_y + 0.08))
     assert m.error_cm > 40
+
+
+def test_eval_grid_takes_sideways_offsets_and_names_a_bad_one():
+    from locust_mjx.evaluation import grid_tasks
+
+    tasks = grid_tasks(["over"], [0.5], [0.06], [0.06], [0.2], [0.0, -0.1])
+    assert [t.lateral for t in tasks] == [0.0, -0.1]
+    with pytest.raises(ValueError, match="sideways target offset 0.3 m"):
+        grid_tasks(["over"], [0.5], [0.06], [0.06], [0.2], [0.0, 0.3])
 
 
 def test_walking_task_runs_on_flat_ground():

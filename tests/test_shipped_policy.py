@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from locust_mjx import analysis
+from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_all"
@@ -54,7 +55,9 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
     assert len(fresh) == 12
     for ep in fresh:
         ref = shipped[episode_key(ep)]
-        assert ep["task"] == ref["task"] and ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
+        # as tasks: a field added since the file was written takes its default
+        assert FixedTask(**ep["task"]) == FixedTask(**ref["task"])
+        assert ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
 

@@ -105,7 +105,9 @@ def test_a_checkpoint_of_another_training_state_is_named(tmp_path):
     saved = Checkpointer(tmp_path / "c")
     saved.save(3, {"a": jnp.zeros(4), "b": jnp.ones((4, 3))})
     saved.close()
-    with pytest.raises(CheckpointError, match="step 3 .* does not fit .* --warm-start"):
+    with pytest.raises(CheckpointError, match=r"step 3 .* does not fit .* 2 saved arrays "
+                       r"against 3 expected, the first difference at leaf 1 \(saved \(4, 3\), "
+                       r"expected \(4,\)\).* --warm-start"):
         # a state with one more leaf, as after a new field of the task
         Checkpointer(tmp_path / "c").restore({"a": jnp.zeros(4), "a2": jnp.zeros(4),
                                               "b": jnp.ones((4, 3))})
