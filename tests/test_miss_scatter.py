@@ -40,7 +40,7 @@ def test_ridge_r2_finds_a_sensitivity_that_grows_with_distance():
 
     def task(d, count):
         states, _ = made_up(rng, count, 0.0)
-        return states, np.stack([d * (states @ w), np.zeros(count)], axis=1)
+        return states, np.stack([d * (states @ w), rng.normal(size=count) * 0.01], axis=1)
 
     fit = [task(d, 400) for d in distances]
     test = [task(d, 200) for d in distances]
