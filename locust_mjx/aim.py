@@ -37,10 +37,9 @@ from locust_mjx.tasks import FixedTask
 
 FORMAT = "locust-mjx-aim/1"
 AIM_NAME = "aim.json"
-_SLOT = [name for name, _, _ in F.OBS_SLOTS].index("target")
 # the x component of the observation's "target - torso" slot, and that slot's scale
-TARGET_X = sum(size for _, size, _ in F.OBS_SLOTS[:_SLOT])
-TARGET_SCALE = F.OBS_SLOTS[_SLOT][2]
+TARGET_X = F.slot_start("target")
+TARGET_SCALE = next(scale for name, _, scale in F.OBS_SLOTS if name == "target")
 
 
 class AimError(ValueError):

@@ -156,16 +156,19 @@ def _cm(value, spec: str = ".0f") -> str:
     return "-" if value is None else f"{100 * value:{spec}} cm"
 
 
+def _task_field(row: dict, key: str):
+    """A task field of a summary row; a file from before sideways targets had every target
+    straight ahead, and older ones lack other fields (None)."""
+    return row.get(key, 0.0 if key == "lateral_m" else None)
+
+
 def accuracy_table_markdown(summary: list[dict]) -> str:
     """The evaluation summary as the markdown table of the README and docs/results.md. An
     obstacle's depth and position get columns where they vary; fields that older eval files
     lack (height, overshoot) show as "-"."""
-    def value(r, key):  # a file from before sideways targets had every target straight ahead
-        return r.get(key, 0.0 if key == "lateral_m" else None)
-
     extra = [(key, name) for key, name in (("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
                                            ("lateral_m", "sideways target"))
-             if len({value(r, key) for r in summary}) > 1]
+             if len({_task_field(r, key) for r in summary}) > 1]
     head = (["type", "distance", "height"] + [name for _, name in extra]
             + ["episodes", "mean error", "max error", "mean error / distance", "mean overshoot",
                "successful episodes", "flips", "torso hits", "at target"])
@@ -173,7 +176,7 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
     for r in summary:
         over = r.get("mean_overshoot_cm")
         cells = ([r["type"], _cm(r["distance_m"]), _cm(r.get("height_m"))]
-                 + [_cm(value(r, key)) for key, _ in extra]
+                 + [_cm(_task_field(r, key)) for key, _ in extra]
                  + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm", f"{r['max_error_cm']:.2f} cm",
                     f"{r['mean_error_pct']:.1f}%", "-" if over is None else f"{over:+.2f} cm",
                     f"{round(100 * r['success_rate'])}%", str(r["flips"]), str(r["hits"]),
@@ -187,8 +190,7 @@ TASK_COLUMNS = (("height_m", "height"), ("depth_m", "depth"), ("obstacle_x_m", "
 
 
 def _task_key(row: dict) -> tuple:
-    return (row["type"], row["distance_m"],
-            *(row.get(key, 0.0 if key == "lateral_m" else None) for key, _ in TASK_COLUMNS))
+    return (row["type"], row["distance_m"], *(_task_field(row, key) for key, _ in TASK_COLUMNS))
 
 
 def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:

@@ -102,14 +102,14 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
 
 def summarize(episodes: list[Episode]) -> list[dict]:
     """Per task (type, distance, obstacle height, depth and position, sideways target offset):
-    mean and max landing
-    error; the miss split along x (mean overshoot, its spread from one start to the next) and
-    across it (mean sideways miss, its spread); success rate, flips, hits."""
+    mean and max landing error; the miss split along x (mean overshoot, its spread from one
+    start to the next) and across it (mean sideways miss, its spread); success rate, flips,
+    hits."""
     groups: dict[FixedTask, list[Episode]] = {}
     for ep in episodes:
         groups.setdefault(ep.task, []).append(ep)
     rows = []
-    for task in sorted(groups, key=dataclasses.astuple):  # kind, distance, height, depth, x
+    for task in sorted(groups, key=dataclasses.astuple):  # kind, distance, height, depth, x, lateral
         eps = groups[task]
         err = np.array([e.metrics.error_cm for e in eps])
         along = np.array([100 * (e.metrics.landing_x - e.metrics.target_x) for e in eps])

@@ -144,6 +144,12 @@ OBS_SLOTS = (  # name, size, scale; the observation is the concatenation, each s
 OBS_SIZE = sum(size for _, size, _ in OBS_SLOTS)
 
 
+def slot_start(name: str) -> int:
+    """Index of the first entry of an observation slot (its x component, for a vector)."""
+    names = [slot for slot, _, _ in OBS_SLOTS]
+    return sum(size for _, size, _ in OBS_SLOTS[:names.index(name)])
+
+
 def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_pos, box_half,
                 stage, prev_action, xp):
     quat = snap.quat * xp.where(snap.quat[0] < 0, -1.0, 1.0)

@@ -82,12 +82,10 @@ def ridge_r2(fit, test, distances, lam: float) -> np.ndarray:
 def yaw_slope(per_task, tasks) -> tuple[float, float]:
     """Least-squares slope of the sideways miss on distance x initial yaw, and the standard
     deviation of the initial yaw (rad)."""
-    quat_at = [name for name, _, _ in F.OBS_SLOTS].index("quat")
-    start = sum(size for _, size, _ in F.OBS_SLOTS[:quat_at])
+    start = F.slot_start("quat")
     lever, side, yaws = [], [], []
     for task, (states, misses) in zip(tasks, per_task, strict=True):
-        w, x, y, z = states[:, start:start + 4].T
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
         lever.append(task.distance * (yaw - yaw.mean()))
         side.append(misses[:, 1] - misses[:, 1].mean())
         yaws.append(yaw - yaw.mean())
