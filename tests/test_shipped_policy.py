@@ -1,9 +1,10 @@
-"""The shipped GPU policy (results/gpu_all): eval.py on a fresh clone reproduces its evaluation,
-and the README and docs/results.md show that evaluation's table.
+"""The shipped GPU policy (results/gpu_all_120m/policy-best): eval.py on a fresh clone reproduces
+its evaluation, and the README and docs/results.md show that evaluation's table.
 
 This does not yet assert the accuracy target of issue 6 (mean under 3% of the distance, max under
-3 cm, no flips): the shipped policy does not reach it (see docs/results.md), and ``meets_target``
-says so for every row of its table.
+3 cm, no flips) for the whole grid: the shipped policy reaches it in 4 of its 12 rows (see
+docs/results.md), and ``meets_target`` marks which in its table. The earlier policy
+(results/gpu_all) stays documented in docs/results.md; its tables are checked against its files.
 """
 
 import json
@@ -17,7 +18,9 @@ from locust_mjx import analysis
 from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_all"
+SHIPPED = ROOT / "results" / "gpu_all_120m"
+POLICY = SHIPPED / "policy-best"
+EARLIER = ROOT / "results" / "gpu_all"
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
 # machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
@@ -25,26 +28,25 @@ SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds
 ERROR_TOLERANCE_CM = 0.5
 
 
-def shipped_eval(name: str = "eval.json") -> dict:
-    return json.loads((SHIPPED / "eval" / name).read_text())
+def shipped_eval(name: str = "eval.json", run: Path = SHIPPED) -> dict:
+    return json.loads((run / "eval" / name).read_text())
 
 
 def episode_key(ep: dict) -> tuple:
     return ep["task"]["kind"], round(ep["task"]["distance"], 3), ep["seed"]
 
 
-AIMS = {"policy": ([], "eval.json"), "with-aim": (["--aim"], "eval_aim.json"),
+AIMS = {"policy": ([], "eval.json"),
         "with-cpu-aim": (["--aim-file", str(SHIPPED / "aim_cpu.json")], "eval_aim_cpu.json")}
 
 
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("aim", AIMS)
 def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
-    """The policy alone, and with each shipped aim correction (fitted in MJX, policy/aim.json;
-    fitted in CPU MuJoCo, aim_cpu.json)."""
+    """The policy alone, and with its aim correction fitted in CPU MuJoCo (aim_cpu.json)."""
     args, name = AIMS[aim]
     out = tmp_path / "eval.json"
-    proc = subprocess.run([sys.executable, "eval.py", str(SHIPPED / "policy"), *SUBSET,
+    proc = subprocess.run([sys.executable, "eval.py", str(POLICY), *SUBSET,
                            "--json", str(out), *args], cwd=ROOT, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -62,17 +64,29 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
 
 
-def test_the_docs_show_the_shipped_table():
-    summary = shipped_eval()["summary"]
+def grid_tables(run: Path) -> tuple[str, str]:
+    """(accuracy table, miss split policy alone / CPU-fitted aim) of a run's 12-task grid."""
+    summary = shipped_eval(run=run)["summary"]
     assert {(r["type"], r["distance_m"]) for r in summary} == {
         (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
     assert all(r["episodes"] >= 10 for r in summary)
-    table = analysis.accuracy_table_markdown(summary)
+    split = analysis.miss_components_markdown({
+        "policy alone": summary,
+        "CPU-fitted aim": shipped_eval("eval_aim_cpu.json", run)["summary"]})
+    return analysis.accuracy_table_markdown(summary), split
+
+
+def test_the_docs_show_the_shipped_table():
+    table, split = grid_tables(SHIPPED)
     for doc in ("README.md", "docs/results.md"):
         assert table in (ROOT / doc).read_text(), f"{doc} does not hold the shipped eval table"
-    split = analysis.miss_components_markdown({
-        "policy alone": summary, "CPU-fitted aim": shipped_eval("eval_aim_cpu.json")["summary"]})
     assert split in (ROOT / "docs" / "results.md").read_text(), "docs/results.md: the miss split"
+
+
+def test_the_earlier_policy_keeps_its_tables():
+    results = (ROOT / "docs" / "results.md").read_text()
+    for table in grid_tables(EARLIER):
+        assert table in results, "docs/results.md: a table of results/gpu_all"
 
 
 def test_meets_target_by_hand():
