@@ -60,14 +60,22 @@ def loop_residuals(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     Computed from body poses, independently of MuJoCo's constraint rows: anchor on body1 is
     ``eq_data[0:3]`` and its partner on body2 is ``eq_data[3:6]``, both in body frames.
     """
+    return loop_gaps(model, data.xpos, data.xmat)
+
+
+def loop_gaps(model: mujoco.MjModel, xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    """:func:`loop_residuals` from body positions (..., nbody, 3) and rotations (..., nbody, 9 or
+    3, 3), e.g. a whole MJX trajectory: (..., loops)."""
+    xpos, xmat = np.asarray(xpos), np.asarray(xmat)
+    xmat = xmat.reshape(*xmat.shape[:-2], model.nbody, 3, 3) if xmat.shape[-1] == 9 else xmat
     out = []
     for name in C.LOOP_EQUALITIES:
         eq = model.equality(name).id
         b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
-        p1 = data.xpos[b1] + data.xmat[b1].reshape(3, 3) @ model.eq_data[eq, 0:3]
-        p2 = data.xpos[b2] + data.xmat[b2].reshape(3, 3) @ model.eq_data[eq, 3:6]
-        out.append(np.linalg.norm(p1 - p2))
-    return np.asarray(out)
+        p1 = xpos[..., b1, :] + xmat[..., b1, :, :] @ model.eq_data[eq, 0:3]
+        p2 = xpos[..., b2, :] + xmat[..., b2, :, :] @ model.eq_data[eq, 3:6]
+        out.append(np.linalg.norm(p1 - p2, axis=-1))
+    return np.stack(out, axis=-1)
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,8 @@ They show what the robot can do (docs/robot.md), and the tests use them as known
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 
@@ -66,13 +68,15 @@ SETTLE_S = 0.2  # the robot first settles on its feet under the hold PD
 MIN_FLIGHT_S = 0.01  # contact-free this long counts as flight (feet flicker at push-off)
 
 
-def run_scripted_jump(model, data, duration: float = 1.5) -> dict:
+def run_scripted_jump(model, data, duration: float = 1.5,
+                      on_step: Callable[[mujoco.MjData], None] | None = None) -> dict:
     """Settle in ``home``, play :func:`jump_action` in CPU MuJoCo, and measure the jump.
 
     The femur's power is capped at ``POWER_PER_GRAM`` times the robot's mass. Returns the torso
     x travelled at the first touch-down after a flight (``distance``), the flight time,
     the apex height, the peak total actuator power |tau * omega| (W) and the largest loop-closure
-    residual (m) over the whole run.
+    residual (m) over the whole run. ``on_step`` sees the data after every physics step (the
+    settling ones too), e.g. to record the controls for a replay elsewhere.
     """
     mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
     qa, da = actuated_qpos_adr(model), actuated_dof_adr(model)
@@ -80,6 +84,8 @@ def run_scripted_jump(model, data, duration: float = 1.5) -> dict:
     while data.time < SETTLE_S:
         data.ctrl[:] = hold_action(data.qpos[qa], data.qvel[da], q_home)
         _step_or_raise(model, data)
+        if on_step is not None:
+            on_step(data)
     start_x, t0 = float(data.qpos[0]), data.time
     max_torque = float(model.actuator_gear[C.HIND_ACTUATOR_ID, 0])
     max_power = POWER_PER_GRAM * total_mass(model) * 1e3
@@ -88,6 +94,8 @@ def run_scripted_jump(model, data, duration: float = 1.5) -> dict:
     while data.time < t0 + duration:
         data.ctrl[:] = jump_action(data.time - t0, data.qvel[da[-1]], max_torque, max_power)
         _step_or_raise(model, data)
+        if on_step is not None:
+            on_step(data)
         peak_power = max(peak_power, float(np.abs(data.actuator_force * data.actuator_velocity).sum()))
         max_residual = max(max_residual, float(loop_residuals(model, data).max()))
         apex = max(apex, float(data.qpos[2]))

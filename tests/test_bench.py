@@ -20,6 +20,7 @@ from locust_mjx.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
+        "backend", "--backend-envs", "4", "--backend-steps", "5",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -90,6 +91,31 @@ def test_solver_variants_are_timed_and_checked(bench):
     assert base["max_loop_residual_mm"] < 1.0  # the shipped settings keep the linkage closed
     # one CG iteration does not: the check exists to catch settings that are fast and wrong
     assert other["max_loop_residual_mm"] > 10 * base["max_loop_residual_mm"]
+
+
+@pytest.mark.timeout(900)
+def test_backends_are_timed_and_checked_against_cpu_mujoco(bench):
+    result, stdout = bench
+    jax_row, warp_row = result["backend"]
+    assert (jax_row["impl"], warp_row["impl"]) == ("jax", "warp")
+    assert jax_row["envs"] == 4 and jax_row["physics_steps"] == 5
+    assert positive(jax_row["physics_steps_per_s"]) and jax_row["speed_vs_first"] == 1.0
+    # MJX (float32, open loop on the recorded controls) against CPU MuJoCo (float64, closed loop):
+    # the scripted jump of about 90 cm lands within a centimetre, the linkage stays closed
+    assert abs(jax_row["distance_change_cm"]) < 1.0 and abs(jax_row["apex_change_cm"]) < 1.0
+    assert 0 < jax_row["max_loop_residual_mm"] < 1.0
+    if "failed" in warp_row:  # no GPU or no warp-lang here: the row says which, nothing raises
+        assert "warp" in warp_row["failed"].lower() and warp_row["speed_vs_first"] is None
+        assert "backend warp   failed" in stdout
+    else:
+        assert positive(warp_row["speed_vs_first"])
+
+
+def test_backend_names_an_unknown_impl():
+    from locust_mjx.bench.config import BenchConfig
+
+    with pytest.raises(ValueError, match=r"\['cuda'\] given; each must be one of jax, warp"):
+        BenchConfig(backend_impls=["jax", "cuda"])
 
 
 def test_solver_variants_parse_and_name_mistakes():

@@ -7,11 +7,13 @@ from pathlib import Path
 from typing import Literal
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
-                  "xla_flags"]
+                  "xla_flags", "backend"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
-                                 "sac_variants", "xla_flags")
-# sac_variants and xla_flags compile a training epoch per variant: asked for by name only
-DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-2]
+                                 "sac_variants", "xla_flags", "backend")
+# sac_variants and xla_flags compile a training epoch per variant, and backend's Warp needs an
+# NVIDIA GPU and warp-lang: asked for by name only
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-3]
+IMPLS = ("jax", "warp")
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bf16", "num_envs=8192"]
 # MJX's documentation suggests the first on NVIDIA GPUs; the second reorders the schedule to hide
@@ -77,6 +79,7 @@ class BenchConfig:
     (our training throughput, epoch compile), brax (brax SAC), sb3 (SB3 SAC), memory, solver
     (MjModel.opt variants: speed and accuracy), sac_variants (our SAC with one setting changed at
     a time; only when named), xla_flags (our SAC under XLA flags, a child process each; only
+    when named), backend (MJX's JAX and Warp implementations: physics speed and accuracy; only
     when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
@@ -107,12 +110,25 @@ class BenchConfig:
     xla_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
     """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';
     ``baseline`` adds none; the first is the reference of the speed ratios)"""
+    backend_impls: list[str] = field(default_factory=lambda: list(IMPLS))
+    """backend section: MJX implementations to compare (jax, warp; the first is the reference of
+    the speed ratios)"""
+    backend_envs: int = 512
+    """backend section: the batch each implementation is timed at"""
+    backend_steps: int = 200
+    """backend section: physics steps per timed call (from the push of the scripted jump on)"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)
     compile_cache: bool = False
     """use JAX's persistent compilation cache (compile times then measure cache loads)"""
     json: Path | None = None
     """write the results here"""
+
+    def __post_init__(self):
+        bad = [i for i in self.backend_impls if i not in IMPLS]
+        if bad or not self.backend_impls:
+            raise ValueError(f"BenchConfig.backend_impls: {bad or 'none'} given; each must be one "
+                             f"of {', '.join(IMPLS)}")
 
     def selected(self) -> tuple[Section, ...]:
         return tuple(s for s in SECTIONS if s in self.sections and s not in self.skip)

@@ -79,6 +79,21 @@ def print_solver(result: dict) -> None:
               f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}")
 
 
+def print_backend(result: dict) -> None:
+    if not result.get("backend"):
+        return
+    print(f"{'MJX impl':<8} {'envs':>6} {'physics/s':>13} {'x first':>8} {'compile s':>9} "
+          f"{'jump cm':>8} {'apex cm':>8} {'loop mm':>8}")
+    for r in result["backend"]:
+        if "failed" in r:
+            print(f"{r['impl']:<8} failed: {r['failed']}")
+            continue
+        print(f"{r['impl']:<8} {r['envs']:>6} {r['physics_steps_per_s']:>13,.0f} "
+              f"{_fmt(r['speed_vs_first'], '.2f'):>8} {r['compile_s']:>9.1f} "
+              f"{r['distance_change_cm']:>+8.3f} {r['apex_change_cm']:>+8.3f} "
+              f"{r['max_loop_residual_mm']:>8.3f}")
+
+
 def print_sac_variants(result: dict, section: str = "sac_variants",
                        title: str = "SAC variant") -> None:
     if not result.get(section):
@@ -118,6 +133,7 @@ def print_report(result: dict) -> None:
     print(f"\ndevice {m['device']}, CPU {m['cpu']}, jax {m['jax']}, mujoco {m['mujoco']}")
     print_mjx(result)
     print_solver(result)
+    print_backend(result)
     print_sac_variants(result)
     print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)

@@ -22,6 +22,7 @@ def machine() -> dict:
 
 def run_sections(cfg: BenchConfig, result: dict) -> dict:
     # imported here so that `--help` and a run of one section stay quick
+    from locust_mjx.bench.backend import backend_section  # noqa: PLC0415
     from locust_mjx.bench.cpu_rates import cpu_section  # noqa: PLC0415
     from locust_mjx.bench.env_rates import mjx_section  # noqa: PLC0415
     from locust_mjx.bench.memory import memory_section  # noqa: PLC0415
@@ -47,10 +48,12 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
                                          cfg.repeats),
         "sac_variants": lambda: sac_variants_section(cfg.sac, cfg.sac_variants, cfg.sac.repeats),
         "xla_flags": lambda: xla_flags_section(cfg.sac, cfg.xla_flag_variants, cfg.compile_cache),
+        "backend": lambda: backend_section(cfg.backend_impls, cfg.backend_envs, cfg.backend_steps,
+                                           cfg.repeats),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
     for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",
-                    "xla_flags"):
+                    "xla_flags", "backend"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             result[names.get(section, section)] = steps[section]()
