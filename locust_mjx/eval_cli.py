@@ -15,6 +15,7 @@ from locust_mjx import plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
 from locust_mjx.evaluation import grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
+from locust_mjx.tasks import FixedTask
 
 
 @dataclass
@@ -43,7 +44,7 @@ class EvalConfig:
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
-    """allow replacing existing output files"""
+    """allow replacing existing output files (the JSON, the video, and this grid's plots and CSVs)"""
     video: Path | None = None
     """write a GIF of the first episode here (rendered offscreen)"""
     plots: Path | None = None
@@ -65,6 +66,11 @@ def run(cfg: EvalConfig) -> int:
                            cfg.laterals)
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
+        clash = [] if cfg.overwrite else existing_outputs(cfg, tasks)
+        if clash:
+            print(f"eval.py: {clash[0]} exists (and {len(clash) - 1} more of this grid's plot and "
+                  "CSV files); pass --overwrite to replace them", file=sys.stderr)
+            return 2
         aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
@@ -107,10 +113,33 @@ def warn_seed_overlap(aim: Aim, seeds: int) -> None:
               "cpu --seed 1000)", file=sys.stderr)
 
 
-def episode_name(ep) -> str:
-    t = ep.task
-    side = f"_y{t.lateral:+.2f}" if t.lateral else ""
-    return f"{t.kind}_d{t.distance:.2f}{side}_h{t.height:.2f}_s{ep.seed}"
+def episode_name(task: FixedTask, seed: int) -> str:
+    """File stem of an episode's plots and CSV. Depth, obstacle position and sideways offset
+    appear only where they differ from the default task, so that the usual names (the
+    notebooks' paths) stay as they were and no two episodes of one grid share a file."""
+    default = FixedTask()
+    parts = [task.kind, f"d{task.distance:.2f}"]
+    if task.lateral != default.lateral:
+        parts.append(f"y{task.lateral:+.2f}")
+    parts.append(f"h{task.height:.2f}")
+    if task.depth != default.depth:
+        parts.append(f"depth{task.depth:.2f}")
+    if task.obstacle_x != default.obstacle_x:
+        parts.append(f"ox{task.obstacle_x:.2f}")
+    return "_".join([*parts, f"s{seed}"])
+
+
+def existing_outputs(cfg: EvalConfig, tasks: list[FixedTask]) -> list[Path]:
+    """The plot and CSV files of this grid that are already there (each task's plots are of its
+    first seed, 0; every episode has a CSV)."""
+    found = []
+    if cfg.csv is not None and cfg.csv.is_dir():
+        found += [path for t in tasks for s in range(cfg.seeds)
+                  if (path := cfg.csv / f"{episode_name(t, s)}.csv").exists()]
+    if cfg.plots is not None and cfg.plots.is_dir():
+        stems = tuple(f"{episode_name(t, 0)}_" for t in tasks)
+        found += sorted(p for p in cfg.plots.iterdir() if p.name.startswith(stems))
+    return found
 
 
 def write_outputs(cfg: EvalConfig, episodes) -> None:
@@ -119,11 +148,11 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
         for ep in episodes:
             if ep.task not in seen:
                 seen.add(ep.task)
-                plots.save_episode_plots(cfg.plots, episode_name(ep), ep.trajectory, ep.layout,
+                plots.save_episode_plots(cfg.plots, episode_name(ep.task, ep.seed), ep.trajectory, ep.layout,
                                          ep.layout.target_pos)
     if cfg.csv is not None:
         for ep in episodes:
-            plots.save_csv(cfg.csv / f"{episode_name(ep)}.csv", ep.trajectory)
+            plots.save_csv(cfg.csv / f"{episode_name(ep.task, ep.seed)}.csv", ep.trajectory)
     if cfg.video is not None or cfg.viewer:
         ep = episodes[0]
         model = scene.load_model()

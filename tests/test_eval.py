@@ -227,3 +227,36 @@ def test_tasks_at_target_by_hand():
     assert list(ok) == [False]  # a flip
     _, ok = M.tasks_at_target([[0.012, 0.013]], [[0, 0]], [0.4])
     assert list(ok) == [False]  # mean 1.25 cm is over 3% of 40 cm
+
+
+def test_episode_names_keep_every_grid_task_apart():
+    from locust_mjx.eval_cli import episode_name
+    from locust_mjx.tasks import FixedTask
+
+    # the default obstacle keeps the names the notebooks open
+    assert episode_name(FixedTask("over", 0.5), 0) == "over_d0.50_h0.06_s0"
+    assert episode_name(FixedTask("up", 0.4, lateral=-0.02), 3) == "up_d0.40_y-0.02_h0.06_s3"
+    wide = FixedTask("over", 0.7, depth=0.2, obstacle_x=0.3)
+    assert episode_name(wide, 1) == "over_d0.70_h0.06_depth0.20_ox0.30_s1"
+    grid = [FixedTask("over", 0.7, depth=d, obstacle_x=x) for d in (0.06, 0.2) for x in (0.2, 0.3)]
+    assert len({episode_name(t, 0) for t in grid}) == 4
+
+
+def test_eval_keeps_existing_plots_and_csvs(tmp_path, capsys):
+    """Refused before any episode runs, and nothing there is touched."""
+    from locust_mjx.eval_cli import EvalConfig, run
+
+    policy = ROOT / "results" / "gpu_all_120m" / "policy-best"
+    csv, plots = tmp_path / "csv", tmp_path / "plots"
+    csv.mkdir()
+    plots.mkdir()
+    (csv / "down_d0.40_h0.06_s1.csv").write_text("mine")
+    (plots / "down_d0.40_h0.06_s0_xz.png").write_text("mine too")
+    (plots / "down_d0.40_h0.06_s10_xz.png").write_text("another seed's")
+    assert run(EvalConfig(policy, types=("down",), distances=(0.4,), seeds=2, csv=csv)) == 2
+    assert "down_d0.40_h0.06_s1.csv exists" in capsys.readouterr().err
+    assert run(EvalConfig(policy, types=("down",), distances=(0.4,), seeds=1, plots=plots)) == 2
+    err = capsys.readouterr().err
+    assert "down_d0.40_h0.06_s0_xz.png exists (and 0 more" in err and "--overwrite" in err
+    assert (csv / "down_d0.40_h0.06_s1.csv").read_text() == "mine"
+    assert (plots / "down_d0.40_h0.06_s0_xz.png").read_text() == "mine too"
