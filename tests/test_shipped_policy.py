@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_all_120m"
 POLICY = SHIPPED / "policy-best"
 EARLIER = ROOT / "results" / "gpu_all"
-SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.7", "--seeds", "2"]
+SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
 # machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
 # the machine that wrote it, every episode repeats to the last digit
@@ -54,7 +54,9 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
     assert (reference["aim"] is not None) is bool(args)
     shipped = {episode_key(e): e for e in reference["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
-    assert len(fresh) == 12
+    assert len(fresh) == 18
+    at_target = {(r["type"], round(r["distance_m"], 3)) for r in reference["summary"]
+                 if analysis.meets_target(r)}
     for ep in fresh:
         ref = shipped[episode_key(ep)]
         # as tasks: a field added since the file was written takes its default
@@ -62,6 +64,8 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
         assert ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
+        if episode_key(ep)[:2] in at_target:  # issue 6's per-landing bound, where the table claims it
+            assert ep["error_cm"] < 3.0 and not ep["flipped"] and not ep["obstacle_hit"], episode_key(ep)
 
 
 def grid_tables(run: Path) -> tuple[str, str]:
