@@ -66,10 +66,13 @@ def run(cfg: EvalConfig) -> int:
                            cfg.laterals)
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
+        if cfg.plots is not None or cfg.csv is not None:
+            check_names_differ(tasks)
         clash = [] if cfg.overwrite else existing_outputs(cfg, tasks)
         if clash:
-            print(f"eval.py: {clash[0]} exists (and {len(clash) - 1} more of this grid's plot and "
-                  "CSV files); pass --overwrite to replace them", file=sys.stderr)
+            more = f" (and {len(clash) - 1} more of this grid's files)" if len(clash) > 1 else ""
+            print(f"eval.py: {clash[0]} exists{more}; pass --overwrite to replace it",
+                  file=sys.stderr)
             return 2
         aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
         aim = Aim.load(aim_path) if aim_path is not None else None
@@ -116,7 +119,8 @@ def warn_seed_overlap(aim: Aim, seeds: int) -> None:
 def episode_name(task: FixedTask, seed: int) -> str:
     """File stem of an episode's plots and CSV. Depth, obstacle position and sideways offset
     appear only where they differ from the default task, so that the usual names (the
-    notebooks' paths) stay as they were and no two episodes of one grid share a file."""
+    notebooks' paths) stay as they were. Values are rounded to the cm: tasks closer than that
+    share a name (:func:`check_names_differ`)."""
     default = FixedTask()
     parts = [task.kind, f"d{task.distance:.2f}"]
     if task.lateral != default.lateral:
@@ -127,6 +131,17 @@ def episode_name(task: FixedTask, seed: int) -> str:
     if task.obstacle_x != default.obstacle_x:
         parts.append(f"ox{task.obstacle_x:.2f}")
     return "_".join([*parts, f"s{seed}"])
+
+
+def check_names_differ(tasks: list[FixedTask]) -> None:
+    """Refuse a grid whose plot or CSV files would overwrite each other."""
+    names: dict[str, FixedTask] = {}
+    for task in tasks:
+        name = episode_name(task, 0)
+        if name in names:
+            raise ValueError(f"tasks {names[name]} and {task} would write the same plot and CSV "
+                             f"files ({name}): they differ by less than a centimetre")
+        names[name] = task
 
 
 def existing_outputs(cfg: EvalConfig, tasks: list[FixedTask]) -> list[Path]:

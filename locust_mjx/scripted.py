@@ -75,13 +75,16 @@ def run_scripted_jump(model, data, duration: float = 1.5,
     The femur's power is capped at ``POWER_PER_GRAM`` times the robot's mass. Returns the torso
     x travelled at the first touch-down after a flight (``distance``), the flight time,
     the apex height, the peak total actuator power |tau * omega| (W) and the largest loop-closure
-    residual (m) over the whole run. ``on_step`` sees the data after every physics step (the
+    residual (m) over the whole run, and the number of settling steps before the push
+    (``settle_steps``). ``on_step`` sees the data after every physics step (the
     settling ones too), e.g. to record the controls for a replay elsewhere.
     """
     mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
     qa, da = actuated_qpos_adr(model), actuated_dof_adr(model)
     q_home = data.qpos[qa].copy()
+    settle_steps = 0
     while data.time < SETTLE_S:
+        settle_steps += 1
         data.ctrl[:] = hold_action(data.qpos[qa], data.qvel[da], q_home)
         _step_or_raise(model, data)
         if on_step is not None:
@@ -109,4 +112,4 @@ def run_scripted_jump(model, data, duration: float = 1.5,
         raise RuntimeError("the scripted jump never landed within the duration")
     return {"distance": landed[1], "takeoff_time": airborne_at - t0,
             "flight_time": landed[0] - airborne_at, "apex": apex, "peak_power": peak_power,
-            "max_loop_residual": max_residual}
+            "max_loop_residual": max_residual, "settle_steps": settle_steps}

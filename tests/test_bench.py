@@ -102,13 +102,17 @@ def test_backends_are_timed_and_checked_against_cpu_mujoco(bench):
     assert positive(jax_row["physics_steps_per_s"]) and jax_row["speed_vs_first"] == 1.0
     # MJX (float32, open loop on the recorded controls) against CPU MuJoCo (float64, closed loop):
     # the scripted jump of about 90 cm lands within a centimetre, the linkage stays closed
-    assert abs(jax_row["distance_change_cm"]) < 1.0 and abs(jax_row["apex_change_cm"]) < 1.0
-    assert 0 < jax_row["max_loop_residual_mm"] < 1.0
-    if "failed" in warp_row:  # no GPU or no warp-lang here: the row says which, nothing raises
+    if "failed" in warp_row:  # no warp-lang here: the row says so, nothing raises
         assert "warp" in warp_row["failed"].lower() and warp_row["speed_vs_first"] is None
         assert "backend warp   failed" in stdout
+        rows = [jax_row]
     else:
         assert positive(warp_row["speed_vs_first"])
+        rows = [jax_row, warp_row]
+    for row in rows:
+        assert abs(row["distance_change_cm"]) < 1.0 and abs(row["apex_change_cm"]) < 1.0
+        assert abs(row["height_change_cm"]) < 1.0
+        assert 0 < row["max_loop_residual_mm"] < 1.0
 
 
 def test_backend_names_an_unknown_impl():

@@ -257,6 +257,11 @@ def test_eval_keeps_existing_plots_and_csvs(tmp_path, capsys):
     assert "down_d0.40_h0.06_s1.csv exists" in capsys.readouterr().err
     assert run(EvalConfig(policy, types=("down",), distances=(0.4,), seeds=1, plots=plots)) == 2
     err = capsys.readouterr().err
-    assert "down_d0.40_h0.06_s0_xz.png exists (and 0 more" in err and "--overwrite" in err
+    assert "down_d0.40_h0.06_s0_xz.png exists; pass --overwrite" in err
+    # tasks closer than the names' centimetres are refused before anything runs or is written
+    assert run(EvalConfig(policy, types=("down",), distances=(0.4,), heights=(0.025, 0.03),
+                          seeds=1, csv=tmp_path / "fresh")) == 2
+    assert "would write the same plot and CSV files (down_d0.40_h0.03_s0)" in capsys.readouterr().err
+    assert not (tmp_path / "fresh").exists()
     assert (csv / "down_d0.40_h0.06_s1.csv").read_text() == "mine"
     assert (plots / "down_d0.40_h0.06_s0_xz.png").read_text() == "mine too"

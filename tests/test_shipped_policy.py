@@ -1,9 +1,9 @@
 """The shipped GPU policy (results/gpu_all_120m/policy-best): eval.py on a fresh clone reproduces
 its evaluation, and the README and docs/results.md show that evaluation's table.
 
-This does not yet assert the accuracy target of issue 6 (mean under 3% of the distance, max under
-3 cm, no flips) for the whole grid: the shipped policy reaches it in 4 of its 12 rows (see
-docs/results.md), and ``meets_target`` marks which in its table. The earlier policy
+The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips) is
+asserted, on fresh episodes, for the rows where the shipped table meets it: 4 of its 12 (see
+docs/results.md). The whole grid does not reach it yet. The earlier policy
 (results/gpu_all) stays documented in docs/results.md; its tables are checked against its files.
 """
 
@@ -55,8 +55,6 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
     shipped = {episode_key(e): e for e in reference["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 18
-    at_target = {(r["type"], round(r["distance_m"], 3)) for r in reference["summary"]
-                 if analysis.meets_target(r)}
     for ep in fresh:
         ref = shipped[episode_key(ep)]
         # as tasks: a field added since the file was written takes its default
@@ -64,8 +62,28 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
         assert ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
-        if episode_key(ep)[:2] in at_target:  # issue 6's per-landing bound, where the table claims it
-            assert ep["error_cm"] < 3.0 and not ep["flipped"] and not ep["obstacle_hit"], episode_key(ep)
+
+
+@pytest.mark.timeout(600)
+def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
+    """Issue 6's accuracy (mean under 3% of the distance, every landing under 3 cm, no flips, no
+    torso hits) on the part of the grid where the shipped table claims it: each such row is
+    evaluated again over its 10 seeds, and the fresh summary is judged, not the shipped one."""
+    rows = [r for r in shipped_eval()["summary"] if analysis.meets_target(r)]
+    assert len(rows) >= 4  # down 40, 50, 60 cm and up 50 cm when this test was written
+    for kind in sorted({r["type"] for r in rows}):
+        distances = [str(r["distance_m"]) for r in rows if r["type"] == kind]
+        out = tmp_path / f"{kind}.json"
+        proc = subprocess.run([sys.executable, "eval.py", str(POLICY), "--types", kind,
+                               "--distances", *distances, "--seeds", "10", "--json", str(out)],
+                              cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        fresh = json.loads(out.read_text())["summary"]
+        assert len(fresh) == len(distances)
+        for row in fresh:
+            assert row["episodes"] == 10
+            assert analysis.meets_target(row), (kind, row["distance_m"], row["mean_error_pct"],
+                                                row["max_error_cm"], row["flips"], row["hits"])
 
 
 def grid_tables(run: Path) -> tuple[str, str]:

@@ -1,13 +1,14 @@
 """MJX's physics back ends on the jump scene: JAX (``impl='jax'``, what the env steps) against
-Warp (``impl='warp'``: NVIDIA GPUs, with warp-lang installed).
+Warp (``impl='warp'``, which needs warp-lang; it is meant for NVIDIA GPUs).
 
 Every back end replays the same open-loop controls: the scripted jump (``scripted.py``) recorded
 in CPU MuJoCo, settling included. Speed: a batch of envs, each started with its own small
 velocity noise, steps a window of those controls in one jitted scan (physics steps/s, no
 rewards or observations: the physics alone). Accuracy: one env replays the whole recording, and
 its torso path is compared with CPU MuJoCo's (float64, closed loop) at the CPU's touch-down, with
-the largest loop-closure gap of the replay. A back end that cannot run here (Warp without a GPU
-or without warp-lang) is a row that says why.
+the largest loop-closure gap of the replay. A back end other than the first (the reference of
+the ratios) that fails here, e.g. Warp without warp-lang, is a row that says why; the first
+one's failure is raised.
 """
 
 from __future__ import annotations
@@ -24,13 +25,12 @@ from locust_mjx import constants as C
 from locust_mjx import scene
 from locust_mjx.bench.common import aot_compile, best_seconds
 from locust_mjx.robot import loop_gaps
-from locust_mjx.scripted import SETTLE_S, run_scripted_jump
+from locust_mjx.scripted import run_scripted_jump
 
-# Warp allocates contacts and constraint rows up front. The scripted jump peaks at 8 contacts and
-# 45 rows (CPU MuJoCo); these leave room for the noisy batch. Rows: 4 connects x 3, and 4 per
-# pyramidal contact.
-WARP_CONTACTS = 24
-WARP_ROWS = 12 + 4 * WARP_CONTACTS
+# Warp allocates contacts and constraint rows up front: contacts for all worlds together (one
+# buffer the batch shares), rows per world. The scripted jump peaks at 8 contacts and 45 rows
+# (CPU MuJoCo); these leave room for the noisy batch.
+WARP_CONTACTS_PER_WORLD = 24
 QVEL_NOISE = 0.01  # rad/s or m/s: enough that the batch's envs do not step in lockstep
 
 
@@ -41,10 +41,10 @@ class Recording(NamedTuple):
     """(T, nu) the controls applied"""
     torso: np.ndarray
     """(T, 3) torso position after each step"""
+    push_step: int
+    """index of the first step of the push (the settling steps come before it)"""
     landing_step: int
     """index of the first touch-down after the flight"""
-    start_x: float
-    """torso x when the push begins"""
 
 
 def record_jump(model: mujoco.MjModel) -> Recording:
@@ -55,16 +55,24 @@ def record_jump(model: mujoco.MjModel) -> Recording:
         torso.append(data.qpos[:3].copy())
 
     jump = run_scripted_jump(model, mujoco.MjData(model), on_step=keep)
-    settle = int(round(SETTLE_S / model.opt.timestep))
-    landing = settle + int(round((jump["takeoff_time"] + jump["flight_time"]) / model.opt.timestep))
-    return Recording(np.asarray(ctrl, np.float32), np.asarray(torso), landing - 1,
-                     float(torso[settle - 1][0]))
+    push = jump["settle_steps"]
+    # touch-down is reported as the time after the step that made it, counted from the push
+    landing = push + int(round((jump["takeoff_time"] + jump["flight_time"]) / model.opt.timestep)) - 1
+    return Recording(np.asarray(ctrl, np.float32), np.asarray(torso), push, landing)
 
 
-def put(model: mujoco.MjModel, impl: str):
-    """(mjx.Model, one mjx.Data at ``home``) for ``impl``."""
+def warp_rows(model: mujoco.MjModel) -> int:
+    """Constraint rows one world may need: 3 per connect, 4 per pyramidal contact, 1 per
+    limited joint (all at once, an upper bound)."""
+    return 3 * model.neq + 4 * WARP_CONTACTS_PER_WORLD + int(model.jnt_limited.sum())
+
+
+def put(model: mujoco.MjModel, impl: str, worlds: int = 1):
+    """(mjx.Model, one mjx.Data at ``home``) for ``impl``, sized for ``worlds`` envs (Warp's
+    contact buffer is shared by the batch)."""
     mx = mjx.put_model(model, impl=impl)
-    extra = {"naconmax": WARP_CONTACTS, "njmax": WARP_ROWS} if impl == "warp" else {}
+    extra = ({"naconmax": WARP_CONTACTS_PER_WORLD * worlds, "njmax": warp_rows(model)}
+             if impl == "warp" else {})
     data = mjx.make_data(model if impl == "warp" else mx, impl=impl, **extra)
     home = model.key(C.HOME_KEY).id
     return mx, data.replace(qpos=jnp.asarray(model.key_qpos[home], jnp.float32))
@@ -129,8 +137,7 @@ def accuracy(model: mujoco.MjModel, rec: Recording, mx, data) -> dict:
 
 def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> dict:
     # the window starts at the push: contacts, flight and landing, not the quiet settling
-    start = int(round(SETTLE_S / mx.opt.timestep))
-    ctrl = jnp.asarray(rec.ctrl[start:start + steps])
+    ctrl = jnp.asarray(rec.ctrl[rec.push_step:rec.push_step + steps])
     many = batch(data, n_envs, jax.random.PRNGKey(0))
     run, compile_s = aot_compile(jax.jit(batched_replay(mx, ctrl, batch_axes(data))), many)
     out = jax.block_until_ready(run(many))  # warm-up
@@ -142,29 +149,30 @@ def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> di
 
 
 def backend_row(model, rec: Recording, impl: str, n_envs: int, steps: int, repeats: int) -> dict:
-    row = {"impl": impl}
-    try:
-        mx, data = put(model, impl)
-        row.update(speed(rec, mx, data, n_envs, steps, repeats))
-        row.update(accuracy(model, rec, mx, data))
-    except (RuntimeError, ValueError, NotImplementedError, FloatingPointError, ImportError) as err:
-        return {**row, "failed": f"{type(err).__name__}: {err}"}
-    return row
+    mx, data = put(model, impl, worlds=n_envs)
+    row = {"impl": impl, **speed(rec, mx, data, n_envs, steps, repeats)}
+    return {**row, **accuracy(model, rec, *put(model, impl))}
+
+
+def print_row(r: dict) -> None:
+    print(f"  backend {r['impl']:<6} " + (f"failed: {r['failed']}" if "failed" in r else
+          f"{r['physics_steps_per_s']:>12,.0f} physics steps/s, jump "
+          f"{r['distance_change_cm']:+.3f} cm vs CPU, loop {r['max_loop_residual_mm']:.3f} mm"),
+          flush=True)
 
 
 def backend_section(impls: list[str], n_envs: int, steps: int, repeats: int) -> list[dict]:
     model = scene.load_model()
     rec = record_jump(model)
-    rows = []
-    for impl in impls:
-        rows.append(backend_row(model, rec, impl, n_envs, steps, repeats))
-        r = rows[-1]
-        print(f"  backend {impl:<6} " + (f"failed: {r['failed']}" if "failed" in r else
-              f"{r['physics_steps_per_s']:>12,.0f} physics steps/s, jump "
-              f"{r['distance_change_cm']:+.3f} cm vs CPU, loop {r['max_loop_residual_mm']:.3f} mm"),
-              flush=True)
-    first = rows[0]
+    rows = [backend_row(model, rec, impls[0], n_envs, steps, repeats)]  # the reference: raises
+    print_row(rows[0])
+    for impl in impls[1:]:
+        try:
+            rows.append(backend_row(model, rec, impl, n_envs, steps, repeats))
+        except Exception as err:  # noqa: BLE001  (a back end that fails is an answer: say why)
+            rows.append({"impl": impl, "failed": f"{type(err).__name__}: {err}"})
+        print_row(rows[-1])
     for r in rows:
-        ok = "failed" not in r and "failed" not in first
-        r["speed_vs_first"] = r["physics_steps_per_s"] / first["physics_steps_per_s"] if ok else None
+        r["speed_vs_first"] = (r["physics_steps_per_s"] / rows[0]["physics_steps_per_s"]
+                               if "failed" not in r else None)
     return rows
