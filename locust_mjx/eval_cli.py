@@ -70,9 +70,9 @@ def run(cfg: EvalConfig) -> int:
             check_names_differ(tasks)
         clash = [] if cfg.overwrite else existing_outputs(cfg, tasks)
         if clash:
-            more = f" (and {len(clash) - 1} more of this grid's files)" if len(clash) > 1 else ""
-            print(f"eval.py: {clash[0]} exists{more}; pass --overwrite to replace it",
-                  file=sys.stderr)
+            more = (f" (and {len(clash) - 1} more of this grid's files); pass --overwrite to "
+                    "replace them" if len(clash) > 1 else "; pass --overwrite to replace it")
+            print(f"eval.py: {clash[0]} exists{more}", file=sys.stderr)
             return 2
         aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
         aim = Aim.load(aim_path) if aim_path is not None else None

@@ -1,9 +1,12 @@
 """The shipped GPU policy (results/gpu_all_120m/policy-best): eval.py on a fresh clone reproduces
 its evaluation, and the README and docs/results.md show that evaluation's table.
 
-The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips) is
-asserted, on fresh episodes, for the rows where the shipped table meets it: 4 of its 12 (see
-docs/results.md). The whole grid does not reach it yet. The earlier policy
+The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips, no
+torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 4
+of its 12 (see docs/results.md). The whole grid does not reach it yet. The fresh episodes are
+the table's own seeds: on a CPU whose float rounding differs from the one that wrote the table,
+they may move by more than some rows' margins (down 40 cm: 2.83% against 3%), which would then
+say that those rows are not robustly at the target. The earlier policy
 (results/gpu_all) stays documented in docs/results.md; its tables are checked against its files.
 """
 
