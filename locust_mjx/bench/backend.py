@@ -13,6 +13,7 @@ one's failure is raised.
 
 from __future__ import annotations
 
+from importlib.metadata import version
 from typing import NamedTuple
 
 import jax
@@ -91,33 +92,42 @@ def replay(mx, ctrl: jax.Array):
     return run
 
 
-def batch_axes(data):
-    """vmap axes of an mjx.Data: 0, except the Warp fields that every world shares (None)."""
-    shared = {}
+def shared_leaves(data) -> list[bool]:
+    """Per leaf of an mjx.Data (flattening order): True for the fields that Warp keeps once for
+    all worlds, which a batch must not copy (none under JAX)."""
+    shared = set()
     if getattr(data.impl, "value", data.impl) == "warp":
         from mujoco.mjx.warp import types as warp_types  # noqa: PLC0415  (Warp only)
         shared = {k for k, batched in warp_types._BATCH_DIM["Data"].items() if not batched}  # noqa: SLF001
-    return jax.tree_util.tree_map_with_path(
-        lambda path, _: None if getattr(path[-1], "name", None) in shared else 0, data)
+    paths = jax.tree_util.tree_flatten_with_path(data)[0]
+    return [getattr(path[-1], "name", None) in shared for path, _ in paths]
 
 
 def batch(data, n_envs: int, key: jax.Array):
     """``n_envs`` copies of one mjx.Data, each with its own small velocity noise."""
-    many = jax.tree.map(lambda x, a: x if a is None else jnp.broadcast_to(x, (n_envs, *x.shape)),
-                        data, batch_axes(data), is_leaf=lambda x: x is None)
+    leaves, treedef = jax.tree.flatten(data)
+    leaves = [x if shared else jnp.broadcast_to(x, (n_envs, *x.shape))
+              for x, shared in zip(leaves, shared_leaves(data), strict=True)]
+    many = treedef.unflatten(leaves)
     noise = QVEL_NOISE * jax.random.normal(key, (n_envs, data.qvel.shape[-1]))
     return many.replace(qvel=many.qvel + noise)
 
 
-def batched_replay(mx, ctrl: jax.Array, axes):
-    """A function batched data -> batched data stepping every env through ``ctrl``."""
-    step = jax.vmap(mjx.step, in_axes=(None, axes), out_axes=axes)
+def batched_replay(mx, ctrl: jax.Array, data):
+    """A function batched data -> batched data stepping every env through ``ctrl``; ``data`` is
+    the one-env Data the batch was made from. The vmap runs over the flat leaves, with the
+    shared ones unmapped (vmap cannot take an axis tree of mjx.Data itself)."""
+    treedef = jax.tree.structure(data)
+    axes = [None if shared else 0 for shared in shared_leaves(data)]
+    step = jax.vmap(lambda leaves: jax.tree.leaves(mjx.step(mx, treedef.unflatten(leaves))),
+                    in_axes=(axes,), out_axes=axes)
 
-    def run(data):
+    def run(many):
         def body(d, u):
-            return step(mx, d.replace(ctrl=jnp.broadcast_to(u, d.ctrl.shape))), ()
+            d = d.replace(ctrl=jnp.broadcast_to(u, d.ctrl.shape))
+            return treedef.unflatten(step(jax.tree.leaves(d))), ()
 
-        return jax.lax.scan(body, data, ctrl)[0]
+        return jax.lax.scan(body, many, ctrl)[0]
 
     return run
 
@@ -139,7 +149,7 @@ def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> di
     # the window starts at the push: contacts, flight and landing, not the quiet settling
     ctrl = jnp.asarray(rec.ctrl[rec.push_step:rec.push_step + steps])
     many = batch(data, n_envs, jax.random.PRNGKey(0))
-    run, compile_s = aot_compile(jax.jit(batched_replay(mx, ctrl, batch_axes(data))), many)
+    run, compile_s = aot_compile(jax.jit(batched_replay(mx, ctrl, data)), many)
     out = jax.block_until_ready(run(many))  # warm-up
     if not np.all(np.isfinite(np.asarray(out.qpos))):
         raise FloatingPointError(f"the batch of {n_envs} envs diverged")
@@ -150,7 +160,8 @@ def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> di
 
 def backend_row(model, rec: Recording, impl: str, n_envs: int, steps: int, repeats: int) -> dict:
     mx, data = put(model, impl, worlds=n_envs)
-    row = {"impl": impl, **speed(rec, mx, data, n_envs, steps, repeats)}
+    row = {"impl": impl, **({"warp_lang": version("warp-lang")} if impl == "warp" else {}),
+           **speed(rec, mx, data, n_envs, steps, repeats)}
     return {**row, **accuracy(model, rec, *put(model, impl))}
 
 
