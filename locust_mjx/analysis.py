@@ -156,6 +156,11 @@ def _cm(value, spec: str = ".0f") -> str:
     return "-" if value is None else f"{100 * value:{spec}} cm"
 
 
+# the task fields of a summary row, beside type and distance, with their column names
+TASK_COLUMNS = (("height_m", "height"), ("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
+                ("lateral_m", "sideways target"))
+
+
 def _task_field(row: dict, key: str):
     """A task field of a summary row; a file from before sideways targets had every target
     straight ahead, and older ones lack other fields (None)."""
@@ -166,8 +171,7 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
     """The evaluation summary as the markdown table of the README and docs/results.md. An
     obstacle's depth and position get columns where they vary; fields that older eval files
     lack (height, overshoot) show as "-"."""
-    extra = [(key, name) for key, name in (("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
-                                           ("lateral_m", "sideways target"))
+    extra = [(key, name) for key, name in TASK_COLUMNS[1:]  # height always has its column
              if len({_task_field(r, key) for r in summary}) > 1]
     head = (["type", "distance", "height"] + [name for _, name in extra]
             + ["episodes", "mean error", "max error", "mean error / distance", "mean overshoot",
@@ -183,10 +187,6 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
                     "yes" if meets_target(r) else "no"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-TASK_COLUMNS = (("height_m", "height"), ("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
-                ("lateral_m", "sideways target"))
 
 
 def _task_key(row: dict) -> tuple:

@@ -65,48 +65,50 @@ def print_mjx(result: dict) -> None:
               f"{_fmt(r['state_bytes_per_env_measured']):>9}")
 
 
+def _print_variants(rows: list[dict], key: str, title: str, width: int, columns: str,
+                    line) -> None:
+    """A section's table of variants: a header, then per row its name (``key``) and either
+    ``line(row)`` or the reason it failed."""
+    print(f"{title:<{width}} {columns}")
+    for r in rows:
+        rest = f"failed: {r['failed']}" if "failed" in r else line(r)
+        print(f"{r[key]:<{width}} {rest}")
+
+
 def print_solver(result: dict) -> None:
     if not result.get("solver"):
         return
-    print(f"{'solver variant':<30} {'env steps/s':>12} {'x first':>8} {'jump cm':>8} "
-          f"{'apex cm':>8} {'loop mm':>8}")
-    for r in result["solver"]:
-        if "failed" in r:
-            print(f"{r['variant']:<30} failed: {r['failed']}")
-            continue
-        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} "
-              f"{_fmt(r['speed_vs_first'], '.2f'):>8} {_fmt(r['distance_change_cm'], '+.2f'):>8} "
-              f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}")
+    _print_variants(
+        result["solver"], "variant", "solver variant", 30,
+        f"{'env steps/s':>12} {'x first':>8} {'jump cm':>8} {'apex cm':>8} {'loop mm':>8}",
+        lambda r: (f"{r['env_steps_per_s']:>12,.0f} {_fmt(r['speed_vs_first'], '.2f'):>8} "
+                   f"{_fmt(r['distance_change_cm'], '+.2f'):>8} "
+                   f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}"))
 
 
 def print_backend(result: dict) -> None:
     if not result.get("backend"):
         return
-    print(f"{'MJX impl':<8} {'envs':>6} {'physics/s':>13} {'x first':>8} {'compile s':>9} "
-          f"{'jump cm':>8} {'apex cm':>8} {'loop mm':>8}")
-    for r in result["backend"]:
-        if "failed" in r:
-            print(f"{r['impl']:<8} failed: {r['failed']}")
-            continue
-        print(f"{r['impl']:<8} {r['envs']:>6} {r['physics_steps_per_s']:>13,.0f} "
-              f"{_fmt(r['speed_vs_first'], '.2f'):>8} {r['compile_s']:>9.1f} "
-              f"{r['distance_change_cm']:>+8.3f} {r['apex_change_cm']:>+8.3f} "
-              f"{r['max_loop_residual_mm']:>8.3f}")
+    _print_variants(
+        result["backend"], "impl", "MJX impl", 8,
+        f"{'envs':>6} {'physics/s':>13} {'x first':>8} {'compile s':>9} {'jump cm':>8} "
+        f"{'apex cm':>8} {'loop mm':>8}",
+        lambda r: (f"{r['envs']:>6} {r['physics_steps_per_s']:>13,.0f} "
+                   f"{_fmt(r['speed_vs_first'], '.2f'):>8} {r['compile_s']:>9.1f} "
+                   f"{r['distance_change_cm']:>+8.3f} {r['apex_change_cm']:>+8.3f} "
+                   f"{r['max_loop_residual_mm']:>8.3f}"))
 
 
 def print_sac_variants(result: dict, section: str = "sac_variants",
                        title: str = "SAC variant") -> None:
     if not result.get(section):
         return
-    print(f"{title:<30} {'env steps/s':>12} {'grad steps/s':>12} {'x first':>8} "
-          f"{'epoch c.s':>9}")
-    for r in result[section]:
-        if "failed" in r:
-            print(f"{r['variant']:<30} failed: {r['failed']}")
-            continue
-        ratio = f"{r['speed_vs_first']:>8.2f}" if "speed_vs_first" in r else f"{'-':>8}"
-        print(f"{r['variant']:<30} {r['env_steps_per_s']:>12,.0f} {r['grad_steps_per_s']:>12,.1f} "
-              f"{ratio} {r['epoch_compile_s']:>9.1f}")
+    _print_variants(
+        result[section], "variant", title, 30,
+        f"{'env steps/s':>12} {'grad steps/s':>12} {'x first':>8} {'epoch c.s':>9}",
+        lambda r: (f"{r['env_steps_per_s']:>12,.0f} {r['grad_steps_per_s']:>12,.1f} "
+                   + (f"{r['speed_vs_first']:>8.2f}" if "speed_vs_first" in r else f"{'-':>8}")
+                   + f" {r['epoch_compile_s']:>9.1f}"))
 
 
 def print_rates(result: dict) -> None:
