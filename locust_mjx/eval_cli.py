@@ -36,6 +36,10 @@ class EvalConfig:
     """sideways target offsets (y), m; 0: straight ahead"""
     seeds: int = 3
     """noisy initial states per task"""
+    first_seed: int = 0
+    """seed of the first noisy start (seeds first_seed .. first_seed+seeds-1): starts apart from
+    the shipped tables' 0, 1, ..., e.g. to choose between policies on episodes the reported table
+    does not hold"""
     aim: bool = False
     """show the policy targets moved by its directory's aim.json, an aim correction fitted by
     python -m locust_mjx.aim; landings are measured from the real targets"""
@@ -61,6 +65,9 @@ def run(cfg: EvalConfig) -> int:
             print(f"eval.py: {out} exists; pass --overwrite to replace it", file=sys.stderr)
             return 2
     try:
+        if cfg.seeds < 1 or cfg.first_seed < 0:
+            raise ValueError(f"--seeds {cfg.seeds} --first-seed {cfg.first_seed}: give at least one "
+                             "seed, the first one 0 or more")
         policy = Policy(cfg.path)
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
                            cfg.laterals)
@@ -78,8 +85,8 @@ def run(cfg: EvalConfig) -> int:
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')})")
-            warn_seed_overlap(aim, cfg.seeds)
-        episodes = run_grid(policy, tasks, cfg.seeds, aim=aim)
+            warn_seed_overlap(aim, cfg.seeds, cfg.first_seed)
+        episodes = run_grid(policy, tasks, cfg.seeds, aim=aim, first_seed=cfg.first_seed)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
@@ -104,14 +111,17 @@ def run(cfg: EvalConfig) -> int:
     return 0
 
 
-def warn_seed_overlap(aim: Aim, seeds: int) -> None:
-    """Say so when a CPU-fitted aim saw some of the episodes (seeds 0 .. seeds-1) this run
-    measures: those rows are then not a test of the correction on unseen starts."""
+def warn_seed_overlap(aim: Aim, seeds: int, first_seed: int = 0) -> None:
+    """Say so when a CPU-fitted aim saw some of the episodes (seeds first_seed ..
+    first_seed+seeds-1) this run measures: those rows are then not a test of the correction on
+    unseen starts."""
     fitted = aim.cpu_seeds()
-    shared = [s for s in range(seeds) if s in fitted]
+    mine = range(first_seed, first_seed + seeds)
+    shared = [s for s in mine if s in fitted]
     if shared:
         print(f"eval.py: warning: the aim was fitted in CPU MuJoCo on seeds {fitted.start}-"
-              f"{fitted.stop - 1}, {len(shared)} of this run's seeds 0-{seeds - 1} among them: "
+              f"{fitted.stop - 1}, {len(shared)} of this run's seeds {mine.start}-{mine.stop - 1} "
+              "among them: "
               "those episodes are the fit's own (refit with python -m locust_mjx.aim --simulator "
               "cpu --seed 1000)", file=sys.stderr)
 
@@ -146,13 +156,13 @@ def check_names_differ(tasks: list[FixedTask]) -> None:
 
 def existing_outputs(cfg: EvalConfig, tasks: list[FixedTask]) -> list[Path]:
     """The plot and CSV files of this grid that are already there (each task's plots are of its
-    first seed, 0; every episode has a CSV)."""
+    first seed; every episode has a CSV)."""
     found = []
     if cfg.csv is not None and cfg.csv.is_dir():
-        found += [path for t in tasks for s in range(cfg.seeds)
+        found += [path for t in tasks for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)
                   if (path := cfg.csv / f"{episode_name(t, s)}.csv").exists()]
     if cfg.plots is not None and cfg.plots.is_dir():
-        stems = tuple(f"{episode_name(t, 0)}_" for t in tasks)
+        stems = tuple(f"{episode_name(t, cfg.first_seed)}_" for t in tasks)
         found += sorted(p for p in cfg.plots.iterdir() if p.name.startswith(stems))
     return found
 

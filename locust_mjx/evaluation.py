@@ -92,12 +92,13 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) 
 
 
 def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,
-             aim: Aim | None = None):
+             aim: Aim | None = None, first_seed: int = 0):
     # every shift first, so that a type the aim lacks stops the grid before its first episode
     shifts = [aim.offset(task) if aim else 0.0 for task in tasks]
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
     return [run_episode(twin, policy, task, seed, dx)
-            for task, dx in zip(tasks, shifts, strict=True) for seed in range(seeds)]
+            for task, dx in zip(tasks, shifts, strict=True)
+            for seed in range(first_seed, first_seed + seeds)]
 
 
 def summarize(episodes: list[Episode]) -> list[dict]:

@@ -265,3 +265,23 @@ def test_eval_keeps_existing_plots_and_csvs(tmp_path, capsys):
     assert not (tmp_path / "fresh").exists()
     assert (csv / "down_d0.40_h0.06_s1.csv").read_text() == "mine"
     assert (plots / "down_d0.40_h0.06_s0_xz.png").read_text() == "mine too"
+
+
+def test_first_seed_runs_the_later_starts_of_a_longer_grid(tmp_path, capsys):
+    """--first-seed 2 --seeds 1 is the third episode of --seeds 3, not a new start; no seeds,
+    or a negative first one, is refused by name."""
+    from locust_mjx.eval_cli import EvalConfig, run
+
+    policy = ROOT / "results" / "gpu_all_150m" / "policy"
+    grid = {"types": ("down",), "distances": (0.4,)}
+    assert run(EvalConfig(policy, **grid, seeds=3, json=tmp_path / "all.json")) == 0
+    assert run(EvalConfig(policy, **grid, seeds=1, first_seed=2, json=tmp_path / "late.json")) == 0
+    every = json.loads((tmp_path / "all.json").read_text())["episodes"]
+    (late,) = json.loads((tmp_path / "late.json").read_text())["episodes"]
+    assert [e["seed"] for e in every] == [0, 1, 2] and late["seed"] == 2
+    assert late["error_cm"] == every[2]["error_cm"]
+    assert late["error_cm"] != every[0]["error_cm"]
+    capsys.readouterr()
+    for bad in ({"seeds": 0}, {"first_seed": -1}):
+        assert run(EvalConfig(policy, **grid, **bad)) == 2
+        assert "give at least one seed" in capsys.readouterr().err
