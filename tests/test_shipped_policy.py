@@ -1,13 +1,14 @@
-"""The shipped GPU policy (results/gpu_all_120m/policy-best): eval.py on a fresh clone reproduces
+"""The shipped GPU policy (results/gpu_all_150m/policy): eval.py on a fresh clone reproduces
 its evaluation, and the README and docs/results.md show that evaluation's table.
 
 The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips, no
-torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 4
+torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 6
 of its 12 (see docs/results.md). The whole grid does not reach it yet. The fresh episodes are
 the table's own seeds: on a CPU whose float rounding differs from the one that wrote the table,
-they may move by more than some rows' margins (down 40 cm: 2.83% against 3%), which would then
-say that those rows are not robustly at the target. The earlier policy
-(results/gpu_all) stays documented in docs/results.md; its tables are checked against its files.
+they may move by more than some rows' margins (down 60 cm: a 2.88 cm landing against 3 cm),
+which would then say that those rows are not robustly at the target. The earlier policies
+(results/gpu_all_120m, results/gpu_all) stay documented in docs/results.md; their tables are
+checked against their files.
 """
 
 import json
@@ -21,9 +22,9 @@ from locust_mjx import analysis
 from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_all_120m"
-POLICY = SHIPPED / "policy-best"
-EARLIER = ROOT / "results" / "gpu_all"
+SHIPPED = ROOT / "results" / "gpu_all_150m"
+POLICY = SHIPPED / "policy"
+EARLIER = (ROOT / "results" / "gpu_all_120m", ROOT / "results" / "gpu_all")
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
 # machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
@@ -73,7 +74,7 @@ def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
     torso hits) on the part of the grid where the shipped table claims it: each such row is
     evaluated again over its 10 seeds, and the fresh summary is judged, not the shipped one."""
     rows = [r for r in shipped_eval()["summary"] if analysis.meets_target(r)]
-    assert len(rows) >= 4  # down 40, 50, 60 cm and up 50 cm when this test was written
+    assert len(rows) >= 6  # down 40, 50, 60 cm, over 50 cm, up 50, 60 cm when this was written
     for kind in sorted({r["type"] for r in rows}):
         distances = [str(r["distance_m"]) for r in rows if r["type"] == kind]
         out = tmp_path / f"{kind}.json"
@@ -108,10 +109,11 @@ def test_the_docs_show_the_shipped_table():
     assert split in (ROOT / "docs" / "results.md").read_text(), "docs/results.md: the miss split"
 
 
-def test_the_earlier_policy_keeps_its_tables():
+@pytest.mark.parametrize("run", EARLIER, ids=lambda run: run.name)
+def test_the_earlier_policies_keep_their_tables(run):
     results = (ROOT / "docs" / "results.md").read_text()
-    for table in grid_tables(EARLIER):
-        assert table in results, "docs/results.md: a table of results/gpu_all"
+    for table in grid_tables(run):
+        assert table in results, f"docs/results.md: a table of results/{run.name}"
 
 
 def test_meets_target_by_hand():
