@@ -58,6 +58,11 @@ class EvalConfig:
     viewer: bool = False
     """replay the first episode in the interactive MuJoCo viewer (needs a display)"""
 
+    @property
+    def seed_range(self) -> range:
+        """The noisy starts each task is run from."""
+        return range(self.first_seed, self.first_seed + self.seeds)
+
 
 def run(cfg: EvalConfig) -> int:
     for out in (cfg.json, cfg.video):
@@ -159,7 +164,7 @@ def existing_outputs(cfg: EvalConfig, tasks: list[FixedTask]) -> list[Path]:
     first seed; every episode has a CSV)."""
     found = []
     if cfg.csv is not None and cfg.csv.is_dir():
-        found += [path for t in tasks for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)
+        found += [path for t in tasks for s in cfg.seed_range
                   if (path := cfg.csv / f"{episode_name(t, s)}.csv").exists()]
     if cfg.plots is not None and cfg.plots.is_dir():
         stems = tuple(f"{episode_name(t, cfg.first_seed)}_" for t in tasks)

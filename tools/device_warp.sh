@@ -21,6 +21,7 @@ set -euo pipefail
 WARP=warp-lang==1.18.0
 LIMIT_MIB=64
 MARGIN_MIB=0.5
+site=${DEVICE_SITE:-/tmp/site}  # where the wheels go, as in device_train.sh
 cmd=${1:?pack, stage K or bench N}; shift
 
 pack() {
@@ -68,7 +69,7 @@ stage() {
     k=${1:?piece number}
     if compgen -G ".wpb/*.whl" > /dev/null; then
         python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-            --target /tmp/site .wpb/*.whl
+            --target "$site" .wpb/*.whl
     fi
     [ -f ".wp$k/p" ] || { echo "piece $k was not carried (carry .wp$k)" >&2; exit 2; }
     mkdir -p /tmp/pieces && cp ".wp$k/p" "/tmp/pieces/$k"
@@ -79,7 +80,7 @@ bench() {
     n=${1:?number of pieces}; shift
     out=${OUT:?set by the device tool}
     stage "$n" > /dev/null
-    [ -d /tmp/site ] || { echo "no /tmp/site: run stage 1 on this machine first" >&2; exit 2; }
+    [ -d "$site" ] || { echo "no $site: run stage 1 on this machine first" >&2; exit 2; }
     for k in $(seq 1 "$n"); do
         [ -f "/tmp/pieces/$k" ] || { echo "no piece $k on this machine: run stage $k first" >&2; exit 2; }
         cat "/tmp/pieces/$k"
@@ -87,7 +88,7 @@ bench() {
     echo "$(cat ".wp$n/sha256")  /tmp/warp.tar.xz" | sha256sum -c -
     mkdir -p /tmp/wsite
     python3 -c "import tarfile; tarfile.open('/tmp/warp.tar.xz').extractall('/tmp/wsite')"
-    export PYTHONPATH=$PWD:/tmp/site:/tmp/wsite PYTHONUNBUFFERED=1
+    export PYTHONPATH=$PWD:$site:/tmp/wsite PYTHONUNBUFFERED=1
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader > "$out/card.txt" 2>/dev/null || true
     python3 -m locust_mjx.bench --sections backend --json "$out/backend.json" "$@" 2>&1 \
         | tee "$out/backend.log"
