@@ -19,8 +19,10 @@
 # `python3 -m locust_mjx.bench --sections backend` into $OUT.
 set -euo pipefail
 WARP=warp-lang==1.18.0
-LIMIT_MIB=64
-MARGIN_MIB=0.5
+# The tool says 64 MiB, but counts 10^6-byte megabytes: a 63.8 MiB (66.9 MB) call was refused
+# on 2026-12-13, a 59.5 MiB (62.1 MB) one went.
+LIMIT_BYTES=64000000
+MARGIN_BYTES=500000
 site=${DEVICE_SITE:-/tmp/site}  # where the wheels go, as in device_train.sh
 cmd=${1:?pack, stage K or bench N}; shift
 
@@ -46,7 +48,7 @@ pack() {
     # what travels besides the carried paths: tracked and untracked, not ignored, files
     tree=$(git ls-files -co --exclude-standard -z | xargs -0 -r stat -c %s 2>/dev/null \
         | awk '{s += $1} END {print s + 0}')
-    room=$(python3 -c "print(int(($LIMIT_MIB - $MARGIN_MIB) * 2**20) - $tree)")
+    room=$((LIMIT_BYTES - MARGIN_BYTES - tree))
     first=$((room - $(du -sb .wpb | cut -f1)))
     total=$(stat -c %s "$archive") sum=$(sha256sum "$archive" | cut -d' ' -f1)
     [ "$first" -gt 0 ] || { echo "no room for a piece beside the wheels: make the tree smaller" >&2; exit 2; }
