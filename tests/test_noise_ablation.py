@@ -1,0 +1,35 @@
+"""tools/noise_ablation.py's settings: each noise component alone, the others at 0."""
+
+import dataclasses
+import importlib.util
+from pathlib import Path
+
+from locust_mjx.config import InitNoise
+
+_spec = importlib.util.spec_from_file_location(
+    "noise_ablation", Path(__file__).resolve().parents[1] / "tools" / "noise_ablation.py")
+na = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(na)
+
+
+def test_settings_keep_one_component_each_and_skip_the_ones_already_off():
+    noise = dataclasses.replace(InitNoise(), tilt=0.02, yaw=0.0, joint=0.05)
+    got = na.settings(noise)
+    names = [f.name for f in dataclasses.fields(InitNoise)]
+    on = [n for n in names if getattr(noise, n) != 0.0]
+    assert list(got) == ["all", "none", *on] and "yaw" not in got
+    assert got["all"] == noise
+    assert all(getattr(got["none"], n) == 0.0 for n in names)
+    for name in on:
+        assert {n: getattr(got[name], n) for n in names} == {
+            n: (getattr(noise, name) if n == name else 0.0) for n in names}
+
+
+def test_markdown_orders_by_task_and_signs_the_means():
+    row = {"type": "over", "distance_m": 0.7, "mean_error_cm": 2.0, "max_error_cm": 3.0,
+           "mean_overshoot_cm": -1.5, "along_sd_cm": 0.5, "lateral_mean_cm": 0.25,
+           "lateral_sd_cm": 2.5}
+    text = na.markdown([{**row, "noise": "tilt"}, {**row, "distance_m": 0.5, "noise": "all"}])
+    lines = text.splitlines()
+    assert lines[2].startswith("| over | 50 cm | all |") and lines[3].startswith("| over | 70 cm | tilt |")
+    assert "| -1.50 cm | 0.50 cm | +0.25 cm | 2.50 cm |" in lines[3]

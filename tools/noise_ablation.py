@@ -1,0 +1,83 @@
+"""Which part of the initial-state noise a policy's landing scatter comes from, in CPU MuJoCo.
+
+Runs eval.py's episodes once with the noise the policy was trained with, once with none, and once
+with each noise component alone (the others set to 0), and prints, per task and setting, the
+mean landing error and the spread of the miss along x and across. A component whose row alone
+reaches the full setting's spread is what the scatter comes from; the noiseless row is the
+policy's bias, which no spread hides.
+
+    python tools/noise_ablation.py results/gpu_all_150m/policy --types over down up \\
+        --distances 0.5 0.7 --seeds 12
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from locust_mjx import evaluation
+from locust_mjx.config import InitNoise
+from locust_mjx.policy import Policy
+from locust_mjx.runtime import configure_cpu_runtime
+from locust_mjx.tasks import FixedTask
+
+
+def settings(noise: InitNoise) -> dict[str, InitNoise]:
+    """'all' (as given), 'none', then each component alone, in InitNoise's field order."""
+    names = [f.name for f in dataclasses.fields(noise)]
+    none = dataclasses.replace(noise, **dict.fromkeys(names, 0.0))
+    alone = {name: dataclasses.replace(none, **{name: getattr(noise, name)}) for name in names
+             if getattr(noise, name) != 0.0}
+    return {"all": noise, "none": none, **alone}
+
+
+def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0) -> list[dict]:
+    """One summary row per (setting, task), with the setting's name under 'noise'."""
+    base = evaluation.env_config_of(policy)
+    rows = []
+    for label, noise in settings(base.noise).items():
+        count = 1 if label == "none" else seeds  # no noise: every seed gives the same episode
+        eps = evaluation.run_grid(policy, tasks, count, dataclasses.replace(base, noise=noise),
+                                  first_seed=first_seed)
+        rows += [{"noise": label, **row} for row in evaluation.summarize(eps)]
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    out = ["| type | distance | noise | mean error | max error | along x: mean | along x: sd "
+           "| across: mean | across: sd |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["type"], r["distance_m"])):
+        out.append(f"| {r['type']} | {100 * r['distance_m']:.0f} cm | {r['noise']} "
+                   f"| {r['mean_error_cm']:.2f} cm | {r['max_error_cm']:.2f} cm "
+                   f"| {r['mean_overshoot_cm']:+.2f} cm | {r['along_sd_cm']:.2f} cm "
+                   f"| {r['lateral_mean_cm']:+.2f} cm | {r['lateral_sd_cm']:.2f} cm |")
+    return "\n".join(out)
+
+
+def main() -> None:
+    top = argparse.ArgumentParser(description=__doc__,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    top.add_argument("policy", type=Path)
+    top.add_argument("--types", nargs="+", default=["over", "down", "up"])
+    top.add_argument("--distances", nargs="+", type=float, default=[0.5, 0.7])
+    top.add_argument("--seeds", type=int, default=12, help="noisy starts per task and setting")
+    top.add_argument("--first-seed", type=int, default=0)
+    top.add_argument("--json", type=Path, default=None, help="also write the rows here (new file)")
+    args = top.parse_args()
+    if args.seeds < 2:
+        top.error("--seeds must be at least 2 (a spread needs two starts)")
+    if args.json is not None and args.json.exists():
+        top.error(f"{args.json} exists: not overwriting it")
+    configure_cpu_runtime()
+    tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
+    rows = ablation(Policy(args.policy), tasks, args.seeds, args.first_seed)
+    print(markdown(rows))
+    if args.json is not None:
+        args.json.write_text(json.dumps({"policy": str(args.policy), "seeds": args.seeds,
+                                         "first_seed": args.first_seed, "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
