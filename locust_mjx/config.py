@@ -96,6 +96,11 @@ class EnvConfig:
     """m/s: after landing, slower than this (and < 10x in rad/s) counts as still"""
     settle_steps: int = 10
     """control steps still in a row that end the episode as settled"""
+    hold_steps: int = 0
+    """control steps at the start of each episode in which the hold PD (toward the home
+    crouch) drives the joints instead of the policy, so that the noisy start comes down onto
+    its feet before the policy acts; the observation's stage slots are all 0 meanwhile
+    (0: the policy acts from the first step, as every policy trained before this field)"""
     bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
     """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
 
@@ -112,6 +117,9 @@ class EnvConfig:
                 raise ValueError(f"EnvConfig.{name} = {getattr(self, name)} must be positive")
         if self.settle_steps < 1:
             raise ValueError(f"EnvConfig.settle_steps = {self.settle_steps} must be >= 1")
+        if not 0 <= self.hold_steps < self.episode_steps():
+            raise ValueError(f"EnvConfig.hold_steps = {self.hold_steps} must lie in "
+                             f"[0, {self.episode_steps()}) (the episode's control steps)")
         if not -1.0 <= self.flip_up_z < 1.0:
             raise ValueError(f"EnvConfig.flip_up_z = {self.flip_up_z} must lie in [-1, 1)")
         for f in fields(self.weights):

@@ -47,7 +47,7 @@ class CpuLocustEnv:
         k_init, k_next = jax.random.split(key)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.model.nv)
-        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos)
+        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
 
     def reset(self, key, task=None) -> np.ndarray:
         """Start an episode: a sampled task (as the MJX env's ``reset``), or a given ``Task``
@@ -69,7 +69,8 @@ class CpuLocustEnv:
 
     def step(self, action):
         """Returns (obs, reward, terminated, truncated, metrics)."""
-        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        action = episode.applied_action(np.asarray(action, dtype=np.float64), self.data.qpos,
+                                        self.data.qvel, self.info, self.frame, np)
         self.data.ctrl[:] = action
         energy = 0.0
         good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)

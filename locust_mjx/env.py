@@ -91,7 +91,7 @@ class LocustEnv(Env):
         data = mjx.make_data(self.mjx_model)
         data = data.replace(qpos=qpos, qvel=qvel,
                             mocap_pos=scene.place_mocap(data.mocap_pos, self._mocap, lay))
-        info = episode.initial_info(k_next, task, lay, qpos)
+        info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
         snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
         obs = episode.observe(snap, info, self.frame, jnp)
         _, _, metrics, _ = episode.transition(snap, info, jnp.zeros(9), jnp.float32(0), self.frame,
@@ -102,7 +102,8 @@ class LocustEnv(Env):
                      metrics={**metrics, "nonfinite": zero}, info=info)
 
     def step(self, state: State, action: jax.Array) -> State:
-        action = jnp.clip(action, -1.0, 1.0)
+        action = episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
+                                        self.frame, jnp)
         model = scene.with_box_size(self.mjx_model, self._box_geom, state.info["box_half"])
 
         def physics(data, _):

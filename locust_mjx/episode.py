@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from locust_mjx import features as F
-from locust_mjx import rewards, scene
+from locust_mjx import rewards, scene, scripted
 from locust_mjx.config import EnvConfig
 from locust_mjx.tasks import Task, sample_task
 
@@ -50,9 +50,10 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
     return qpos, qvel, lay
 
 
-def initial_info(key, task: Task, lay: scene.Layout, qpos) -> dict:
+def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) -> dict:
     """The per-episode bookkeeping that ``step`` reads and updates."""
     return {
+        "hold_left": jnp.int32(hold_steps),
         "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
         "target_pos": lay.target_pos, "start_pos": jnp.stack([qpos[0], qpos[1], lay.start_z]),
         "stage": jnp.int32(F.TAKEOFF), "prev_action": jnp.zeros(9, jnp.float32),
@@ -63,8 +64,16 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos) -> dict:
 
 
 def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
+    # no stage while the hold lasts: the critic can tell steps whose action is ignored
+    stage = xp.where(info["hold_left"] > 0, -1, info["stage"])
     return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],
-                         info["box_pos"], info["box_half"], info["stage"], info["prev_action"], xp)
+                         info["box_pos"], info["box_half"], stage, info["prev_action"], xp)
+
+
+def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
+    """The policy's (clipped) action, or the hold PD's while the episode's hold lasts."""
+    hold = scripted.hold_action(qpos[frame.act_qadr], qvel[frame.act_dadr], frame.q_home, xp)
+    return xp.where(info["hold_left"] > 0, hold, xp.clip(action, -1.0, 1.0))
 
 
 def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame, cfg: EnvConfig,
@@ -101,5 +110,6 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
         "touched_down": ((info["stage"] == F.SOARING) & (stage == F.LANDING)).astype(xp.float32),
     }
     info = {**info, "stage": stage, "prev_action": xp.asarray(action, dtype=xp.float32),
-            "still_steps": still_steps, "prev_dist": dist}
+            "still_steps": still_steps, "prev_dist": dist,
+            "hold_left": xp.maximum(info["hold_left"] - 1, 0)}
     return reward, terminated, metrics, info

@@ -31,9 +31,10 @@ def actuated_dof_adr(model) -> np.ndarray:
     return np.array([model.jnt_dofadr[model.joint(j).id] for j in C.ACTUATED_JOINTS])
 
 
-def hold_action(q: np.ndarray, qd: np.ndarray, q_home: np.ndarray) -> np.ndarray:
-    """PD toward the home angles of the 9 actuated joints, in normalised action units."""
-    return np.clip(HOLD_KP * (q_home - q) - HOLD_KD * qd, -1.0, 1.0)
+def hold_action(q: np.ndarray, qd: np.ndarray, q_home: np.ndarray, xp=np) -> np.ndarray:
+    """PD toward the home angles of the 9 actuated joints, in normalised action units (NumPy,
+    or ``xp=jax.numpy`` inside the MJX env)."""
+    return xp.clip(HOLD_KP * (q_home - q) - HOLD_KD * qd, -1.0, 1.0)
 
 
 def jump_action(t: float, femur_speed: float, max_torque: float, max_power: float) -> np.ndarray:

@@ -137,3 +137,38 @@ def test_flat_task_has_no_obstacle_in_reach(env, mjx_rollout):
     _, state, _ = mjx_rollout
     flat = np.asarray(state.info["task"].kind) == scene.FLAT
     assert np.all(np.asarray(state.info["box_pos"])[flat, 2] < -0.5)
+
+
+def test_hold_steps_drive_the_joints_with_the_hold_pd_then_hand_over(env, batched):
+    """``hold_steps``: the hold PD's action (from the state before each step) replaces the
+    policy's for that many steps, with the stage slots at 0, then the policy's applies; the
+    MJX env (hold set in the state, no new compile) and the CPU twin agree on it."""
+    reset, step = batched
+    hold, keys, frame = 3, distinct_keys(env), env.frame
+    state = reset(keys)
+    state = state.replace(info={**state.info, "hold_left": jnp.full(N_ENVS, hold, jnp.int32)})
+    actions = fixed_actions()[:hold + 2]
+    obs, ctrl, pd = [], [], []
+    for a in actions:
+        q, qd = np.asarray(state.data.qpos), np.asarray(state.data.qvel)
+        pd.append(scripted.hold_action(q[:, frame.act_qadr], qd[:, frame.act_dadr], frame.q_home))
+        state = step(state, jnp.broadcast_to(jnp.asarray(a), (N_ENVS, 9)))
+        obs.append(np.asarray(state.obs))
+        ctrl.append(np.asarray(state.data.ctrl))
+    stage = slice(F.slot_start("stage"), F.slot_start("stage") + 3)
+    for k, a in enumerate(actions):
+        want = pd[k] if k < hold else np.broadcast_to(a, (N_ENVS, 9))
+        np.testing.assert_allclose(ctrl[k], want, atol=1e-5, err_msg=f"step {k}")
+        assert np.all(obs[k][:, stage].sum(axis=1) == (0.0 if k < hold - 1 else 1.0)), k
+    slots = np.concatenate([[name] * size for name, size, _ in F.OBS_SLOTS])
+    atol = np.array([SLOT_ATOL[name] for name in slots])
+    for i in range(2):
+        twin = CpuLocustEnv(EnvConfig(hold_steps=hold))
+        assert np.all(twin.reset(keys[i])[stage] == 0.0)
+        for k, a in enumerate(actions):
+            q, qd = twin.data.qpos.copy(), twin.data.qvel.copy()
+            o = twin.step(a)[0]
+            want = (scripted.hold_action(q[frame.act_qadr], qd[frame.act_dadr], frame.q_home)
+                    if k < hold else a)
+            np.testing.assert_allclose(twin.data.ctrl, want, atol=1e-9, err_msg=f"twin step {k}")
+            assert np.all(np.abs(o - obs[k][i]) <= atol), f"env {i}, step {k}"

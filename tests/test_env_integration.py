@@ -115,6 +115,7 @@ def test_walking_task_runs_on_flat_ground():
     (lambda: EnvConfig(control_dt=-0.01), "control_dt = -0.01"),
     (lambda: LocustEnv(EnvConfig(control_dt=0.0105)), "control_dt = 0.0105"),
     (lambda: EnvConfig(flip_up_z=2.0), "flip_up_z = 2.0"),
+    (lambda: EnvConfig(hold_steps=150), "hold_steps = 150 must lie in"),
     (lambda: EnvConfig(noise=InitNoise(joint=-1.0)), "InitNoise.joint = -1.0"),
     (lambda: EnvConfig(episode_seconds=float("nan")), "episode_seconds = nan"),
     (lambda: TaskRanges(types=("over", "sideways")), "sideways"),
