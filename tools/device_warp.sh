@@ -90,7 +90,8 @@ bench() {
     echo "$(cat ".wp$n/sha256")  /tmp/warp.tar.xz" | sha256sum -c -
     mkdir -p /tmp/wsite
     python3 -c "import tarfile; tarfile.open('/tmp/warp.tar.xz').extractall('/tmp/wsite')"
-    export PYTHONPATH=$PWD:$site:/tmp/wsite PYTHONUNBUFFERED=1
+    # JAX takes 75% of the card up front by default; Warp allocates beside it in the same process
+    export PYTHONPATH=$PWD:$site:/tmp/wsite PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader > "$out/card.txt" 2>/dev/null || true
     python3 -m locust_mjx.bench --sections backend --json "$out/backend.json" "$@" 2>&1 \
         | tee "$out/backend.log"
