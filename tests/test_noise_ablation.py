@@ -1,10 +1,17 @@
-"""tools/noise_ablation.py's settings: each noise component alone, the others at 0."""
+"""tools/noise_ablation.py: each noise component alone, the others at 0."""
 
 import dataclasses
 import importlib.util
+import json
 from pathlib import Path
 
+import numpy as np
+import pytest
+
+from locust_mjx import evaluation
 from locust_mjx.config import InitNoise
+from locust_mjx.policy import Policy
+from locust_mjx.tasks import FixedTask
 
 _spec = importlib.util.spec_from_file_location(
     "noise_ablation", Path(__file__).resolve().parents[1] / "tools" / "noise_ablation.py")
@@ -33,3 +40,19 @@ def test_markdown_orders_by_task_and_signs_the_means():
     lines = text.splitlines()
     assert lines[2].startswith("| over | 50 cm | all |") and lines[3].startswith("| over | 70 cm | tilt |")
     assert "| -1.50 cm | 0.50 cm | +0.25 cm | 2.50 cm |" in lines[3]
+
+
+def test_the_full_noise_row_is_eval_pys_and_the_noiseless_row_one_episode():
+    """On the shipped policy: the 'all' row repeats eval.json's episodes (the same seeds, the
+    trained noise); 'none' has a single episode and no spread; every component has a row."""
+    run = Path(__file__).resolve().parents[1] / "results" / "gpu_all_150m"
+    policy = Policy(run / "policy")
+    rows = na.ablation(policy, [FixedTask("over", 0.7)], seeds=2)
+    by = {r["noise"]: r for r in rows}
+    assert list(by) == list(na.settings(evaluation.env_config_of(policy).noise))
+    shipped = [e["error_cm"] for e in json.loads((run / "eval" / "eval.json").read_text())["episodes"]
+               if e["task"]["kind"] == "over" and round(e["task"]["distance"], 3) == 0.7
+               and e["seed"] in (0, 1)]
+    assert by["all"]["episodes"] == 2
+    assert by["all"]["mean_error_cm"] == pytest.approx(np.mean(shipped), abs=0.5)
+    assert by["none"]["episodes"] == 1 and by["none"]["lateral_sd_cm"] == 0.0
