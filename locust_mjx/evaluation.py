@@ -57,7 +57,8 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
                      "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
                      "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
                      "env_flipped": m["flipped"],
-                     "torque": np.asarray(action) * twin.frame.gear,
+                     # what the motors got: the hold PD's action while a hold lasts
+                     "torque": twin.data.ctrl.copy() * twin.frame.gear,
                      "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
                      "qpos": twin.data.qpos.copy()})
         if terminated or truncated:

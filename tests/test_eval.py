@@ -285,3 +285,31 @@ def test_first_seed_runs_the_later_starts_of_a_longer_grid(tmp_path, capsys):
     for bad in ({"seeds": 0}, {"first_seed": -1}):
         assert run(EvalConfig(policy, **grid, **bad)) == 2
         assert "give at least one seed" in capsys.readouterr().err
+
+
+def test_an_episodes_torques_are_what_the_motors_got_during_a_hold():
+    """With ``hold_steps``, the trajectory's torques are the hold PD's for those steps (from the
+    state before each), then the policy's, each times the gear."""
+    from types import SimpleNamespace
+
+    from locust_mjx import evaluation, scripted
+    from locust_mjx.config import EnvConfig
+    from locust_mjx.cpu_env import CpuLocustEnv
+    from locust_mjx.features import OBS_SIZE
+    from locust_mjx.tasks import FixedTask
+
+    twin = CpuLocustEnv(EnvConfig(hold_steps=2, episode_seconds=0.04))
+    fr = twin.frame
+    seen = []
+
+    def policy(obs):  # a constant push, recording the state the hold PD sees
+        seen.append((twin.data.qpos[fr.act_qadr].copy(), twin.data.qvel[fr.act_dadr].copy()))
+        return np.full(9, 0.5)
+
+    policy.net = SimpleNamespace(obs_size=OBS_SIZE)
+    ep = evaluation.run_episode(twin, policy, FixedTask("over", 0.5), seed=0)
+    torque = ep.trajectory["torque"]
+    assert torque.shape == (4, 9)
+    for k in range(2):
+        np.testing.assert_allclose(torque[k], scripted.hold_action(*seen[k], fr.q_home) * fr.gear)
+    np.testing.assert_allclose(torque[2:], np.broadcast_to(0.5 * fr.gear, (2, 9)))
