@@ -38,6 +38,7 @@ class CpuLocustEnv:
         self._reset_given = jax.jit(self._initial_with_task)
         self.info: dict = {}
         self.steps = 0
+        self.applied = np.zeros(self.model.nu)
 
     def _initial(self, key):
         k_task, k_rest = jax.random.split(key)
@@ -71,6 +72,7 @@ class CpuLocustEnv:
         """Returns (obs, reward, terminated, truncated, metrics)."""
         action = episode.applied_action(np.asarray(action, dtype=np.float64), self.data.qpos,
                                         self.data.qvel, self.info, self.frame, np)
+        self.applied = action  # what the motors get this step (kept: a divergence zeroes ctrl)
         self.data.ctrl[:] = action
         energy = 0.0
         good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)

@@ -51,9 +51,11 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
 
 
 def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) -> dict:
-    """The per-episode bookkeeping that ``step`` reads and updates."""
+    """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` is there only
+    with a hold, so that a run without one keeps the state (and checkpoints) it had before."""
+    hold = {"hold_left": jnp.int32(hold_steps)} if hold_steps > 0 else {}
     return {
-        "hold_left": jnp.int32(hold_steps),
+        **hold,
         "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
         "target_pos": lay.target_pos, "start_pos": jnp.stack([qpos[0], qpos[1], lay.start_z]),
         "stage": jnp.int32(F.TAKEOFF), "prev_action": jnp.zeros(9, jnp.float32),
@@ -65,13 +67,17 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) 
 
 def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
     # no stage while the hold lasts: the critic can tell steps whose action is ignored
-    stage = xp.where(info["hold_left"] > 0, -1, info["stage"])
+    stage = info["stage"]
+    if "hold_left" in info:
+        stage = xp.where(info["hold_left"] > 0, -1, stage)
     return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],
                          info["box_pos"], info["box_half"], stage, info["prev_action"], xp)
 
 
 def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
     """The policy's (clipped) action, or the hold PD's while the episode's hold lasts."""
+    if "hold_left" not in info:
+        return xp.clip(action, -1.0, 1.0)
     hold = scripted.hold_action(qpos[frame.act_qadr], qvel[frame.act_dadr], frame.q_home, xp)
     return xp.where(info["hold_left"] > 0, hold, xp.clip(action, -1.0, 1.0))
 
@@ -110,6 +116,7 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
         "touched_down": ((info["stage"] == F.SOARING) & (stage == F.LANDING)).astype(xp.float32),
     }
     info = {**info, "stage": stage, "prev_action": xp.asarray(action, dtype=xp.float32),
-            "still_steps": still_steps, "prev_dist": dist,
-            "hold_left": xp.maximum(info["hold_left"] - 1, 0)}
+            "still_steps": still_steps, "prev_dist": dist}
+    if "hold_left" in info:
+        info["hold_left"] = xp.maximum(info["hold_left"] - 1, 0)
     return reward, terminated, metrics, info

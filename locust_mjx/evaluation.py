@@ -58,7 +58,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
                      "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
                      "env_flipped": m["flipped"],
                      # what the motors got: the hold PD's action while a hold lasts
-                     "torque": twin.data.ctrl.copy() * twin.frame.gear,
+                     "torque": twin.applied * twin.frame.gear,
                      "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
                      "qpos": twin.data.qpos.copy()})
         if terminated or truncated:

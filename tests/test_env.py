@@ -142,7 +142,8 @@ def test_flat_task_has_no_obstacle_in_reach(env, mjx_rollout):
 def test_hold_steps_drive_the_joints_with_the_hold_pd_then_hand_over(env, batched):
     """``hold_steps``: the hold PD's action (from the state before each step) replaces the
     policy's for that many steps, with the stage slots at 0, then the policy's applies; the
-    MJX env (hold set in the state, no new compile) and the CPU twin agree on it."""
+    MJX env (the hold put into the reset state: only the step compiles again) and the CPU twin
+    agree on it."""
     reset, step = batched
     hold, keys, frame = 3, distinct_keys(env), env.frame
     state = reset(keys)

@@ -24,17 +24,24 @@ def test_gymnasium_env_checker_passes_on_the_twin():
 
 
 def test_auto_reset_starts_a_fresh_task():
-    env = wrap_for_training(LocustEnv(EnvConfig(episode_seconds=0.02)), episode_length=2)
+    """A fresh task, step counter and hold (a one-step hold here) after the time limit."""
+    env = wrap_for_training(LocustEnv(EnvConfig(episode_seconds=0.02, hold_steps=1)),
+                            episode_length=2)
     reset, step = jax.jit(env.reset), jax.jit(env.step)
     state = reset(jax.random.split(jax.random.PRNGKey(0), 4))
     first = np.asarray(state.info["task"].distance)
+    holds = [np.asarray(state.info["hold_left"])]
     for _ in range(2):
         state = step(state, jnp.zeros((4, 9)))
+        holds.append(np.asarray(state.info["hold_left"]))
     assert np.all(np.asarray(state.info["truncation"]) == 1.0)  # the time limit is a truncation
     state = step(state, jnp.zeros((4, 9)))
+    holds.append(np.asarray(state.info["hold_left"]))
     after = np.asarray(state.info["task"].distance)
     assert np.all(after != first)  # every env drew a new task, none replayed its first one
     assert np.all(np.asarray(state.info["steps"]) == 1)
+    # the hold runs out after one step, and the reset at the time limit brings it back
+    assert [h.tolist() for h in holds] == [[1] * 4, [0] * 4, [1] * 4, [0] * 4]
 
 
 def test_sideways_targets_leave_the_other_task_fields_as_drawn_before():

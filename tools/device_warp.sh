@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # MJX's Warp back end on the device tool's GPU: warp-lang's wheel (149 MB) is larger than what
-# one device call may carry (64 MiB with the working tree), so it travels in pieces over
+# one device call may carry (64 MiB with the working tree, counted below), so it travels in pieces over
 # consecutive calls on the same warm machine (docs/performance.md, "MJX's Warp backend").
 #
 #   bash tools/device_warp.sh pack       # here, once: writes .wpb/ and .wp1/ ... .wpN/ (git-excluded)
@@ -19,8 +19,8 @@
 # `python3 -m locust_mjx.bench --sections backend` into $OUT.
 set -euo pipefail
 WARP=warp-lang==1.18.0
-# The tool says 64 MiB, but counts 10^6-byte megabytes: a 63.8 MiB (66.9 MB) call was refused
-# on 2026-12-13, a 59.5 MiB (62.1 MB) one went.
+# The tool says 64 MiB, but a 63.8 MiB (66.9 MB) call was refused on 2026-12-13 and a 59.2 MiB
+# (62.1 MB) one went: taken as 64,000,000 bytes, which is what both fit.
 LIMIT_BYTES=64000000
 MARGIN_BYTES=500000
 site=${DEVICE_SITE:-/tmp/site}  # where the wheels go, as in device_train.sh

@@ -4,7 +4,9 @@ Runs eval.py's episodes once with the noise the policy was trained with, once wi
 with each noise component alone (the others set to 0), and prints, per task and setting, the
 mean landing error and the spread of the miss along x and across. A component whose row alone
 reaches the full setting's spread is what the scatter comes from; the noiseless row is the
-policy's bias, which no spread hides.
+policy's bias, which no spread hides. The tilt's row (and the full one) also start 2 mm higher:
+the reset lifts the robot by what the largest tilt could push into the ground. ``--hold-steps``
+evaluates every setting with that hold (EnvConfig.hold_steps) instead of the policy's own.
 
     python tools/noise_ablation.py results/gpu_all_150m/policy --types over down up \\
         --distances 0.5 0.7 --seeds 12
@@ -33,9 +35,13 @@ def settings(noise: InitNoise) -> dict[str, InitNoise]:
     return {"all": noise, "none": none, **alone}
 
 
-def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0) -> list[dict]:
-    """One summary row per (setting, task), with the setting's name under 'noise'."""
+def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
+             hold_steps: int | None = None) -> list[dict]:
+    """One summary row per (setting, task), with the setting's name under 'noise';
+    ``hold_steps`` replaces the policy's own (EnvConfig.hold_steps) in every setting."""
     base = evaluation.env_config_of(policy)
+    if hold_steps is not None:
+        base = dataclasses.replace(base, hold_steps=hold_steps)
     rows = []
     for label, noise in settings(base.noise).items():
         count = 1 if label == "none" else seeds  # no noise: every seed gives the same episode
@@ -64,19 +70,24 @@ def main() -> None:
     top.add_argument("--distances", nargs="+", type=float, default=[0.5, 0.7])
     top.add_argument("--seeds", type=int, default=12, help="noisy starts per task and setting")
     top.add_argument("--first-seed", type=int, default=0)
+    top.add_argument("--hold-steps", type=int, default=None,
+                     help="evaluate with this hold (EnvConfig.hold_steps) instead of the policy's")
     top.add_argument("--json", type=Path, default=None, help="also write the rows here (new file)")
     args = top.parse_args()
     if args.seeds < 2:
         top.error("--seeds must be at least 2 (a spread needs two starts)")
+    if args.first_seed < 0:
+        top.error(f"--first-seed {args.first_seed}: seeds start at 0")
     if args.json is not None and args.json.exists():
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
     tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
-    rows = ablation(Policy(args.policy), tasks, args.seeds, args.first_seed)
+    rows = ablation(Policy(args.policy), tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))
     if args.json is not None:
         args.json.write_text(json.dumps({"policy": str(args.policy), "seeds": args.seeds,
-                                         "first_seed": args.first_seed, "rows": rows}, indent=1))
+                                         "first_seed": args.first_seed,
+                                         "hold_steps": args.hold_steps, "rows": rows}, indent=1))
 
 
 if __name__ == "__main__":
