@@ -76,10 +76,11 @@ def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
 
 def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
     """The policy's (clipped) action, or the hold PD's while the episode's hold lasts."""
+    action = xp.clip(action, -1.0, 1.0)
     if "hold_left" not in info:
-        return xp.clip(action, -1.0, 1.0)
+        return action
     hold = scripted.hold_action(qpos[frame.act_qadr], qvel[frame.act_dadr], frame.q_home, xp)
-    return xp.where(info["hold_left"] > 0, hold, xp.clip(action, -1.0, 1.0))
+    return xp.where(info["hold_left"] > 0, hold, action)
 
 
 def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame, cfg: EnvConfig,

@@ -90,7 +90,7 @@ def run(cfg: EvalConfig) -> int:
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')})")
-            warn_seed_overlap(aim, cfg.seeds, cfg.first_seed)
+            warn_seed_overlap(aim, cfg.seed_range)
         episodes = run_grid(policy, tasks, cfg.seeds, aim=aim, first_seed=cfg.first_seed)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
@@ -116,12 +116,10 @@ def run(cfg: EvalConfig) -> int:
     return 0
 
 
-def warn_seed_overlap(aim: Aim, seeds: int, first_seed: int = 0) -> None:
-    """Say so when a CPU-fitted aim saw some of the episodes (seeds first_seed ..
-    first_seed+seeds-1) this run measures: those rows are then not a test of the correction on
-    unseen starts."""
+def warn_seed_overlap(aim: Aim, mine: range) -> None:
+    """Say so when a CPU-fitted aim saw some of the episodes (seeds ``mine``) this run
+    measures: those rows are then not a test of the correction on unseen starts."""
     fitted = aim.cpu_seeds()
-    mine = range(first_seed, first_seed + seeds)
     shared = [s for s in mine if s in fitted]
     if shared:
         print(f"eval.py: warning: the aim was fitted in CPU MuJoCo on seeds {fitted.start}-"

@@ -65,13 +65,13 @@ def test_eval_names_a_cpu_fit_that_saw_its_seeds(capsys):
     shifts = ({"up": (0.5,)}, {"up": (0.0,)})
     cpu = A.Aim(*shifts, {"simulator": "cpu", "seed": 8, "seeds": 2, "rounds": 3})
     assert cpu.cpu_seeds() == range(8, 14)
-    warn_seed_overlap(cpu, 8)  # eval seeds 0-7: none of 8-13
+    warn_seed_overlap(cpu, range(8))  # eval seeds 0-7: none of 8-13
     assert capsys.readouterr().err == ""
-    warn_seed_overlap(cpu, 10)  # 8 and 9 were the fit's
+    warn_seed_overlap(cpu, range(10))  # 8 and 9 were the fit's
     assert "seeds 8-13, 2 of this run's seeds 0-9" in capsys.readouterr().err
     mjx = A.Aim(*shifts, {"simulator": "mjx", "seed": 0, "seeds": 16, "rounds": 3})
     assert mjx.cpu_seeds() == range(0)  # MJX noise keys are not CPU episode seeds
-    warn_seed_overlap(mjx, 10)
+    warn_seed_overlap(mjx, range(10))
     assert capsys.readouterr().err == ""
 
 

@@ -70,6 +70,8 @@ def test_shapes_and_finite_on_8_different_tasks(env, mjx_rollout):
 VELOCITY_SLOTS = {"lin_vel", "ang_vel", "joint_vel"}
 SLOT_ATOL = {name: (0.15 if name in VELOCITY_SLOTS else 0.05 if name == "joint_pos" else 0.02)
              for name, _, _ in F.OBS_SLOTS}
+SLOTS = np.concatenate([[name] * size for name, size, _ in F.OBS_SLOTS])  # per obs value
+ATOL = np.array([SLOT_ATOL[name] for name in SLOTS])
 
 
 def test_mjx_and_cpu_twin_agree(mjx_rollout):
@@ -84,8 +86,6 @@ def test_mjx_and_cpu_twin_agree(mjx_rollout):
     stage or term is off by far more.
     """
     keys, _, out = mjx_rollout
-    slots = np.concatenate([[name] * size for name, size, _ in F.OBS_SLOTS])
-    atol = np.array([SLOT_ATOL[name] for name in slots])
     for i, key in enumerate(keys):
         twin = CpuLocustEnv(EnvConfig())
         obs = [twin.reset(key)]
@@ -95,8 +95,8 @@ def test_mjx_and_cpu_twin_agree(mjx_rollout):
             obs.append(o)
             rewards.append(r)
         err = np.abs(out["obs"][i] - np.stack(obs))
-        worst = np.unravel_index(np.argmax(err / atol), err.shape)
-        assert np.all(err <= atol), (f"env {i}: slot {slots[worst[1]]} at step {worst[0]} is off "
+        worst = np.unravel_index(np.argmax(err / ATOL), err.shape)
+        assert np.all(err <= ATOL), (f"env {i}: slot {SLOTS[worst[1]]} at step {worst[0]} is off "
                                      f"by {err[worst]:.4f}")
         np.testing.assert_allclose(out["reward"][i], rewards, rtol=0.05, atol=0.03, err_msg=f"env {i}")
 
@@ -161,8 +161,6 @@ def test_hold_steps_drive_the_joints_with_the_hold_pd_then_hand_over(env, batche
         want = pd[k] if k < hold else np.broadcast_to(a, (N_ENVS, 9))
         np.testing.assert_allclose(ctrl[k], want, atol=1e-5, err_msg=f"step {k}")
         assert np.all(obs[k][:, stage].sum(axis=1) == (0.0 if k < hold - 1 else 1.0)), k
-    slots = np.concatenate([[name] * size for name, size, _ in F.OBS_SLOTS])
-    atol = np.array([SLOT_ATOL[name] for name in slots])
     for i in range(2):
         twin = CpuLocustEnv(EnvConfig(hold_steps=hold))
         assert np.all(twin.reset(keys[i])[stage] == 0.0)
@@ -172,4 +170,4 @@ def test_hold_steps_drive_the_joints_with_the_hold_pd_then_hand_over(env, batche
             want = (scripted.hold_action(q[frame.act_qadr], qd[frame.act_dadr], frame.q_home)
                     if k < hold else a)
             np.testing.assert_allclose(twin.data.ctrl, want, atol=1e-9, err_msg=f"twin step {k}")
-            assert np.all(np.abs(o - obs[k][i]) <= atol), f"env {i}, step {k}"
+            assert np.all(np.abs(o - obs[k][i]) <= ATOL), f"env {i}, step {k}"
