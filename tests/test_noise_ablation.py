@@ -56,3 +56,28 @@ def test_the_full_noise_row_is_eval_pys_and_the_noiseless_row_one_episode():
     assert by["all"]["episodes"] == 2
     assert by["all"]["mean_error_cm"] == pytest.approx(np.mean(shipped), abs=0.5)
     assert by["none"]["episodes"] == 1 and by["none"]["lateral_sd_cm"] == 0.0
+
+
+def test_r_squared_by_hand():
+    rng = np.random.default_rng(0)
+    r, p = rng.uniform(-1, 1, (2, 50))
+    linear = np.column_stack([np.ones_like(r), r, p])
+    quadratic = np.column_stack([linear, r**2, p**2, r * p])
+    assert na.r_squared(linear, 3 * r - 2 * p + 1) == pytest.approx(1.0)
+    bowl = r**2 + p**2  # even in both: no line explains it
+    assert na.r_squared(linear, bowl) < 0.1
+    assert na.r_squared(quadratic, bowl) == pytest.approx(1.0)
+
+
+def test_tilt_fit_reads_the_tilted_starts_of_eval_pys_episodes():
+    """Fitted on 7 tilt-alone starts of the shipped policy: R^2 in [0, 1], a quadratic fit at
+    least as good as the linear one it contains, and the spread of the tilt-alone row."""
+    policy = Policy(Path(__file__).resolve().parents[1] / "results" / "gpu_all_150m" / "policy")
+    task = FixedTask("over", 0.7)
+    fit, = na.tilt_fit(policy, [task], seeds=7)
+    assert fit["starts"] == 7
+    assert 0.0 <= fit["r2_linear"] <= fit["r2_quadratic"] <= 1.0
+    base = evaluation.env_config_of(policy)
+    tilted = dataclasses.replace(base, noise=na.settings(base.noise)["tilt"])
+    tilt_row, = evaluation.summarize(evaluation.run_grid(policy, [task], 7, tilted))
+    assert fit["across_sd_cm"] == pytest.approx(tilt_row["lateral_sd_cm"])

@@ -7,6 +7,8 @@ reaches the full setting's spread is what the scatter comes from; the noiseless 
 policy's bias, which no spread hides. The tilt's row (and the full one) also start 2 mm higher:
 the reset lifts the robot by what the largest tilt could push into the ground. ``--hold-steps``
 evaluates every setting with that hold (EnvConfig.hold_steps) instead of the policy's own.
+``--tilt-fit`` adds, per task, how much of the tilt-alone row's sideways miss a linear and a
+quadratic least-squares fit in the start's roll and pitch explain (R^2).
 
     python tools/noise_ablation.py results/gpu_all_150m/policy --types over down up \\
         --distances 0.5 0.7 --seeds 12
@@ -19,8 +21,13 @@ import dataclasses
 import json
 from pathlib import Path
 
+import jax
+import numpy as np
+
 from locust_mjx import evaluation
+from locust_mjx import features as F
 from locust_mjx.config import InitNoise
+from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.policy import Policy
 from locust_mjx.runtime import configure_cpu_runtime
 from locust_mjx.tasks import FixedTask
@@ -51,6 +58,41 @@ def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
     return rows
 
 
+def r_squared(x: np.ndarray, y: np.ndarray) -> float:
+    """The share of y's variance that a least-squares fit on the columns of x explains."""
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    return float(1.0 - np.var(y - x @ coef) / np.var(y))
+
+
+def tilt_fit(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
+             hold_steps: int | None = None) -> list[dict]:
+    """Per task, over the tilt-alone starts: R^2 of the sideways miss fitted linearly in the
+    start's (roll, pitch), and with their squares and product added."""
+    base = evaluation.env_config_of(policy)
+    if hold_steps is not None:
+        base = dataclasses.replace(base, hold_steps=hold_steps)
+    if base.noise.tilt == 0.0:
+        raise ValueError("the policy's env config has no tilt noise to fit")
+    cfg = dataclasses.replace(base, noise=settings(base.noise)["tilt"])
+    twin = CpuLocustEnv(cfg)
+    rows = []
+    for task in tasks:
+        eps = evaluation.run_grid(policy, [task], seeds, cfg, first_seed=first_seed)
+        tilt = []
+        for ep in eps:  # the same reset again, to read the start's attitude
+            twin.reset(jax.random.PRNGKey(ep.seed), task.to_task())
+            tilt.append(F.roll_pitch_yaw(twin.data.qpos[3:7], np)[:2])
+        roll, pitch = np.array(tilt).T
+        across = np.array([100 * (e.metrics.landing_y - e.metrics.target_y) for e in eps])
+        linear = np.column_stack([np.ones_like(roll), roll, pitch])
+        quadratic = np.column_stack([linear, roll**2, pitch**2, roll * pitch])
+        rows.append({"type": task.kind, "distance_m": task.distance, "starts": len(eps),
+                     "across_sd_cm": float(across.std()),
+                     "r2_linear": r_squared(linear, across),
+                     "r2_quadratic": r_squared(quadratic, across)})
+    return rows
+
+
 def markdown(rows: list[dict]) -> str:
     out = ["| type | distance | noise | mean error | max error | along x: mean | along x: sd "
            "| across: mean | across: sd |", "|---|---|---|---|---|---|---|---|---|"]
@@ -72,22 +114,35 @@ def main() -> None:
     top.add_argument("--first-seed", type=int, default=0)
     top.add_argument("--hold-steps", type=int, default=None,
                      help="evaluate with this hold (EnvConfig.hold_steps) instead of the policy's")
+    top.add_argument("--tilt-fit", action="store_true",
+                     help="also fit the tilt-alone row's sideways miss in the start's roll, pitch")
     top.add_argument("--json", type=Path, default=None, help="also write the rows here (new file)")
     args = top.parse_args()
     if args.seeds < 2:
         top.error("--seeds must be at least 2 (a spread needs two starts)")
     if args.first_seed < 0:
         top.error(f"--first-seed {args.first_seed}: seeds start at 0")
+    if args.tilt_fit and args.seeds < 7:
+        top.error("--tilt-fit needs --seeds of at least 7 (the quadratic fit has 6 terms)")
     if args.json is not None and args.json.exists():
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
     tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
     rows = ablation(Policy(args.policy), tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))
+    fits = []
+    if args.tilt_fit:
+        fits = tilt_fit(Policy(args.policy), tasks, args.seeds, args.first_seed, args.hold_steps)
+        print("\n| type | distance | tilt-alone starts | across sd | R^2 linear | R^2 quadratic |")
+        print("|---|---|---|---|---|---|")
+        for f in fits:
+            print(f"| {f['type']} | {100 * f['distance_m']:.0f} cm | {f['starts']} "
+                  f"| {f['across_sd_cm']:.2f} cm | {f['r2_linear']:.2f} | {f['r2_quadratic']:.2f} |")
     if args.json is not None:
         args.json.write_text(json.dumps({"policy": str(args.policy), "seeds": args.seeds,
                                          "first_seed": args.first_seed,
-                                         "hold_steps": args.hold_steps, "rows": rows}, indent=1))
+                                         "hold_steps": args.hold_steps, "rows": rows,
+                                         "tilt_fit": fits}, indent=1))
 
 
 if __name__ == "__main__":
