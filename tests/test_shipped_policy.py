@@ -1,17 +1,18 @@
-"""The shipped GPU policy (results/gpu_all_150m/policy): eval.py on a fresh clone reproduces
+"""The shipped GPU policy (results/gpu_hold20_218m/policy): eval.py on a fresh clone reproduces
 its evaluation, and the README and docs/results.md show that evaluation's table.
 
 The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips, no
-torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 6
+torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 8
 of its 12 (see docs/results.md). The whole grid does not reach it yet. The fresh episodes are
 the table's own seeds: on a CPU whose float rounding differs from the one that wrote the table,
-they may move by more than some rows' margins (down 60 cm: a 2.88 cm landing against 3 cm),
+they may move by more than some rows' margins (over 70 cm: a 2.88 cm landing against 3 cm),
 which would then say that those rows are not robustly at the target. The earlier policies
-(results/gpu_all_120m, results/gpu_all) stay documented in docs/results.md; their tables are
-checked against their files.
+(results/gpu_all_150m, results/gpu_all_120m, results/gpu_all) stay documented in
+docs/results.md; their tables are checked against their files.
 """
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -22,14 +23,23 @@ from locust_mjx import analysis
 from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_all_150m"
+SHIPPED = ROOT / "results" / "gpu_hold20_218m"
 POLICY = SHIPPED / "policy"
-EARLIER = (ROOT / "results" / "gpu_all_120m", ROOT / "results" / "gpu_all")
+EARLIER = tuple(ROOT / "results" / run for run in ("gpu_all_150m", "gpu_all_120m", "gpu_all"))
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
 # machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
 # the machine that wrote it, every episode repeats to the last digit
 ERROR_TOLERANCE_CM = 0.5
+
+
+def user_env() -> dict:
+    """The environment without conftest's --xla_backend_optimization_level=0: eval.py runs as a
+    user runs it, since XLA's optimisations change the float rounding of the JAX parts (the
+    reset, the policy), and a jump can amplify that past the tolerance."""
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split()
+             if not f.startswith("--xla_backend_optimization_level")]
+    return {**os.environ, "XLA_FLAGS": " ".join(flags)}
 
 
 def shipped_eval(name: str = "eval.json", run: Path = SHIPPED) -> dict:
@@ -52,7 +62,7 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
     out = tmp_path / "eval.json"
     proc = subprocess.run([sys.executable, "eval.py", str(POLICY), *SUBSET,
                            "--json", str(out), *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     reference = shipped_eval(name)
     assert (reference["aim"] is not None) is bool(args)
@@ -74,13 +84,13 @@ def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
     torso hits) on the part of the grid where the shipped table claims it: each such row is
     evaluated again over its 10 seeds, and the fresh summary is judged, not the shipped one."""
     rows = [r for r in shipped_eval()["summary"] if analysis.meets_target(r)]
-    assert len(rows) >= 6  # down 40, 50, 60 cm, over 50 cm, up 50, 60 cm when this was written
+    assert len(rows) >= 8  # down 40 cm, over 40-70 cm, up 40, 50, 60 cm when this was written
     for kind in sorted({r["type"] for r in rows}):
         distances = [str(r["distance_m"]) for r in rows if r["type"] == kind]
         out = tmp_path / f"{kind}.json"
         proc = subprocess.run([sys.executable, "eval.py", str(POLICY), "--types", kind,
                                "--distances", *distances, "--seeds", "10", "--json", str(out)],
-                              cwd=ROOT, capture_output=True, text=True, timeout=600)
+                              cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
         assert proc.returncode == 0, proc.stderr[-3000:]
         fresh = json.loads(out.read_text())["summary"]
         assert len(fresh) == len(distances)
