@@ -1,5 +1,5 @@
-"""Aim correction: the target a policy is shown, moved along x so that its jumps land on the
-real one.
+"""Aim correction: the target a policy is shown, moved along x (and, if fitted, across) so that
+its jumps land on the real one.
 
 A goal-conditioned policy that lands 3 cm short at 60 cm lands on target when shown a target a
 little further. :func:`fit` measures that shift per task type and distance by fixed-point
@@ -11,11 +11,16 @@ apart from the ones eval.py measures with; that also removes the part of the bia
 from the gap between the simulators. Between fitted distances a
 shift is interpolated linearly; beyond the ends it is held constant.
 
+``--across-gain G`` also fits a sideways shift per task. A policy steers sideways less than it
+is shown (a shown target 2 cm to the side may move the landing well under 1 cm), so each round
+moves that shift by minus the mean sideways miss divided by G, the assumed ratio of landing to
+shown movement; along x the ratio is taken as 1.
+
     python -m locust_mjx.aim POLICY_DIR --types over down up --distances 0.4 0.5 0.6 0.7 \\
         --seeds 16 --rounds 3                                   # writes POLICY_DIR/aim.json
 
 The shifts are fitted with the default obstacle (:class:`FixedTask`), the target straight ahead,
-and applied at any height and sideways offset (they move the target along x only).
+and applied at any height and sideways offset.
 The correction removes a bias; it does not remove the spread of the landings from one noisy
 start to the next. That spread is the policy's own, for training to reduce.
 """
@@ -35,10 +40,12 @@ import numpy as np
 from locust_mjx import features as F
 from locust_mjx.tasks import FixedTask
 
-FORMAT = "locust-mjx-aim/1"
+FORMAT = "locust-mjx-aim/2"
+FORMATS = ("locust-mjx-aim/1", FORMAT)  # /1: along x only, before the sideways shift existed
 AIM_NAME = "aim.json"
-# the x component of the observation's "target - torso" slot, and that slot's scale
+# the x and y components of the observation's "target - torso" slot, and that slot's scale
 TARGET_X = F.slot_start("target")
+TARGET_Y = TARGET_X + 1
 TARGET_SCALE = next(scale for name, _, scale in F.OBS_SLOTS if name == "target")
 
 
@@ -46,24 +53,28 @@ class AimError(ValueError):
     """An aim file that cannot be used; the message names the file and the problem."""
 
 
-def shift_target(obs, dx):
-    """Observations (one or a batch, numpy or jax) with the target moved ``dx`` m along x."""
+def shift_target(obs, dx, dy=0.0):
+    """Observations (one or a batch, numpy or jax) with the target moved ``dx`` m along x and
+    ``dy`` m across."""
     if isinstance(obs, np.ndarray):
         out = obs.copy()
         out[..., TARGET_X] += dx * TARGET_SCALE
+        out[..., TARGET_Y] += dy * TARGET_SCALE
         return out
-    return obs.at[..., TARGET_X].add(dx * TARGET_SCALE)
+    return obs.at[..., TARGET_X].add(dx * TARGET_SCALE).at[..., TARGET_Y].add(dy * TARGET_SCALE)
 
 
 @dataclass(frozen=True)
 class Aim:
-    """Shifts along x (m) per task type, at increasing distances (m)."""
+    """Shifts along x (m) per task type, at increasing distances (m), and optionally across."""
 
     distances: dict[str, tuple[float, ...]]
     offsets: dict[str, tuple[float, ...]]
     fitted: dict = field(default_factory=dict)
     """how the shifts were measured: simulator, seeds, rounds, every round's misses, the
     obstacle they were fitted with"""
+    across: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    """sideways shifts (m, +y to the robot's left) at the same distances; empty: none"""
 
     def __post_init__(self):
         if set(self.distances) != set(self.offsets) or not self.distances:
@@ -76,6 +87,16 @@ class Aim:
                 raise AimError(f"aim: {kind} distances {list(d)} do not increase")
             if not all(math.isfinite(x) for x in (*d, *o)):
                 raise AimError(f"aim: {kind} has a value that is not finite")
+        if self.across:
+            if set(self.across) != set(self.distances):
+                raise AimError(f"aim: sideways shifts for {sorted(self.across)}, distances for "
+                               f"{sorted(self.distances)}: they must name the same task types")
+            for kind, a in self.across.items():
+                if len(a) != len(self.distances[kind]):
+                    raise AimError(f"aim: {kind} has {len(self.distances[kind])} distances and "
+                                   f"{len(a)} sideways shifts")
+                if not all(math.isfinite(x) for x in a):
+                    raise AimError(f"aim: {kind} has a sideways shift that is not finite")
 
     def offset(self, task: FixedTask) -> float:
         """The shift for a task: interpolated in distance, held constant beyond the fitted ones."""
@@ -83,6 +104,14 @@ class Aim:
             raise AimError(f"aim: fitted for {sorted(self.distances)}, not for {task.kind!r} "
                            "tasks: fit it for them too (python -m locust_mjx.aim --types ...)")
         return float(np.interp(task.distance, self.distances[task.kind], self.offsets[task.kind]))
+
+    def shift(self, task: FixedTask) -> tuple[float, float]:
+        """(along x, across) for a task, each interpolated as :meth:`offset`; across is 0
+        where none was fitted."""
+        dx = self.offset(task)
+        if not self.across:
+            return dx, 0.0
+        return dx, float(np.interp(task.distance, self.distances[task.kind], self.across[task.kind]))
 
     def cpu_seeds(self) -> range:
         """The CPU twin's episode seeds the shifts were fitted on (empty for an MJX fit): an
@@ -93,9 +122,13 @@ class Aim:
         return range(int(f["seed"]), int(f["seed"]) + int(f["seeds"]) * int(f["rounds"]))
 
     def to_json(self) -> dict:
+        def entry(k):
+            across = {"across_m": list(self.across[k])} if self.across else {}
+            return {"distance_m": list(self.distances[k]), "offset_m": list(self.offsets[k]),
+                    **across}
+
         return {"format": FORMAT, "fitted": self.fitted,
-                "types": {k: {"distance_m": list(self.distances[k]),
-                              "offset_m": list(self.offsets[k])} for k in self.distances}}
+                "types": {k: entry(k) for k in self.distances}}
 
     @classmethod
     def load(cls, path: Path) -> Aim:
@@ -104,12 +137,14 @@ class Aim:
             raise AimError(f"{path} is missing: fit one with python -m locust_mjx.aim")
         try:
             data = json.loads(path.read_text())
-            if data.get("format") != FORMAT:
-                raise ValueError(f"format {data.get('format')!r}, expected {FORMAT!r}")
+            if data.get("format") not in FORMATS:
+                raise ValueError(f"format {data.get('format')!r}, expected one of {FORMATS}")
             types = data["types"]
             return cls({k: tuple(map(float, v["distance_m"])) for k, v in types.items()},
                        {k: tuple(map(float, v["offset_m"])) for k, v in types.items()},
-                       data.get("fitted", {}))
+                       data.get("fitted", {}),
+                       {k: tuple(map(float, v["across_m"])) for k, v in types.items()
+                        if "across_m" in v})
         except KeyError as err:
             raise AimError(f"{path} is not a usable aim file: it has no {err} entry") from err
         except (ValueError, TypeError, AttributeError) as err:  # AimError is a ValueError
@@ -117,23 +152,26 @@ class Aim:
 
 
 def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
-                rounds: int) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Shifts after ``rounds`` updates ``shift -= measure(shift)``, where ``measure`` gives the
-    mean signed miss along x of each task at those shifts; also every round's misses (measured
-    before that round's update, so the returned shifts themselves are not measured). A policy
-    whose landing moves about as far as its target converges in a few rounds."""
+                rounds: int, gain=1.0) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Shifts after ``rounds`` updates ``shift -= measure(shift) / gain``, where ``measure`` gives
+    the mean signed miss of each task at those shifts (along x, or (along x, across) per task
+    with ``gain`` per axis); also every round's misses (measured before that round's update, so
+    the returned shifts themselves are not measured). Where the landing moves ``gain`` times as
+    far as the shown target, one round removes the miss; it converges while the true ratio is
+    under twice ``gain``."""
     shift, misses = np.asarray(start, float), []
     for _ in range(rounds):
         miss = np.asarray(measure(shift), float)
         misses.append(miss)
-        shift = shift - miss
+        shift = shift - miss / gain
     return shift, misses
 
 
 def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
     """A jitted ``run(shifts, key)``: :func:`~locust_mjx.training.episode_ends` of ``policy``
     (deterministic) in MJX on ``seeds`` noisy starts per task, task-major (the seeds of task 0,
-    then of task 1, ...), each episode shown its target moved by its entry of ``shifts`` (m)."""
+    then of task 1, ...), each episode shown its target moved by its row of ``shifts``
+    ((along x, across), m)."""
     import jax
     import jax.numpy as jnp
 
@@ -145,24 +183,37 @@ def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
     act = jax.vmap(policy.apply, in_axes=(None, 0))
     run = jax.jit(lambda params, shifts, key: training.episode_ends(
-        env, lambda obs: act(params, shift_target(obs, shifts)), batch, key, env.cfg.episode_steps()))
+        env, lambda obs: act(params, shift_target(obs, shifts[:, 0], shifts[:, 1])), batch, key,
+        env.cfg.episode_steps()))
     return lambda shifts, key: run(policy.params, shifts, key)
 
 
+def _as_pairs(shift: np.ndarray) -> np.ndarray:
+    """Shifts per task as (along x, across) rows: a 1-D shift is along x only."""
+    shift = np.asarray(shift, float)
+    return shift if shift.ndim == 2 else np.stack([shift, np.zeros_like(shift)], axis=1)
+
+
 def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[np.ndarray], np.ndarray]:
-    """``measure`` for :func:`fixed_point`: the mean signed miss along x of ``seeds`` noisy MJX
-    episodes per task (a new draw of starts each call, one compile)."""
+    """``measure`` for :func:`fixed_point`: the mean signed miss of ``seeds`` noisy MJX episodes
+    per task (a new draw of starts each call, one compile): along x for a 1-D shift, (along x,
+    across) rows for a (tasks, 2) one."""
     import jax
     import jax.numpy as jnp
 
     run, calls = mjx_episodes(policy, tasks, seeds), itertools.count()
 
     def measure(shift: np.ndarray) -> np.ndarray:
-        out = run(jnp.repeat(jnp.asarray(shift, jnp.float32), seeds),
+        out = run(jnp.repeat(jnp.asarray(_as_pairs(shift), jnp.float32), seeds, axis=0),
                   jax.random.fold_in(key, next(calls)))
         if np.any(np.asarray(out["nonfinite"]) > 0):
             raise AimError("aim: an MJX episode diverged; its miss would be meaningless")
-        return np.asarray(out["overshoot"]).reshape(len(tasks), seeds).mean(axis=1)
+
+        def mean(name):
+            return np.asarray(out[name]).reshape(len(tasks), seeds).mean(axis=1)
+
+        along = mean("overshoot")
+        return along if np.ndim(shift) == 1 else np.stack([along, mean("across")], axis=1)
 
     return measure
 
@@ -177,15 +228,21 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
 
     twin, calls = CpuLocustEnv(evaluation.env_config_of(policy)), itertools.count()
 
-    def miss(task, dx, seed):
-        m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
-        if not np.isfinite(m.landing_x):
+    def miss(task, shift, seed):
+        if np.ndim(shift) == 0:  # along x only
+            m = evaluation.run_episode(twin, policy, task, seed, float(shift)).metrics
+        else:
+            m = evaluation.run_episode(twin, policy, task, seed, float(shift[0]),
+                                       aim_dy=float(shift[1])).metrics
+        miss = ((m.landing_x - m.target_x,) if np.ndim(shift) == 0
+                else (m.landing_x - m.target_x, m.landing_y - m.target_y))
+        if not np.all(np.isfinite(miss)):
             raise AimError(f"aim: the CPU episode of {task} with seed {seed} diverged")
-        return m.landing_x - m.target_x
+        return miss[0] if np.ndim(shift) == 0 else miss
 
     def measure(shift: np.ndarray) -> np.ndarray:
         start = first_seed + next(calls) * seeds
-        return np.array([np.mean([miss(t, dx, start + k) for k in range(seeds)])
+        return np.array([np.mean([miss(t, dx, start + k) for k in range(seeds)], axis=0)
                          for t, dx in zip(tasks, shift, strict=True)])
 
     return measure
@@ -195,13 +252,17 @@ SIMULATORS = ("mjx", "cpu")
 
 
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
-        seed: int = 0, simulator: str = "mjx") -> Aim:
+        seed: int = 0, simulator: str = "mjx", across_gain: float | None = None) -> Aim:
     """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
-    keys its noise) or in the CPU twin (``seed`` is the first episode seed)."""
+    keys its noise) or in the CPU twin (``seed`` is the first episode seed); with
+    ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it."""
     if seeds < 2 or rounds < 1:
         raise ValueError(f"aim: seeds = {seeds} must be >= 2 and rounds = {rounds} >= 1")
     if simulator not in SIMULATORS:
         raise ValueError(f"aim: simulator {simulator!r}; choose from {SIMULATORS}")
+    if across_gain is not None and not 0.0 < across_gain <= 1.0:
+        raise ValueError(f"aim: across_gain = {across_gain} must be in (0, 1]: the share of a "
+                         "sideways shift of the shown target that the landing follows")
     ds = sorted(set(distances))
     tasks = [FixedTask(k, d) for k in kinds for d in ds]
     if simulator == "mjx":
@@ -210,16 +271,46 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
         measure = mjx_miss(policy, tasks, seeds, jax.random.PRNGKey(seed))
     else:
         measure = cpu_miss(policy, tasks, seeds, seed)
-    shift, misses = fixed_point(measure, np.zeros(len(tasks)), rounds)
-    table = shift.reshape(len(kinds), len(ds))
+    if across_gain is None:
+        shift, misses = fixed_point(measure, np.zeros(len(tasks)), rounds)
+        along, side = shift, None
+    else:
+        shift, misses = fixed_point(measure, np.zeros((len(tasks), 2)), rounds,
+                                    gain=np.array([1.0, across_gain]))
+        along, side = shift[:, 0], shift[:, 1]
     default = FixedTask()
     fitted = {"simulator": simulator, "seed": seed, "seeds": seeds, "rounds": rounds,
-              "miss_m_per_round": [m.tolist() for m in misses],
+              "miss_m_per_round": [np.atleast_2d(m.T)[0].tolist() for m in misses],
               "tasks": [[t.kind, t.distance] for t in tasks],
               "obstacle": {"height_m": default.height, "depth_m": default.depth,
                            "obstacle_x_m": default.obstacle_x}}
-    return Aim({k: tuple(ds) for k in kinds},
-               {k: tuple(float(x) for x in table[i]) for i, k in enumerate(kinds)}, fitted)
+    if side is not None:
+        fitted |= {"across_gain": across_gain,
+                   "across_miss_m_per_round": [m[:, 1].tolist() for m in misses]}
+
+    def per_kind(values):
+        table = np.asarray(values).reshape(len(kinds), len(ds))
+        return {k: tuple(float(x) for x in table[i]) for i, k in enumerate(kinds)}
+
+    return Aim({k: tuple(ds) for k in kinds}, per_kind(along), fitted,
+               per_kind(side) if side is not None else {})
+
+
+def print_fit(aim: Aim) -> None:
+    """The fitted shifts and every round's misses, as a markdown table (across where fitted)."""
+    along = np.array(aim.fitted["miss_m_per_round"]) * 100
+    side = np.array(aim.fitted.get("across_miss_m_per_round", np.zeros_like(along))) * 100
+    rounds = range(len(along))
+    across = bool(aim.across)
+    head = ["task", "shift"] + [f"miss, round {i + 1}" for i in rounds]
+    print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
+    for i, (kind, d) in enumerate(aim.fitted["tasks"]):
+        dx, dy = aim.shift(FixedTask(kind, d))
+        cells = [f"{kind} {100 * d:.0f} cm", f"{100 * dx:+.2f} cm"
+                 + (f", {100 * dy:+.2f} cm across" if across else "")]
+        cells += [f"{along[r, i]:+.2f} cm" + (f", {side[r, i]:+.2f} cm" if across else "")
+                  for r in rounds]
+        print("| " + " | ".join(cells) + " |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,6 +333,10 @@ def main(argv: list[str] | None = None) -> int:
     top.add_argument("--out", type=Path, default=None,
                      help="where to write (default: aim.json beside the exported policy)")
     top.add_argument("--overwrite", action="store_true", help="replace an existing aim file")
+    top.add_argument("--across-gain", type=float, default=None,
+                     help="also fit a sideways shift, taking the landing to follow this share "
+                          "of a sideways move of the shown target (0 < G <= 1; default: along "
+                          "x only)")
     args = top.parse_args(argv)
     configure_cpu_runtime()
     from locust_mjx.policy import Policy, PolicyError
@@ -257,16 +352,11 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
-                  args.simulator)
+                  args.simulator, across_gain=args.across_gain)
     except (PolicyError, ValueError) as err:
         print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2
-    misses = np.array(aim.fitted["miss_m_per_round"]) * 100
-    print("| task | shift | " + " | ".join(f"miss, round {i + 1}" for i in range(len(misses)))
-          + " |\n|---|---|" + "---|" * len(misses))
-    for i, (kind, d) in enumerate(aim.fitted["tasks"]):
-        row = " | ".join(f"{m:+.2f} cm" for m in misses[:, i])
-        print(f"| {kind} {100 * d:.0f} cm | {100 * aim.offset(FixedTask(kind, d)):+.2f} cm | {row} |")
+    print_fit(aim)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(aim.to_json(), indent=2))
     print(f"wrote {out}")

@@ -89,7 +89,9 @@ def run(cfg: EvalConfig) -> int:
         aim_path = cfg.aim_file or (policy.directory / AIM_NAME if cfg.aim else None)
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
-            print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')})")
+            axes = "along x and across" if aim.across else "along x"
+            print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')}, "
+                  f"{axes})")
             warn_seed_overlap(aim, cfg.seed_range)
         episodes = run_grid(policy, tasks, cfg.seeds, aim=aim, first_seed=cfg.first_seed)
     except (PolicyError, ValueError) as err:

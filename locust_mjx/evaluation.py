@@ -27,11 +27,12 @@ class Episode:
     trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torque,
     # joint_pos, qpos
     layout: scene.Layout  # the obstacle and target of the episode
-    aim_dx: float = 0.0  # m: the aim correction the policy was shown (0: none)
+    aim_dx: float = 0.0  # m: the aim correction the policy was shown along x (0: none)
+    aim_dy: float = 0.0  # m: and across (0: none)
 
     def to_dict(self) -> dict:
         return {"task": dataclasses.asdict(self.task), "seed": self.seed,
-                "aim_dx_m": self.aim_dx, **self.metrics.to_dict()}
+                "aim_dx_m": self.aim_dx, "aim_dy_m": self.aim_dy, **self.metrics.to_dict()}
 
 
 def env_config_of(policy) -> EnvConfig:
@@ -39,9 +40,10 @@ def env_config_of(policy) -> EnvConfig:
 
 
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
-                aim_dx: float = 0.0) -> Episode:
-    """One deterministic episode; ``aim_dx`` (m) moves the target the policy is shown along x
-    (an aim correction, :mod:`locust_mjx.aim`), while the landing is measured from the real one."""
+                aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
+    """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
+    shown along x and across (an aim correction, :mod:`locust_mjx.aim`), while the landing is
+    measured from the real one."""
     obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
     if obs.shape[-1] != policy.net.obs_size:
         from locust_mjx.policy import PolicyError
@@ -51,7 +53,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
     info = twin.info
     rows = []
     for step in range(twin.cfg.episode_steps()):
-        action = policy(shift_target(obs, aim_dx) if aim_dx else obs)
+        action = policy(shift_target(obs, aim_dx, aim_dy) if (aim_dx or aim_dy) else obs)
         obs, _, terminated, truncated, m = twin.step(action)
         rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
                      "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
@@ -69,7 +71,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
                            float(info["start_pos"][2]), traj["env_flipped"])
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
-    return Episode(task, seed, metrics, traj, lay, aim_dx)
+    return Episode(task, seed, metrics, traj, lay, aim_dx, aim_dy)
 
 
 def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) -> list[FixedTask]:
@@ -95,10 +97,10 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) 
 def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,
              aim: Aim | None = None, first_seed: int = 0):
     # every shift first, so that a type the aim lacks stops the grid before its first episode
-    shifts = [aim.offset(task) if aim else 0.0 for task in tasks]
+    shifts = [aim.shift(task) if aim else (0.0, 0.0) for task in tasks]
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
-    return [run_episode(twin, policy, task, seed, dx)
-            for task, dx in zip(tasks, shifts, strict=True)
+    return [run_episode(twin, policy, task, seed, dx, dy)
+            for task, (dx, dy) in zip(tasks, shifts, strict=True)
             for seed in range(first_seed, first_seed + seeds)]
 
 

@@ -244,16 +244,17 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
     batch of observations to actions.
 
     Per task: return, and at the episode's end (its first done, or the time limit) the distance
-    to the target, the signed overshoot along x (torso x minus target x), flipped, settled, and
-    nonfinite (the physics diverged: the env ends such an episode with zeroed metrics, so its
-    distance says nothing).
+    to the target, the signed overshoot along x (torso x minus target x), the signed miss across
+    it (``across``: torso y minus target y), flipped, settled, and nonfinite (the physics
+    diverged: the env ends such an episode with zeroed metrics, so its distance says nothing).
     """
     n = tasks.kind.shape[0]
     s0 = jax.vmap(env.reset_with_task)(jax.random.split(key, n), tasks)
 
     def ends(s):
         out = {k: s.metrics[k] for k in ("distance", "flipped", "settled", "nonfinite")}
-        return {**out, "overshoot": s.data.qpos[:, 0] - s.info["target_pos"][:, 0]}
+        return {**out, "overshoot": s.data.qpos[:, 0] - s.info["target_pos"][:, 0],
+                "across": s.data.qpos[:, 1] - s.info["target_pos"][:, 1]}
 
     def body(carry, _):
         s, ret, alive, final = carry

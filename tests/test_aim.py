@@ -213,7 +213,7 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     (policy / A.AIM_NAME).unlink(missing_ok=True)
     seen = []
 
-    def fit(policy, kinds, distances, seeds, rounds, seed, simulator):
+    def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None):
         seen.append((simulator, seed))
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
@@ -232,3 +232,110 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     assert seen == [("cpu", 1000), ("cpu", 7), ("mjx", 0)]
     assert A.Aim.load(out).offsets["down"] == (2.0,)
     assert A.Aim.load(policy / A.AIM_NAME).offsets["down"] == (3.0,)
+
+
+def test_shift_across_moves_only_the_target_y():
+    assert A.TARGET_Y == 32
+    obs = np.random.default_rng(1).normal(size=(3, 62)).astype(np.float32)
+    for shifted in (A.shift_target(obs, 0.0, -0.02),
+                    np.asarray(A.shift_target(jnp.asarray(obs), 0.0, -0.02))):
+        diff = shifted - obs
+        assert diff[:, 32] == pytest.approx([-0.02] * 3, abs=1e-6)
+        assert np.count_nonzero(diff) == 3
+
+
+def test_sideways_shifts_interpolate_round_trip_and_old_files_load(tmp_path):
+    aim = A.Aim({"up": (0.4, 0.6)}, {"up": (0.01, 0.03)}, {"rounds": 2}, {"up": (-0.02, -0.04)})
+    assert aim.shift(FixedTask("up", 0.5)) == pytest.approx((0.02, -0.03))
+    assert aim.shift(FixedTask("up", 0.9)) == pytest.approx((0.03, -0.04))
+    assert A.Aim({"up": (0.5,)}, {"up": (0.01,)}).shift(FixedTask("up", 0.5)) == (0.01, 0.0)
+    path = tmp_path / "aim.json"
+    path.write_text(json.dumps(aim.to_json()))
+    assert A.Aim.load(path) == aim
+    assert aim.to_json()["format"] == "locust-mjx-aim/2"
+    # a file of the first format (along x only) still loads, with no sideways shift
+    old = {"format": "locust-mjx-aim/1", "fitted": {},
+           "types": {"up": {"distance_m": [0.5], "offset_m": [0.01]}}}
+    path.write_text(json.dumps(old))
+    assert A.Aim.load(path).shift(FixedTask("up", 0.5)) == (0.01, 0.0)
+    with pytest.raises(A.AimError, match="must name the same task types"):
+        A.Aim({"up": (0.5,), "over": (0.5,)}, {"up": (0.0,), "over": (0.0,)}, {}, {"up": (0.0,)})
+    with pytest.raises(A.AimError, match="2 distances and 1 sideways shifts"):
+        A.Aim({"up": (0.4, 0.6)}, {"up": (0.0, 0.0)}, {}, {"up": (0.0,)})
+    with pytest.raises(A.AimError, match="sideways shift that is not finite"):
+        A.Aim({"up": (0.5,)}, {"up": (0.0,)}, {}, {"up": (float("nan"),)})
+
+
+def test_fixed_point_with_a_gain_per_axis():
+    """Miss = g * shift + b per axis: with the update divided by g, one round removes it; divided
+    by 0.6 g, each round overshoots (by 2/3 of the miss) and it still converges."""
+    g, b = np.array([1.0, 0.4]), np.array([[-0.02, 0.01]])
+    shift, misses = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=2, gain=g)
+    np.testing.assert_allclose(shift, -b / g)
+    np.testing.assert_allclose(misses[1], 0.0, atol=1e-12)
+    shift, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
+    np.testing.assert_allclose(shift, -b / g, rtol=1e-3)
+
+
+class ShownTargetXY(ShownTarget):
+    """A stand-in policy whose first two actions are the target x and y it is shown."""
+
+    def apply(self, params, obs):
+        return jnp.zeros(9).at[0].set(obs[A.TARGET_X]).at[1].set(obs[A.TARGET_Y])
+
+
+def test_mjx_fit_across_reaches_each_tasks_sideways_fixed_point(monkeypatch):
+    """The landing follows 0.8 of the shown x and 0.3 of the shown y, with biases known per
+    task; the fit, told the sideways gain, converges to -bias / gain on both axes."""
+    from locust_mjx import training
+
+    def episode_ends(env, act, tasks, key, episode_length):
+        shown = act(jnp.zeros((tasks.kind.shape[0], 62)))
+        return {"overshoot": 0.8 * shown[:, 0] - 0.05 * tasks.distance,
+                "across": 0.3 * shown[:, 1] + 0.01 + 0.01 * tasks.distance,
+                "nonfinite": jnp.zeros(tasks.kind.shape)}
+
+    monkeypatch.setattr(training, "episode_ends", episode_ends)
+    aim = A.fit(ShownTargetXY(), ["down"], [0.4, 0.7], seeds=2, rounds=10, across_gain=0.3)
+    d = np.array([0.4, 0.7])
+    np.testing.assert_allclose(aim.offsets["down"], 0.05 * d / 0.8 * (1 - 0.2**10), rtol=1e-4)
+    np.testing.assert_allclose(aim.across["down"], -(0.01 + 0.01 * d) / 0.3, rtol=1e-4)
+    assert aim.fitted["across_gain"] == 0.3 and len(aim.fitted["across_miss_m_per_round"]) == 10
+    np.testing.assert_allclose(aim.fitted["across_miss_m_per_round"][0], 0.01 + 0.01 * d, rtol=1e-5)
+    with pytest.raises(ValueError, match="across_gain = 1.5 must be in"):
+        A.fit(ShownTargetXY(), ["down"], [0.4], seeds=2, rounds=1, across_gain=1.5)
+
+
+def test_cpu_fit_across_passes_both_shifts_to_eval_episodes(monkeypatch):
+    from locust_mjx import evaluation
+
+    def run_episode(twin, policy, task, seed, aim_dx=0.0, aim_dy=0.0):
+        return SimpleNamespace(metrics=SimpleNamespace(
+            landing_x=task.distance + aim_dx - 0.03, target_x=task.distance,
+            landing_y=0.5 * aim_dy + 0.012, target_y=0.0))
+
+    monkeypatch.setattr(evaluation, "run_episode", run_episode)
+    aim = A.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=3, seed=1000, simulator="cpu",
+                across_gain=0.5)
+    assert aim.shift(FixedTask("over", 0.5)) == pytest.approx((0.03, -0.024))
+    assert aim.fitted["miss_m_per_round"][0] == pytest.approx([-0.03])
+
+
+def test_eval_shows_the_target_moved_across_and_records_it():
+    from locust_mjx.config import EnvConfig
+    from locust_mjx.cpu_env import CpuLocustEnv
+    from locust_mjx.evaluation import run_episode
+
+    class RecorderY(Recorder):
+        def __call__(self, obs):
+            self.seen.append(float(obs[A.TARGET_Y]))
+            return np.zeros(9, np.float32)
+
+    twin = CpuLocustEnv(EnvConfig(episode_seconds=0.05))
+    task = FixedTask("up", 0.5)
+    plain, moved = RecorderY(), RecorderY()
+    a = run_episode(twin, plain, task, seed=2)
+    b = run_episode(twin, moved, task, seed=2, aim_dy=-0.03)
+    np.testing.assert_allclose(np.array(moved.seen) - np.array(plain.seen), -0.03, atol=1e-6)
+    assert b.metrics.target_y == a.metrics.target_y and b.metrics.error_cm == a.metrics.error_cm
+    assert b.to_dict()["aim_dy_m"] == -0.03 and a.to_dict()["aim_dy_m"] == 0.0

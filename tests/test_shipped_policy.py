@@ -51,7 +51,9 @@ def episode_key(ep: dict) -> tuple:
 
 
 AIMS = {"policy": ([], "eval.json"),
-        "with-cpu-aim": (["--aim-file", str(SHIPPED / "aim_cpu.json")], "eval_aim_cpu.json")}
+        "with-cpu-aim": (["--aim-file", str(SHIPPED / "aim_cpu.json")], "eval_aim_cpu.json"),
+        "with-cpu-aim-across": (["--aim-file", str(SHIPPED / "aim_cpu_xy.json")],
+                                "eval_aim_cpu_xy.json")}
 
 
 @pytest.mark.timeout(600)
@@ -74,22 +76,33 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
         # as tasks: a field added since the file was written takes its default
         assert FixedTask(**ep["task"]) == FixedTask(**ref["task"])
         assert ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
+        assert ep["aim_dy_m"] == pytest.approx(ref.get("aim_dy_m", 0.0))
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
         assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
 
 
+# (aim arguments, shipped eval file, rows at the target when this was written)
+AT_TARGET = {"policy": ([], "eval.json", 8),  # down 40 cm, over 40-70 cm, up 40, 50, 60 cm
+             # all but down 60 cm (one 3.84 cm landing) and up 70 cm (3.81 cm, a torso hit)
+             "with-cpu-aim-across": (AIMS["with-cpu-aim-across"][0], "eval_aim_cpu_xy.json", 10)}
+
+
 @pytest.mark.timeout(600)
-def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
+@pytest.mark.parametrize("aim", AT_TARGET)
+def test_the_rows_at_the_target_reach_it_afresh(tmp_path, aim):
     """Issue 6's accuracy (mean under 3% of the distance, every landing under 3 cm, no flips, no
-    torso hits) on the part of the grid where the shipped table claims it: each such row is
-    evaluated again over its 10 seeds, and the fresh summary is judged, not the shipped one."""
-    rows = [r for r in shipped_eval()["summary"] if analysis.meets_target(r)]
-    assert len(rows) >= 8  # down 40 cm, over 40-70 cm, up 40, 50, 60 cm when this was written
+    torso hits) on the part of the grid where the shipped table claims it, for the policy alone
+    and with the aim along x and across: each such row is evaluated again over its 10 seeds, and
+    the fresh summary is judged, not the shipped one."""
+    args, name, count = AT_TARGET[aim]
+    rows = [r for r in shipped_eval(name)["summary"] if analysis.meets_target(r)]
+    assert len(rows) >= count
     for kind in sorted({r["type"] for r in rows}):
         distances = [str(r["distance_m"]) for r in rows if r["type"] == kind]
         out = tmp_path / f"{kind}.json"
         proc = subprocess.run([sys.executable, "eval.py", str(POLICY), "--types", kind,
-                               "--distances", *distances, "--seeds", "10", "--json", str(out)],
+                               "--distances", *distances, "--seeds", "10", "--json", str(out),
+                               *args],
                               cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
         assert proc.returncode == 0, proc.stderr[-3000:]
         fresh = json.loads(out.read_text())["summary"]
@@ -114,8 +127,11 @@ def grid_tables(run: Path) -> tuple[str, str]:
 
 def test_the_docs_show_the_shipped_table():
     table, split = grid_tables(SHIPPED)
+    across = analysis.accuracy_table_markdown(shipped_eval("eval_aim_cpu_xy.json")["summary"])
     for doc in ("README.md", "docs/results.md"):
-        assert table in (ROOT / doc).read_text(), f"{doc} does not hold the shipped eval table"
+        text = (ROOT / doc).read_text()
+        assert table in text, f"{doc} does not hold the shipped eval table"
+        assert across in text, f"{doc} does not hold the table with the aim along x and across"
     assert split in (ROOT / "docs" / "results.md").read_text(), "docs/results.md: the miss split"
 
 

@@ -48,11 +48,11 @@ def episodes(policy, aim, tasks, first: int, count: int):
     twin = CpuLocustEnv(evaluation.env_config_of(policy))
     out = []
     for task in tasks:
-        dx = aim.offset(task) if aim is not None else 0.0
+        dx, dy = aim.shift(task) if aim is not None else (0.0, 0.0)
         states, misses = [], []
         for seed in range(first, first + count):
             states.append(initial_state(twin, task, seed))  # run_episode resets to the same state
-            m = evaluation.run_episode(twin, policy, task, seed, dx).metrics
+            m = evaluation.run_episode(twin, policy, task, seed, dx, dy).metrics
             if not (np.isfinite(m.landing_x) and np.isfinite(m.landing_y)):
                 raise SystemExit(f"miss_scatter: the episode of {task} with seed {seed} diverged")
             misses.append([m.landing_x - m.target_x, m.landing_y - m.target_y])
