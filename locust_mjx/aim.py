@@ -144,7 +144,7 @@ class Aim:
                        {k: tuple(map(float, v["offset_m"])) for k, v in types.items()},
                        data.get("fitted", {}),
                        {k: tuple(map(float, v["across_m"])) for k, v in types.items()
-                        if "across_m" in v})
+                        if "across_m" in v and data["format"] == FORMAT})
         except KeyError as err:
             raise AimError(f"{path} is not a usable aim file: it has no {err} entry") from err
         except (ValueError, TypeError, AttributeError) as err:  # AimError is a ValueError
@@ -160,6 +160,9 @@ def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
     far as the shown target, one round removes the miss; it converges while the true ratio is
     under twice ``gain``."""
     shift, misses = np.asarray(start, float), []
+    if np.ndim(gain) and np.shape(gain) != shift.shape[1:]:
+        raise ValueError(f"aim: a gain of shape {np.shape(gain)} for shifts of shape "
+                         f"{shift.shape}: give one gain, or one per axis")
     for _ in range(rounds):
         miss = np.asarray(measure(shift), float)
         misses.append(miss)
@@ -171,7 +174,7 @@ def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
     """A jitted ``run(shifts, key)``: :func:`~locust_mjx.training.episode_ends` of ``policy``
     (deterministic) in MJX on ``seeds`` noisy starts per task, task-major (the seeds of task 0,
     then of task 1, ...), each episode shown its target moved by its row of ``shifts``
-    ((along x, across), m)."""
+    ((along x, across), m; a 1-D ``shifts`` is along x only)."""
     import jax
     import jax.numpy as jnp
 
@@ -185,13 +188,12 @@ def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
     run = jax.jit(lambda params, shifts, key: training.episode_ends(
         env, lambda obs: act(params, shift_target(obs, shifts[:, 0], shifts[:, 1])), batch, key,
         env.cfg.episode_steps()))
-    return lambda shifts, key: run(policy.params, shifts, key)
 
+    def pairs(shifts):
+        shifts = jnp.asarray(shifts, jnp.float32)
+        return shifts if shifts.ndim == 2 else jnp.stack([shifts, jnp.zeros_like(shifts)], axis=1)
 
-def _as_pairs(shift: np.ndarray) -> np.ndarray:
-    """Shifts per task as (along x, across) rows: a 1-D shift is along x only."""
-    shift = np.asarray(shift, float)
-    return shift if shift.ndim == 2 else np.stack([shift, np.zeros_like(shift)], axis=1)
+    return lambda shifts, key: run(policy.params, pairs(shifts), key)
 
 
 def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[np.ndarray], np.ndarray]:
@@ -204,7 +206,7 @@ def mjx_miss(policy, tasks: Sequence[FixedTask], seeds: int, key) -> Callable[[n
     run, calls = mjx_episodes(policy, tasks, seeds), itertools.count()
 
     def measure(shift: np.ndarray) -> np.ndarray:
-        out = run(jnp.repeat(jnp.asarray(_as_pairs(shift), jnp.float32), seeds, axis=0),
+        out = run(jnp.repeat(jnp.asarray(shift, jnp.float32), seeds, axis=0),
                   jax.random.fold_in(key, next(calls)))
         if np.any(np.asarray(out["nonfinite"]) > 0):
             raise AimError("aim: an MJX episode diverged; its miss would be meaningless")
@@ -280,7 +282,7 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
         along, side = shift[:, 0], shift[:, 1]
     default = FixedTask()
     fitted = {"simulator": simulator, "seed": seed, "seeds": seeds, "rounds": rounds,
-              "miss_m_per_round": [np.atleast_2d(m.T)[0].tolist() for m in misses],
+              "miss_m_per_round": [(m if m.ndim == 1 else m[:, 0]).tolist() for m in misses],
               "tasks": [[t.kind, t.distance] for t in tasks],
               "obstacle": {"height_m": default.height, "depth_m": default.depth,
                            "obstacle_x_m": default.obstacle_x}}

@@ -123,6 +123,8 @@ def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
         np.testing.assert_allclose(aim.offsets[kind], -bias / 0.8 * (1 - 0.2**8), rtol=1e-4, atol=1e-6)
     assert aim.fitted["tasks"] == [["up", 0.4], ["up", 0.6], ["over", 0.4], ["over", 0.6]]
     assert len(aim.fitted["miss_m_per_round"]) == 8
+    first = [-0.05 * d + 0.015 * scene.TASK_TYPES.index(k) for k, d in aim.fitted["tasks"]]
+    np.testing.assert_allclose(aim.fitted["miss_m_per_round"][0], first, rtol=1e-5, atol=1e-7)
     monkeypatch.setattr(training, "episode_ends", plant(0.8, nonfinite=1.0))
     with pytest.raises(A.AimError, match="diverged"):
         A.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1)
@@ -258,6 +260,9 @@ def test_sideways_shifts_interpolate_round_trip_and_old_files_load(tmp_path):
            "types": {"up": {"distance_m": [0.5], "offset_m": [0.01]}}}
     path.write_text(json.dumps(old))
     assert A.Aim.load(path).shift(FixedTask("up", 0.5)) == (0.01, 0.0)
+    old["types"]["up"]["across_m"] = [0.02]  # not part of the first format: ignored
+    path.write_text(json.dumps(old))
+    assert A.Aim.load(path).shift(FixedTask("up", 0.5)) == (0.01, 0.0)
     with pytest.raises(A.AimError, match="must name the same task types"):
         A.Aim({"up": (0.5,), "over": (0.5,)}, {"up": (0.0,), "over": (0.0,)}, {}, {"up": (0.0,)})
     with pytest.raises(A.AimError, match="2 distances and 1 sideways shifts"):
@@ -275,6 +280,8 @@ def test_fixed_point_with_a_gain_per_axis():
     np.testing.assert_allclose(misses[1], 0.0, atol=1e-12)
     shift, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
     np.testing.assert_allclose(shift, -b / g, rtol=1e-3)
+    with pytest.raises(ValueError, match="one per axis"):
+        A.fixed_point(lambda s: s, np.zeros(2), rounds=1, gain=g)
 
 
 class ShownTargetXY(ShownTarget):
@@ -301,6 +308,7 @@ def test_mjx_fit_across_reaches_each_tasks_sideways_fixed_point(monkeypatch):
     np.testing.assert_allclose(aim.offsets["down"], 0.05 * d / 0.8 * (1 - 0.2**10), rtol=1e-4)
     np.testing.assert_allclose(aim.across["down"], -(0.01 + 0.01 * d) / 0.3, rtol=1e-4)
     assert aim.fitted["across_gain"] == 0.3 and len(aim.fitted["across_miss_m_per_round"]) == 10
+    np.testing.assert_allclose(aim.fitted["miss_m_per_round"][0], -0.05 * d, rtol=1e-5)
     np.testing.assert_allclose(aim.fitted["across_miss_m_per_round"][0], 0.01 + 0.01 * d, rtol=1e-5)
     with pytest.raises(ValueError, match="across_gain = 1.5 must be in"):
         A.fit(ShownTargetXY(), ["down"], [0.4], seeds=2, rounds=1, across_gain=1.5)
