@@ -231,16 +231,13 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
     twin, calls = CpuLocustEnv(evaluation.env_config_of(policy)), itertools.count()
 
     def miss(task, shift, seed):
-        if np.ndim(shift) == 0:  # along x only
-            m = evaluation.run_episode(twin, policy, task, seed, float(shift)).metrics
-        else:
-            m = evaluation.run_episode(twin, policy, task, seed, float(shift[0]),
-                                       aim_dy=float(shift[1])).metrics
-        miss = ((m.landing_x - m.target_x,) if np.ndim(shift) == 0
-                else (m.landing_x - m.target_x, m.landing_y - m.target_y))
-        if not np.all(np.isfinite(miss)):
+        along_only = np.ndim(shift) == 0
+        dx, dy = (shift, 0.0) if along_only else shift
+        m = evaluation.run_episode(twin, policy, task, seed, float(dx), float(dy)).metrics
+        out = np.array([m.landing_x - m.target_x, m.landing_y - m.target_y])
+        if not np.all(np.isfinite(out)):
             raise AimError(f"aim: the CPU episode of {task} with seed {seed} diverged")
-        return miss[0] if np.ndim(shift) == 0 else miss
+        return out[0] if along_only else out
 
     def measure(shift: np.ndarray) -> np.ndarray:
         start = first_seed + next(calls) * seeds

@@ -137,11 +137,12 @@ def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
 
     calls = []
 
-    def run_episode(twin, policy, task, seed, aim_dx=0.0):
+    def run_episode(twin, policy, task, seed, aim_dx=0.0, aim_dy=0.0):
         calls.append((task.kind, seed))
         target = task.distance
         landing = target + 0.9 * aim_dx - 0.04 * task.distance  # gain 0.9, bias -0.04 d
-        return SimpleNamespace(metrics=SimpleNamespace(landing_x=landing, target_x=target))
+        return SimpleNamespace(metrics=SimpleNamespace(landing_x=landing, target_x=target,
+                                                       landing_y=aim_dy, target_y=0.0))
 
     monkeypatch.setattr(evaluation, "run_episode", run_episode)
     aim = A.fit(ShownTarget(), ["down"], [0.5, 0.7], seeds=2, rounds=6, seed=1000,

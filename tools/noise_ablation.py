@@ -42,13 +42,17 @@ def settings(noise: InitNoise) -> dict[str, InitNoise]:
     return {"all": noise, "none": none, **alone}
 
 
+def base_config(policy, hold_steps: int | None):
+    """The policy's env config, with ``hold_steps`` in place of its own where given."""
+    base = evaluation.env_config_of(policy)
+    return base if hold_steps is None else dataclasses.replace(base, hold_steps=hold_steps)
+
+
 def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
              hold_steps: int | None = None) -> list[dict]:
     """One summary row per (setting, task), with the setting's name under 'noise';
     ``hold_steps`` replaces the policy's own (EnvConfig.hold_steps) in every setting."""
-    base = evaluation.env_config_of(policy)
-    if hold_steps is not None:
-        base = dataclasses.replace(base, hold_steps=hold_steps)
+    base = base_config(policy, hold_steps)
     rows = []
     for label, noise in settings(base.noise).items():
         count = 1 if label == "none" else seeds  # no noise: every seed gives the same episode
@@ -68,9 +72,7 @@ def tilt_fit(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
              hold_steps: int | None = None) -> list[dict]:
     """Per task, over the tilt-alone starts: R^2 of the sideways miss fitted linearly in the
     start's (roll, pitch), and with their squares and product added."""
-    base = evaluation.env_config_of(policy)
-    if hold_steps is not None:
-        base = dataclasses.replace(base, hold_steps=hold_steps)
+    base = base_config(policy, hold_steps)
     if base.noise.tilt == 0.0:
         raise ValueError("the policy's env config has no tilt noise to fit")
     cfg = dataclasses.replace(base, noise=settings(base.noise)["tilt"])
@@ -128,11 +130,12 @@ def main() -> None:
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
     tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
-    rows = ablation(Policy(args.policy), tasks, args.seeds, args.first_seed, args.hold_steps)
+    policy = Policy(args.policy)
+    rows = ablation(policy, tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))
     fits = []
     if args.tilt_fit:
-        fits = tilt_fit(Policy(args.policy), tasks, args.seeds, args.first_seed, args.hold_steps)
+        fits = tilt_fit(policy, tasks, args.seeds, args.first_seed, args.hold_steps)
         print("\n| type | distance | tilt-alone starts | across sd | R^2 linear | R^2 quadratic |")
         print("|---|---|---|---|---|---|")
         for f in fits:

@@ -76,10 +76,11 @@ def run_start(twin: CpuLocustEnv, task: FixedTask, seed: int) -> Start:
     world = _world_geoms(model)
     twin.reset(jax.random.PRNGKey(seed), task.to_task())
     clearance = lowest_clearance(model, data, feet, world)
+    feet_set, world_set = set(feet), set(world)
     down, speed = [], []
     for _ in range(twin.cfg.hold_steps):
         twin.step(np.zeros(model.nu))  # the hold PD replaces the action
-        down.append(count_feet_down(model, data, set(feet), set(world)))
+        down.append(count_feet_down(model, data, feet_set, world_set))
         speed.append(float(np.linalg.norm(data.qvel[:3])))
     return Start(task, seed, clearance, down, speed)
 

@@ -29,13 +29,6 @@ from locust_mjx.bench import backend as B
 BOX_HALF_XY = 0.15  # wide enough that every foot stands on the box
 
 
-def batched(data, n: int):
-    """``n`` copies of one-world data; Warp's shared leaves stay single."""
-    leaves = [x if shared else jnp.broadcast_to(x, (n, *x.shape))
-              for x, shared in zip(jax.tree.leaves(data), B.shared_leaves(data), strict=True)]
-    return jax.tree.structure(data).unflatten(leaves)
-
-
 def rest_on_boxes(impl: str, half_z: jnp.ndarray, steps: int):
     """The batch after ``steps`` physics steps, world i on a box of half height half_z[i]."""
     model = scene.load_model(C.SCENE_XML)
@@ -44,7 +37,8 @@ def rest_on_boxes(impl: str, half_z: jnp.ndarray, steps: int):
     mx, one = B.put(model, impl, worlds=n)
     treedef = jax.tree.structure(one)
     axes = [None if shared else 0 for shared in B.shared_leaves(one)]
-    many = batched(one, n)
+    many = B.batch(one, n, jax.random.PRNGKey(0))
+    many = many.replace(qvel=jnp.zeros_like(many.qvel))  # at rest: no velocity noise
     q0 = many.qpos[0]
     box_pos = jnp.stack([jnp.full(n, q0[0]), jnp.full(n, q0[1]), half_z], axis=1)
     many = many.replace(qpos=many.qpos.at[:, 2].add(2 * half_z + 0.005),
