@@ -103,10 +103,15 @@ class EnvConfig:
     (0: the policy acts from the first step, as every policy trained before this field)"""
     bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
     """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
+    impl: str = "jax"
+    """MJX physics back end of the env: 'jax', or 'warp' (MJX's Warp kernels, for NVIDIA GPUs;
+    needs warp-lang; docs/performance.md has the measured ratio). The CPU twin ignores it"""
 
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
             raise ValueError(f"EnvConfig.mode = {self.mode!r}: choose 'jump' or 'walk'")
+        if self.impl not in ("jax", "warp"):
+            raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose 'jax' or 'warp'")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):

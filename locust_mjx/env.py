@@ -4,6 +4,10 @@
 holds ``data`` (mjx.Data), ``obs``, ``reward``, ``done``, ``metrics`` and ``info``. The time
 limit is not applied here: :func:`locust_mjx.wrappers.wrap_for_training` adds it as a
 truncation, and the auto-reset that starts a fresh random task.
+
+``batch_reset(keys)`` and ``batch_step(state, actions)`` do the same for a batch under either
+MJX back end (``EnvConfig.impl``): under JAX they are the vmapped one-env functions; under Warp,
+whose Data is made for a whole batch (:mod:`locust_mjx.batch`), they are the only way in.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from brax.envs.base import Env
 from flax import struct
 from mujoco import mjx
 
+from locust_mjx import batch as B
 from locust_mjx import constants as C
 from locust_mjx import episode, scene
 from locust_mjx import features as F
@@ -41,19 +46,15 @@ def substeps(cfg: EnvConfig, model: mujoco.MjModel) -> int:
     return int(round(n))
 
 
-def mjx_contacts(data: mjx.Data):
-    """(geom pairs, distances) of every collision candidate in an mjx.Data."""
-    contact = data._impl.contact  # MJX 3.x keeps the fixed-size contact arrays on the JAX impl
-    return contact.geom, contact.dist
-
-
 class LocustEnv(Env):
     """Jump (or walk) to a target; one compiled model for every task in a batch."""
 
     def __init__(self, config: EnvConfig | None = None, scene_xml=C.SCENE_XML):
         self.cfg = config or EnvConfig()
+        B.require_impl(self.cfg.impl)
         self.mj_model = scene.load_model(scene_xml)
-        self.mjx_model = mjx.put_model(self.mj_model)
+        self.mjx_model = mjx.put_model(self.mj_model, impl=self.cfg.impl)
+        self._template = B.Template(self.mj_model, self.mjx_model, self.cfg.impl)
         self.frame = F.Frame.from_model(self.mj_model)
         self.n_substeps = substeps(self.cfg, self.mj_model)
         self._box_geom = scene.obstacle_geom_id(self.mj_model)
@@ -84,13 +85,65 @@ class LocustEnv(Env):
         return self.reset_with_task(k_rest, episode.choose_task(k_task, self.cfg))
 
     def reset_with_task(self, rng: jax.Array, task) -> State:
-        """Start an episode of a given :class:`~locust_mjx.tasks.Task` (evaluation grids)."""
+        """Start an episode of a given :class:`~locust_mjx.tasks.Task` (evaluation grids).
+        One env, under JAX only: a batch under either back end is :meth:`batch_reset`'s."""
+        self._require_jax("reset_with_task")
+        data = mjx.make_data(self.mjx_model)
+        start = self._start(rng, task, data.mocap_pos)
+        return start.replace(data=data.replace(**start.data))
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """One control step of one env, under JAX only (:meth:`batch_step` for a batch)."""
+        self._require_jax("step")
+        return self._advance(state, action)
+
+    # --- a batch of envs (either back end) ------------------------------------------------
+    def batch_reset(self, keys: jax.Array, tasks=None) -> State:
+        """Start a batch of episodes, one per key: random tasks, or the batched ``tasks``."""
+        if self.cfg.impl == "jax":
+            return (jax.vmap(self.reset)(keys) if tasks is None
+                    else jax.vmap(self.reset_with_task)(keys, tasks))
+        if tasks is None:  # as reset() splits its key
+            k = jax.vmap(jax.random.split)(keys)
+            keys, tasks = k[:, 1], jax.vmap(episode.choose_task, in_axes=(0, None))(k[:, 0], self.cfg)
+        fresh = self._template.batch(keys.shape[0])
+        start = jax.vmap(self._start)(keys, tasks, fresh.mocap_pos)
+        return start.replace(data=fresh.replace(**start.data))
+
+    def batch_step(self, state: State, action: jax.Array) -> State:
+        """One control step of every env of a batch."""
+        if self.cfg.impl == "jax":
+            return jax.vmap(self.step)(state, action)
+        action = jax.vmap(self._applied_action)(state, action)
+
+        def physics(data, _):
+            data = B.vmap_over(lambda d, half: mjx.step(self._model_for(half), d), data,
+                               state.info["box_half"])
+            return data, jax.vmap(self._power)(data.qvel, data.actuator_force)
+
+        data, energy = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
+                                    length=self.n_substeps)
+        finite = jnp.all(jnp.isfinite(data.qpos), axis=1) & jnp.all(jnp.isfinite(data.qvel), axis=1)
+        data = B.select(finite, data, state.data)
+        touch = B.batch_touching(data, action.shape[0], self.frame)
+        return jax.vmap(self._finish)(state, data.qpos, data.qvel, touch, action,
+                                      jnp.sum(energy, axis=0), finite).replace(data=data)
+
+    # --- one env's pieces ------------------------------------------------------------------
+    def _require_jax(self, what: str) -> None:
+        if self.cfg.impl != "jax":
+            raise ValueError(f"LocustEnv.{what} steps one env, which impl={self.cfg.impl!r} "
+                             "cannot (its Data is made for a whole batch): use batch_reset and "
+                             "batch_step, or the training wrappers")
+
+    def _start(self, rng, task, mocap_pos) -> State:
+        """An episode's first State, whose ``data`` is only the fields a start sets (qpos, qvel,
+        mocap_pos), for the caller to put into its mjx.Data."""
         k_init, k_next = jax.random.split(rng)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.mj_model.nv)
-        data = mjx.make_data(self.mjx_model)
-        data = data.replace(qpos=qpos, qvel=qvel,
-                            mocap_pos=scene.place_mocap(data.mocap_pos, self._mocap, lay))
+        fields = {"qpos": qpos, "qvel": qvel,
+                  "mocap_pos": scene.place_mocap(mocap_pos, self._mocap, lay)}
         info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
         snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
         obs = episode.observe(snap, info, self.frame, jnp)
@@ -98,32 +151,47 @@ class LocustEnv(Env):
                                               self.cfg, jnp)
         metrics = jax.tree.map(jnp.zeros_like, metrics)
         zero = jnp.float32(0)
-        return State(data=data, obs=obs, reward=zero, done=zero,
+        return State(data=fields, obs=obs, reward=zero, done=zero,
                      metrics={**metrics, "nonfinite": zero}, info=info)
 
-    def step(self, state: State, action: jax.Array) -> State:
-        action = episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
-                                        self.frame, jnp)
-        model = scene.with_box_size(self.mjx_model, self._box_geom, state.info["box_half"])
+    def _applied_action(self, state: State, action):
+        return episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
+                                      self.frame, jnp)
+
+    def _model_for(self, box_half):
+        return scene.with_box_size(self.mjx_model, self._box_geom, box_half)
+
+    def _power(self, qvel, actuator_force):
+        return jnp.sum(F.actuator_power(qvel, actuator_force, self.frame, jnp)) * self.frame.timestep
+
+    def _advance(self, state: State, action: jax.Array) -> State:
+        action = self._applied_action(state, action)
+        model = self._model_for(state.info["box_half"])
 
         def physics(data, _):
             data = mjx.step(model, data)
-            power = F.actuator_power(data.qvel, data.actuator_force, self.frame, jnp)
-            return data, jnp.sum(power) * self.frame.timestep
+            return data, self._power(data.qvel, data.actuator_force)
 
         data, energy = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
                                     length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         # a diverged state is replaced by the last good one, so nothing non-finite leaves here
         data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
-        geom, dist = mjx_contacts(data)
-        snap = F.snapshot(data.qpos, data.qvel, geom, dist, self.frame, jnp)
-        reward, terminated, metrics, info = episode.transition(
-            snap, state.info, action, jnp.sum(energy), self.frame, self.cfg, jnp)
+        contact = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
+        touch = F.touching(contact.geom, contact.dist, self.frame, jnp)
+        return self._finish(state, data.qpos, data.qvel, touch, action, jnp.sum(energy),
+                            finite).replace(data=data)
+
+    def _finish(self, state: State, qpos, qvel, touch, action, energy, finite) -> State:
+        """Stage, reward, termination, observation and metrics once the physics has stepped
+        (``state.data`` is left for the caller to replace)."""
+        snap = F.snapshot_touching(qpos, qvel, touch, self.frame)
+        reward, terminated, metrics, info = episode.transition(snap, state.info, action, energy,
+                                                               self.frame, self.cfg, jnp)
         obs = episode.observe(snap, info, self.frame, jnp)
         bad = 1.0 - finite.astype(jnp.float32)
         # keep any metric a wrapper added (brax's EvalWrapper adds 'reward')
         metrics = {**state.metrics, **jax.tree.map(lambda x: jnp.where(finite, x, 0.0), metrics),
                    "nonfinite": bad}
-        return state.replace(data=data, obs=obs, reward=jnp.where(finite, reward, 0.0),
+        return state.replace(obs=obs, reward=jnp.where(finite, reward, 0.0),
                              done=jnp.maximum(terminated, bad), metrics=metrics, info=info)

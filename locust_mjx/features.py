@@ -62,26 +62,45 @@ class Snapshot:
     torso_obstacle: Any  # () 1.0 where the torso touches the obstacle
 
 
-def _touching(geom, dist, a, b_set, xp):
-    """1.0 where geom ``a`` touches any geom in ``b_set`` (contact arrays of any length)."""
+def touch_pairs(frame: Frame) -> list[tuple[int, tuple[int, ...]]]:
+    """(geom, geoms it may touch) for each contact flag of a :class:`Snapshot`, in the order
+    of :func:`touching`: the six feet with the floor or the obstacle, the torso with the floor,
+    the torso with the obstacle."""
+    world = (frame.floor_geom, frame.obstacle_geom)
+    return ([(int(f), world) for f in frame.foot_geoms]
+            + [(frame.torso_geom, (frame.floor_geom,)), (frame.torso_geom, (frame.obstacle_geom,))])
+
+
+def pair_hits(geom, dist, frame: Frame, xp):
+    """(contacts, flags) booleans: contact i is a touch of flag j's pair (contact arrays of any
+    length, one env's or a whole batch's)."""
     g0, g1 = geom[:, 0], geom[:, 1]
     near = dist < CONTACT_DIST
-    hit = xp.zeros_like(near)
-    for b in b_set:
-        hit = hit | (((g0 == a) & (g1 == b)) | ((g0 == b) & (g1 == a)))
-    return xp.any(hit & near).astype(xp.float32)
+    cols = []
+    for a, b_set in touch_pairs(frame):
+        hit = xp.zeros_like(near)
+        for b in b_set:
+            hit = hit | (((g0 == a) & (g1 == b)) | ((g0 == b) & (g1 == a)))
+        cols.append(hit & near)
+    return xp.stack(cols, axis=1)
+
+
+def touching(geom, dist, frame: Frame, xp):
+    """(flags,) 1.0 where each pair of :func:`touch_pairs` touches, from one env's contacts."""
+    return xp.any(pair_hits(geom, dist, frame, xp), axis=0).astype(xp.float32)
 
 
 def snapshot(qpos, qvel, contact_geom, contact_dist, frame: Frame, xp) -> Snapshot:
-    world = (frame.floor_geom, frame.obstacle_geom)
-    feet = xp.stack([_touching(contact_geom, contact_dist, int(f), world, xp)
-                     for f in frame.foot_geoms])
+    return snapshot_touching(qpos, qvel, touching(contact_geom, contact_dist, frame, xp), frame)
+
+
+def snapshot_touching(qpos, qvel, touch, frame: Frame) -> Snapshot:
+    """The snapshot from the state and the flags of :func:`touching`."""
+    n_feet = len(frame.foot_geoms)
     return Snapshot(
         pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
-        q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr], feet=feet,
-        torso_ground=_touching(contact_geom, contact_dist, frame.torso_geom, (frame.floor_geom,), xp),
-        torso_obstacle=_touching(contact_geom, contact_dist, frame.torso_geom,
-                                 (frame.obstacle_geom,), xp))
+        q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr], feet=touch[:n_feet],
+        torso_ground=touch[n_feet], torso_obstacle=touch[n_feet + 1])
 
 
 def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:

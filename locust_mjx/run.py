@@ -135,7 +135,8 @@ class Run:
         self.net = NetworkConfig(self.env.observation_size, self.env.action_size,
                                  cfg.actor_hidden, cfg.critic_hidden)
         self.sac = self.make_agent()
-        devices = pick_devices(cfg.devices)
+        # a Warp batch is one Data on one device (TrainConfig refuses more): all devices -> one
+        devices = pick_devices(1 if cfg.env.impl == "warp" and cfg.devices is None else cfg.devices)
         self.trainer = self.make_trainer(devices if len(devices) > 1 else None)
         self.main_process = jax.process_index() == 0  # the one that writes logs and policies
         self.checkpoints = Checkpointer(self.run_dir / "checkpoints")

@@ -94,6 +94,12 @@ class TrainConfig:
         if self.warm_start is not None and self.algo in ("a2c", "ppo"):
             raise ValueError(f"TrainConfig.warm_start: algo {self.algo!r} has no learner snapshot "
                              "(sac, jca-star and ddpg do)")
+        if self.env.impl == "warp" and (self.algo == "ppo" or (self.devices or 1) > 1
+                                        or self.distributed):
+            raise ValueError("TrainConfig: env.impl='warp' steps the whole batch of envs as one "
+                             "Warp Data, on one device (the first, where --devices is not "
+                             "given); brax's PPO (algo ppo), --devices > 1 and --distributed "
+                             "split the batch themselves: use env.impl='jax' for those")
         if self.devices is not None and self.devices < 1:
             raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
         if self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0:

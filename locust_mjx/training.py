@@ -249,7 +249,7 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
     diverged: the env ends such an episode with zeroed metrics, so its distance says nothing).
     """
     n = tasks.kind.shape[0]
-    s0 = jax.vmap(env.reset_with_task)(jax.random.split(key, n), tasks)
+    s0 = env.batch_reset(jax.random.split(key, n), tasks)
 
     def ends(s):
         out = {k: s.metrics[k] for k in ("distance", "flipped", "settled", "nonfinite")}
@@ -258,7 +258,7 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
 
     def body(carry, _):
         s, ret, alive, final = carry
-        s = jax.vmap(env.step)(s, act(s.obs))
+        s = env.batch_step(s, act(s.obs))
         ret = ret + alive * s.reward
         final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, ends(s))
         return (s, ret, alive * (1.0 - s.done), final), ()

@@ -13,12 +13,24 @@ import jax.numpy as jnp
 from brax.envs.base import Env, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper, VmapWrapper
 
+from locust_mjx import batch as B
 from locust_mjx.compat import ensure_device_put_replicated
 
 ensure_device_put_replicated()  # brax's trainers, which take these wrappers, need it on JAX 0.10
 
 
 EPISODE_KEYS = ("steps", "truncation", "episode_done", "episode_metrics")  # EpisodeWrapper's
+
+
+class BatchWrapper(Wrapper):
+    """A batch of envs through the env's own ``batch_reset`` / ``batch_step`` (which step MJX's
+    Warp back end as well as its JAX one); an env without them is vmapped as brax does."""
+
+    def reset(self, rng):
+        return self.env.batch_reset(rng)
+
+    def step(self, state, action):
+        return self.env.batch_step(state, action)
 
 
 class FreshResetWrapper(Wrapper):
@@ -53,7 +65,7 @@ class FreshResetWrapper(Wrapper):
                 info[key] = jax.tree.map(pick, fresh.info[key], state.info[key])
         info["rng"] = jnp.where(done[:, None], fresh.info["rng"], keys[:, 0])
         info["last_obs"] = state.obs
-        return state.replace(data=jax.tree.map(pick, fresh.data, state.data),
+        return state.replace(data=B.select(done > 0, fresh.data, state.data),
                              obs=pick(fresh.obs, state.obs), info=info)
 
 
@@ -62,6 +74,6 @@ def wrap_for_training(env: Env, episode_length: int, action_repeat: int = 1,
     """Vmap, time limit as truncation (``info['truncation']``), fresh-task auto-reset."""
     if randomization_fn is not None:
         raise ValueError("locust_mjx samples tasks itself; randomization_fn is not supported")
-    env = VmapWrapper(env)
+    env = BatchWrapper(env) if hasattr(env, "batch_step") else VmapWrapper(env)
     env = EpisodeWrapper(env, episode_length, action_repeat)
     return FreshResetWrapper(env)

@@ -20,7 +20,7 @@ from locust_mjx.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
-        "backend", "--backend-envs", "4", "--backend-steps", "5",
+        "backend", "backend_train", "--backend-envs", "4", "--backend-steps", "5",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -113,6 +113,22 @@ def test_backends_are_timed_and_checked_against_cpu_mujoco(bench):
         assert abs(row["distance_change_cm"]) < 1.0 and abs(row["apex_change_cm"]) < 1.0
         assert abs(row["height_change_cm"]) < 1.0
         assert 0 < row["max_loop_residual_mm"] < 1.0
+
+
+@pytest.mark.timeout(900)
+def test_backend_train_times_the_env_and_training_per_impl(bench):
+    result, stdout = bench
+    jax_row, warp_row = result["backend_train"]
+    assert jax_row["impl"] == "jax" and jax_row["envs"] == 8  # the smoke preset's envs
+    for key in ("env_steps_per_s", "physics_steps_per_s", "train_env_steps_per_s",
+                "grad_steps_per_s", "epoch_s", "step_compile_s", "epoch_compile_s"):
+        assert positive(jax_row[key]), key
+    assert jax_row["env_speed_vs_first"] == 1.0 and jax_row["train_speed_vs_first"] == 1.0
+    if "failed" in warp_row:  # no warp-lang here: the env names what it needs
+        assert "needs warp-lang" in warp_row["failed"] and warp_row["train_speed_vs_first"] is None
+        assert "backend_train warp   failed" in stdout
+    else:
+        assert positive(warp_row["env_speed_vs_first"]) and positive(warp_row["train_speed_vs_first"])
 
 
 def test_backend_names_an_unknown_impl():

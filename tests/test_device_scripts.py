@@ -28,3 +28,13 @@ def test_device_train_needs_wheels_or_an_earlier_install(tmp_path):
     proc = run("device_train.sh", str(tmp_path / "run"), "1", cwd=tmp_path, env=env)
     assert proc.returncode == 2 and "no .whl/*.whl carried" in proc.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_device_train_on_warp_needs_warp_lang_unpacked(tmp_path):
+    (tmp_path / "site").mkdir()
+    env = {**os.environ, "OUT": str(tmp_path / "out"), "DEVICE_SITE": str(tmp_path / "site"),
+           "DEVICE_WARP_SITE": str(tmp_path / "wsite")}
+    proc = run("device_train.sh", str(tmp_path / "run"), "1", "gpu", "--env.impl", "warp",
+               cwd=tmp_path, env=env)
+    assert proc.returncode == 2 and "--env.impl warp needs warp-lang in" in proc.stderr
+    assert not (tmp_path / "run").exists()

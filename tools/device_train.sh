@@ -17,6 +17,7 @@ out=${OUT:?set by the device tool}
 # a warm machine keeps /tmp/site from an earlier call (but not .whl/, unless carried again);
 # DEVICE_SITE moves it (the tests use that)
 site=${DEVICE_SITE:-/tmp/site}
+wsite=${DEVICE_WARP_SITE:-/tmp/wsite}  # warp-lang, where tools/device_warp.sh unpacks it
 if compgen -G ".whl/*.whl" > /dev/null; then
     python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
         --target "$site" .whl/*.whl
@@ -25,6 +26,13 @@ elif [ ! -d "$site" ]; then
     exit 2
 fi
 export PYTHONPATH=$PWD:$site PYTHONUNBUFFERED=1
+# `--env.impl warp` (given, or in the config of the run resumed) needs warp-lang, unpacked into
+# /tmp/wsite by tools/device_warp.sh's bench on this warm machine; JAX then leaves the card's
+# memory to be taken as needed, beside Warp's
+if [[ " $* " == *" --env.impl warp "* || " $* " == *" --env.impl=warp "* ]] || grep -qs '"impl": "warp"' "$run_dir/config.json"; then
+    [ -d "$wsite/warp" ] || { echo "device_train.sh: --env.impl warp needs warp-lang in $wsite (tools/device_warp.sh bench)" >&2; exit 2; }
+    export PYTHONPATH=$PYTHONPATH:$wsite XLA_PYTHON_CLIENT_PREALLOCATE=false
+fi
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader > "$out/card.txt" || true
 # a run directory with a config.json is resumed (from its latest checkpoint, or from its start
 # or learner snapshot where it was stopped before its first one)

@@ -15,8 +15,9 @@
 # .whl/ without the wheels the bench's backend section does not import (orbax and tensorstore,
 # tensorboardX, SB3). stage installs those wheels into /tmp/site when carried and keeps its piece
 # in /tmp (a carried path is gone in the next call, /tmp stays while the machine is warm); bench
-# joins the pieces, checks them against pack's checksum, unpacks warp and runs
-# `python3 -m locust_mjx.bench --sections backend` into $OUT.
+# joins the pieces, checks them against pack's checksum, unpacks warp into /tmp/wsite and runs
+# `python3 -m locust_mjx.bench --sections backend` (or the sections its arguments name) into $OUT.
+# After it, on the same warm machine, tools/device_train.sh trains with `--env.impl warp`.
 set -euo pipefail
 WARP=warp-lang==1.18.0
 # The tool says 64 MiB, but a 63.8 MiB (66.9 MB) call was refused on 2026-12-13 and a 59.2 MiB
@@ -93,7 +94,10 @@ bench() {
     # JAX takes 75% of the card up front by default; Warp allocates beside it in the same process
     export PYTHONPATH=$PWD:$site:/tmp/wsite PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader > "$out/card.txt" 2>/dev/null || true
-    python3 -m locust_mjx.bench --sections backend --json "$out/backend.json" "$@" 2>&1 \
+    # the backend section unless the arguments name sections (e.g. --sections backend backend_train)
+    sections=(--sections backend)
+    for a in "$@"; do [ "$a" = --sections ] && sections=(); done
+    python3 -m locust_mjx.bench "${sections[@]}" --json "$out/backend.json" "$@" 2>&1 \
         | tee "$out/backend.log"
 }
 

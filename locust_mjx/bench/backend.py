@@ -24,14 +24,11 @@ from mujoco import mjx
 
 from locust_mjx import constants as C
 from locust_mjx import scene
+from locust_mjx.batch import make_one, shared_leaves, vmap_over
 from locust_mjx.bench.common import aot_compile, best_seconds
 from locust_mjx.robot import loop_gaps
 from locust_mjx.scripted import run_scripted_jump
 
-# Warp allocates contacts and constraint rows up front: contacts for all worlds together (one
-# buffer the batch shares), rows per world. The scripted jump peaks at 8 contacts and 45 rows
-# (CPU MuJoCo); these leave room for the noisy batch.
-WARP_CONTACTS_PER_WORLD = 24
 QVEL_NOISE = 0.01  # rad/s or m/s: enough that the batch's envs do not step in lockstep
 
 
@@ -62,19 +59,11 @@ def record_jump(model: mujoco.MjModel) -> Recording:
     return Recording(np.asarray(ctrl, np.float32), np.asarray(torso), push, landing)
 
 
-def warp_rows(model: mujoco.MjModel) -> int:
-    """Constraint rows one world may need: 3 per connect, 4 per pyramidal contact, 1 per
-    limited joint (all at once, an upper bound)."""
-    return 3 * model.neq + 4 * WARP_CONTACTS_PER_WORLD + int(model.jnt_limited.sum())
-
-
 def put(model: mujoco.MjModel, impl: str, worlds: int = 1):
     """(mjx.Model, one mjx.Data at ``home``) for ``impl``, sized for ``worlds`` envs (Warp's
     contact buffer is shared by the batch)."""
     mx = mjx.put_model(model, impl=impl)
-    extra = ({"naconmax": WARP_CONTACTS_PER_WORLD * worlds, "njmax": warp_rows(model)}
-             if impl == "warp" else {})
-    data = mjx.make_data(model if impl == "warp" else mx, impl=impl, **extra)
+    data = make_one(model, mx, impl, worlds)
     home = model.key(C.HOME_KEY).id
     return mx, data.replace(qpos=jnp.asarray(model.key_qpos[home], jnp.float32))
 
@@ -92,17 +81,6 @@ def replay(mx, ctrl: jax.Array):
     return run
 
 
-def shared_leaves(data) -> list[bool]:
-    """Per leaf of an mjx.Data (flattening order): True for the fields that Warp keeps once for
-    all worlds, which a batch must not copy (none under JAX)."""
-    shared = set()
-    if getattr(data.impl, "value", data.impl) == "warp":
-        from mujoco.mjx.warp import types as warp_types  # noqa: PLC0415  (Warp only)
-        shared = {k for k, batched in warp_types._BATCH_DIM["Data"].items() if not batched}  # noqa: SLF001
-    paths = jax.tree_util.tree_flatten_with_path(data)[0]
-    return [getattr(path[-1], "name", None) in shared for path, _ in paths]
-
-
 def batch(data, n_envs: int, key: jax.Array):
     """``n_envs`` copies of one mjx.Data, each with its own small velocity noise."""
     leaves, treedef = jax.tree.flatten(data)
@@ -113,19 +91,13 @@ def batch(data, n_envs: int, key: jax.Array):
     return many.replace(qvel=many.qvel + noise)
 
 
-def batched_replay(mx, ctrl: jax.Array, data):
-    """A function batched data -> batched data stepping every env through ``ctrl``; ``data`` is
-    the one-env Data the batch was made from. The vmap runs over the flat leaves, with the
-    shared ones unmapped (vmap cannot take an axis tree of mjx.Data itself)."""
-    treedef = jax.tree.structure(data)
-    axes = [None if shared else 0 for shared in shared_leaves(data)]
-    step = jax.vmap(lambda leaves: jax.tree.leaves(mjx.step(mx, treedef.unflatten(leaves))),
-                    in_axes=(axes,), out_axes=axes)
+def batched_replay(mx, ctrl: jax.Array):
+    """A function batched data -> batched data stepping every env through ``ctrl``."""
 
     def run(many):
         def body(d, u):
             d = d.replace(ctrl=jnp.broadcast_to(u, d.ctrl.shape))
-            return treedef.unflatten(step(jax.tree.leaves(d))), ()
+            return vmap_over(lambda one: mjx.step(mx, one), d), ()
 
         return jax.lax.scan(body, many, ctrl)[0]
 
@@ -149,7 +121,7 @@ def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> di
     # the window starts at the push: contacts, flight and landing, not the quiet settling
     ctrl = jnp.asarray(rec.ctrl[rec.push_step:rec.push_step + steps])
     many = batch(data, n_envs, jax.random.PRNGKey(0))
-    run, compile_s = aot_compile(jax.jit(batched_replay(mx, ctrl, data)), many)
+    run, compile_s = aot_compile(jax.jit(batched_replay(mx, ctrl)), many)
     out = jax.block_until_ready(run(many))  # warm-up
     if not np.all(np.isfinite(np.asarray(out.qpos))):
         raise FloatingPointError(f"the batch of {n_envs} envs diverged")

@@ -7,12 +7,12 @@ from pathlib import Path
 from typing import Literal
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
-                  "xla_flags", "backend"]
+                  "xla_flags", "backend", "backend_train"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
-                                 "sac_variants", "xla_flags", "backend")
-# sac_variants and xla_flags compile a training epoch per variant, and backend's Warp needs an
-# NVIDIA GPU and warp-lang: asked for by name only
-DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-3]
+                                 "sac_variants", "xla_flags", "backend", "backend_train")
+# sac_variants and xla_flags compile a training epoch per variant, and the backend sections' Warp
+# needs an NVIDIA GPU and warp-lang: asked for by name only
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-4]
 IMPLS = ("jax", "warp")
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bf16", "num_envs=8192"]
@@ -80,7 +80,8 @@ class BenchConfig:
     (MjModel.opt variants: speed and accuracy), sac_variants (our SAC with one setting changed at
     a time; only when named), xla_flags (our SAC under XLA flags, a child process each; only
     when named), backend (MJX's JAX and Warp implementations: physics speed and accuracy; only
-    when named)"""
+    when named), backend_train (the env's control steps and our SAC's epoch under each of
+    --backend-impls, at the --sac preset's size; only when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -111,8 +112,8 @@ class BenchConfig:
     """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';
     ``baseline`` adds none; the first is the reference of the speed ratios)"""
     backend_impls: list[str] = field(default_factory=lambda: list(IMPLS))
-    """backend section: MJX implementations to compare (jax, warp; the first is the reference of
-    the speed ratios)"""
+    """backend and backend_train sections: MJX implementations to compare (jax, warp; the first
+    is the reference of the speed ratios)"""
     backend_envs: int = 512
     """backend section: the batch each implementation is timed at"""
     backend_steps: int = 200

@@ -99,6 +99,19 @@ def print_backend(result: dict) -> None:
                    f"{r['max_loop_residual_mm']:>8.3f}"))
 
 
+def print_backend_train(result: dict) -> None:
+    if not result.get("backend_train"):
+        return
+    _print_variants(
+        result["backend_train"], "impl", "MJX impl", 8,
+        f"{'envs':>6} {'env steps/s':>12} {'x first':>8} {'train steps/s':>13} {'x first':>8} "
+        f"{'grad/s':>8} {'step c.s':>8} {'epoch c.s':>9}",
+        lambda r: (f"{r['envs']:>6} {r['env_steps_per_s']:>12,.0f} "
+                   f"{_fmt(r['env_speed_vs_first'], '.2f'):>8} {r['train_env_steps_per_s']:>13,.0f} "
+                   f"{_fmt(r['train_speed_vs_first'], '.2f'):>8} {r['grad_steps_per_s']:>8,.1f} "
+                   f"{r['step_compile_s']:>8.1f} {r['epoch_compile_s']:>9.1f}"))
+
+
 def print_sac_variants(result: dict, section: str = "sac_variants",
                        title: str = "SAC variant") -> None:
     if not result.get(section):
@@ -136,6 +149,7 @@ def print_report(result: dict) -> None:
     print_mjx(result)
     print_solver(result)
     print_backend(result)
+    print_backend_train(result)
     print_sac_variants(result)
     print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)

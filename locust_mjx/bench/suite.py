@@ -23,6 +23,7 @@ def machine() -> dict:
 def run_sections(cfg: BenchConfig, result: dict) -> dict:
     # imported here so that `--help` and a run of one section stay quick
     from locust_mjx.bench.backend import backend_section  # noqa: PLC0415
+    from locust_mjx.bench.backend_train import backend_train_section  # noqa: PLC0415
     from locust_mjx.bench.cpu_rates import cpu_section  # noqa: PLC0415
     from locust_mjx.bench.env_rates import mjx_section  # noqa: PLC0415
     from locust_mjx.bench.memory import memory_section  # noqa: PLC0415
@@ -50,10 +51,12 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
         "xla_flags": lambda: xla_flags_section(cfg.sac, cfg.xla_flag_variants, cfg.compile_cache),
         "backend": lambda: backend_section(cfg.backend_impls, cfg.backend_envs, cfg.backend_steps,
                                            cfg.repeats),
+        "backend_train": lambda: backend_train_section(train, cfg.backend_impls, cfg.steps,
+                                                       cfg.repeats, cfg.sac.repeats),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
     for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",
-                    "xla_flags", "backend"):
+                    "xla_flags", "backend", "backend_train"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             result[names.get(section, section)] = steps[section]()
