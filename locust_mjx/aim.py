@@ -27,6 +27,7 @@ start to the next. That spread is the policy's own, for training to reduce.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -152,22 +153,35 @@ class Aim:
 
 
 def fixed_point(measure: Callable[[np.ndarray], np.ndarray], start: np.ndarray,
-                rounds: int, gain=1.0) -> tuple[np.ndarray, list[np.ndarray]]:
+                rounds: int, gain=1.0, pick: str = "last"):
     """Shifts after ``rounds`` updates ``shift -= measure(shift) / gain``, where ``measure`` gives
     the mean signed miss of each task at those shifts (along x, or (along x, across) per task
-    with ``gain`` per axis); also every round's misses (measured before that round's update, so
-    the returned shifts themselves are not measured). Where the landing moves ``gain`` times as
-    far as the shown target, one round removes the miss; it converges while the true ratio is
-    under twice ``gain``."""
-    shift, misses = np.asarray(start, float), []
+    with ``gain`` per axis); also every round's misses (measured before that round's update).
+    Where the landing moves ``gain`` times as far as the shown target, one round removes the
+    miss; it converges while the true ratio is under twice ``gain``.
+
+    ``pick``: ``last`` returns the shifts after the last update, themselves not measured;
+    ``best`` returns, per task, the measured shift of the round with the smallest miss (its
+    length, over both axes), so that no returned shift is one the rounds never tried: a
+    landing that does not follow the shown target linearly (a flip at a large sideways shift)
+    then cannot be extrapolated into. Returns (shifts, misses, picked round per task, 0-based;
+    ``rounds`` where the last update was taken)."""
+    if pick not in ("last", "best"):
+        raise ValueError(f"aim: pick = {pick!r}; choose 'last' or 'best'")
+    shift, misses, tried = np.asarray(start, float), [], []
     if np.ndim(gain) and np.shape(gain) != shift.shape[1:]:
         raise ValueError(f"aim: a gain of shape {np.shape(gain)} for shifts of shape "
                          f"{shift.shape}: give one gain, or one per axis")
     for _ in range(rounds):
         miss = np.asarray(measure(shift), float)
         misses.append(miss)
+        tried.append(shift)
         shift = shift - miss / gain
-    return shift, misses
+    if pick == "last":
+        return shift, misses, np.full(len(shift), rounds)
+    size = np.abs(np.array(misses)) if shift.ndim == 1 else np.linalg.norm(np.array(misses), axis=2)
+    best = np.argmin(size, axis=0)  # (tasks,): the round whose shift missed least
+    return np.array(tried)[best, np.arange(len(shift))], misses, best
 
 
 def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
@@ -182,7 +196,9 @@ def mjx_episodes(policy, tasks: Sequence[FixedTask], seeds: int):
     from locust_mjx.env import LocustEnv
     from locust_mjx.evaluation import env_config_of
 
-    env = LocustEnv(env_config_of(policy))
+    # MJX's JAX back end whatever the policy trained on: the fit needs no warp-lang, and the
+    # judge is CPU MuJoCo anyway
+    env = LocustEnv(dataclasses.replace(env_config_of(policy), impl="jax"))
     batch = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in tasks for _ in range(seeds)])
     act = jax.vmap(policy.apply, in_axes=(None, 0))
     run = jax.jit(lambda params, shifts, key: training.episode_ends(
@@ -251,10 +267,12 @@ SIMULATORS = ("mjx", "cpu")
 
 
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
-        seed: int = 0, simulator: str = "mjx", across_gain: float | None = None) -> Aim:
+        seed: int = 0, simulator: str = "mjx", across_gain: float | None = None,
+        pick: str = "last") -> Aim:
     """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
     keys its noise) or in the CPU twin (``seed`` is the first episode seed); with
-    ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it."""
+    ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it;
+    ``pick`` as in :func:`fixed_point`."""
     if seeds < 2 or rounds < 1:
         raise ValueError(f"aim: seeds = {seeds} must be >= 2 and rounds = {rounds} >= 1")
     if simulator not in SIMULATORS:
@@ -271,11 +289,11 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     else:
         measure = cpu_miss(policy, tasks, seeds, seed)
     if across_gain is None:
-        shift, misses = fixed_point(measure, np.zeros(len(tasks)), rounds)
+        shift, misses, picked = fixed_point(measure, np.zeros(len(tasks)), rounds, pick=pick)
         along, side = shift, None
     else:
-        shift, misses = fixed_point(measure, np.zeros((len(tasks), 2)), rounds,
-                                    gain=np.array([1.0, across_gain]))
+        shift, misses, picked = fixed_point(measure, np.zeros((len(tasks), 2)), rounds,
+                                            gain=np.array([1.0, across_gain]), pick=pick)
         along, side = shift[:, 0], shift[:, 1]
     default = FixedTask()
     fitted = {"simulator": simulator, "seed": seed, "seeds": seeds, "rounds": rounds,
@@ -283,6 +301,8 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
               "tasks": [[t.kind, t.distance] for t in tasks],
               "obstacle": {"height_m": default.height, "depth_m": default.depth,
                            "obstacle_x_m": default.obstacle_x}}
+    if pick == "best":  # the round (1-based) whose measured shift each task keeps
+        fitted |= {"pick": pick, "picked_round": [int(r) + 1 for r in picked]}
     if side is not None:
         fitted |= {"across_gain": across_gain,
                    "across_miss_m_per_round": [m[:, 1].tolist() for m in misses]}
@@ -301,6 +321,7 @@ def print_fit(aim: Aim) -> None:
     side = np.array(aim.fitted.get("across_miss_m_per_round", np.zeros_like(along))) * 100
     rounds = range(len(along))
     across = bool(aim.across)
+    picked = aim.fitted.get("picked_round")  # with --pick best: the round kept, marked *
     head = ["task", "shift"] + [f"miss, round {i + 1}" for i in rounds]
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for i, (kind, d) in enumerate(aim.fitted["tasks"]):
@@ -308,7 +329,7 @@ def print_fit(aim: Aim) -> None:
         cells = [f"{kind} {100 * d:.0f} cm", f"{100 * dx:+.2f} cm"
                  + (f", {100 * dy:+.2f} cm across" if across else "")]
         cells += [f"{along[r, i]:+.2f} cm" + (f", {side[r, i]:+.2f} cm" if across else "")
-                  for r in rounds]
+                  + (" *" if picked and picked[i] == r + 1 else "") for r in rounds]
         print("| " + " | ".join(cells) + " |")
 
 
@@ -336,6 +357,9 @@ def main(argv: list[str] | None = None) -> int:
                      help="also fit a sideways shift, taking the landing to follow this share "
                           "of a sideways move of the shown target (0 < G <= 1; default: along "
                           "x only)")
+    top.add_argument("--pick", choices=("last", "best"), default="last",
+                     help="last: the shifts after the last round's update (not measured); best: "
+                          "per task, the measured round's shift that missed least")
     args = top.parse_args(argv)
     configure_cpu_runtime()
     from locust_mjx.policy import Policy, PolicyError
@@ -351,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
-                  args.simulator, across_gain=args.across_gain)
+                  args.simulator, across_gain=args.across_gain, pick=args.pick)
     except (PolicyError, ValueError) as err:
         print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2

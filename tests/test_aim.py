@@ -79,7 +79,7 @@ def test_fixed_point_on_a_linear_plant():
     """Miss = gain * shift + bias: after k rounds from 0 the shift is -bias / gain times
     (1 - (1 - gain)^k), by hand; it converges for 0 < gain < 2."""
     gain, bias = np.array([0.8, 1.3]), np.array([-0.03, 0.01])
-    shift, misses = A.fixed_point(lambda s: gain * s + bias, np.zeros(2), rounds=4)
+    shift, misses, _ = A.fixed_point(lambda s: gain * s + bias, np.zeros(2), rounds=4)
     np.testing.assert_allclose(shift, -bias / gain * (1 - (1 - gain) ** 4))
     np.testing.assert_allclose(misses[0], bias)
     assert np.all(np.abs(misses[-1]) < np.abs(misses[0]) / 10)
@@ -216,7 +216,7 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     (policy / A.AIM_NAME).unlink(missing_ok=True)
     seen = []
 
-    def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None):
+    def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None, pick="last"):
         seen.append((simulator, seed))
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
@@ -276,10 +276,10 @@ def test_fixed_point_with_a_gain_per_axis():
     """Miss = g * shift + b per axis: with the update divided by g, one round removes it; divided
     by 0.6 g, each round overshoots (by 2/3 of the miss) and it still converges."""
     g, b = np.array([1.0, 0.4]), np.array([[-0.02, 0.01]])
-    shift, misses = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=2, gain=g)
+    shift, misses, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=2, gain=g)
     np.testing.assert_allclose(shift, -b / g)
     np.testing.assert_allclose(misses[1], 0.0, atol=1e-12)
-    shift, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
+    shift, _, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
     np.testing.assert_allclose(shift, -b / g, rtol=1e-3)
     with pytest.raises(ValueError, match="one per axis"):
         A.fixed_point(lambda s: s, np.zeros(2), rounds=1, gain=g)
@@ -348,3 +348,26 @@ def test_eval_shows_the_target_moved_across_and_records_it():
     np.testing.assert_allclose(np.array(moved.seen) - np.array(plain.seen), -0.03, atol=1e-6)
     assert b.metrics.target_y == a.metrics.target_y and b.metrics.error_cm == a.metrics.error_cm
     assert b.to_dict()["aim_dy_m"] == -0.03 and a.to_dict()["aim_dy_m"] == 0.0
+
+
+def test_fixed_point_can_keep_the_measured_round_that_missed_least():
+    """A plant that follows the shown target, but flips (a 10 cm miss) beyond 1.5 cm of shift:
+    over-correcting rounds (gain 0.6 for a true 1.0) step past it; ``best`` keeps, per task, a
+    shift that was measured, the one whose miss was smallest, by hand:
+    round 1 at 0 misses 1 (then -1/0.6); round 2 at -5/3 flips; round 3 at -5/3 + 10/0.6."""
+    def plant(s):
+        s = np.asarray(s, float)
+        return np.where(np.abs(s) < 1.5, s + 1.0, 10.0)
+
+    shift, misses, picked = A.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6, pick="best")
+    np.testing.assert_allclose([m[0] for m in misses], [1.0, 10.0, 10.0])
+    assert shift[0] == 0.0 and picked.tolist() == [0]
+    last, _, picked_last = A.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6)
+    assert picked_last.tolist() == [3] and abs(last[0]) > 1.5  # extrapolated past the flip
+    # two axes: the miss's length decides, per task
+    two = lambda s: np.asarray(s, float) + np.array([[0.3, 0.4], [1.0, 0.0]])  # noqa: E731
+    shift, misses, picked = A.fixed_point(two, np.zeros((2, 2)), rounds=2, gain=2.0, pick="best")
+    np.testing.assert_allclose(shift, [[-0.15, -0.2], [-0.5, 0.0]])  # round 2's, half the miss
+    assert picked.tolist() == [1, 1]
+    with pytest.raises(ValueError, match="pick = 'first'"):
+        A.fixed_point(plant, np.zeros(1), rounds=1, pick="first")
