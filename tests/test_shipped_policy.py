@@ -1,14 +1,15 @@
-"""The shipped GPU policy (results/gpu_hold20_218m/policy): eval.py on a fresh clone reproduces
-its evaluation, and the README and docs/results.md show that evaluation's table.
+"""The shipped GPU policy (results/gpu_hold20_300m/policy-best): eval.py on a fresh clone
+reproduces its evaluation, and the README and docs/results.md show that evaluation's table.
 
 The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips, no
-torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 8
-of its 12 (see docs/results.md). The whole grid does not reach it yet. The fresh episodes are
-the table's own seeds: on a CPU whose float rounding differs from the one that wrote the table,
-they may move by more than some rows' margins (over 70 cm: a 2.88 cm landing against 3 cm),
-which would then say that those rows are not robustly at the target. The earlier policies
-(results/gpu_all_150m, results/gpu_all_120m, results/gpu_all) stay documented in
-docs/results.md; their tables are checked against their files.
+torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 10
+of its 12 alone, 11 with the aim along x and across (see docs/results.md). The whole grid does
+not reach it yet. The fresh episodes are the table's own seeds: on a CPU whose float rounding
+differs from the one that wrote the table, they may move by more than some rows' margins (down
+40 cm: 2.97% against 3%), which would then say that those rows are not robustly at the target.
+The earlier policies (results/gpu_hold20_218m, results/gpu_all_150m, results/gpu_all_120m,
+results/gpu_all) stay documented in docs/results.md; their tables are checked against their
+files.
 """
 
 import json
@@ -23,9 +24,10 @@ from locust_mjx import analysis
 from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_hold20_218m"
-POLICY = SHIPPED / "policy"
-EARLIER = tuple(ROOT / "results" / run for run in ("gpu_all_150m", "gpu_all_120m", "gpu_all"))
+SHIPPED = ROOT / "results" / "gpu_hold20_300m"
+POLICY = SHIPPED / "policy-best"  # the run's best-evaluated policy (docs/results.md)
+EARLIER = tuple(ROOT / "results" / run for run in ("gpu_hold20_218m", "gpu_all_150m",
+                                                   "gpu_all_120m", "gpu_all"))
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2"]
 # per-episode landing error may move a little where the CPU's float rounding differs from the
 # machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
@@ -51,7 +53,6 @@ def episode_key(ep: dict) -> tuple:
 
 
 AIMS = {"policy": ([], "eval.json"),
-        "with-cpu-aim": (["--aim-file", str(SHIPPED / "aim_cpu.json")], "eval_aim_cpu.json"),
         "with-cpu-aim-across": (["--aim-file", str(SHIPPED / "aim_cpu_xy.json")],
                                 "eval_aim_cpu_xy.json")}
 
@@ -59,7 +60,7 @@ AIMS = {"policy": ([], "eval.json"),
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize("aim", AIMS)
 def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
-    """The policy alone, and with its aim correction fitted in CPU MuJoCo (aim_cpu.json)."""
+    """The policy alone, and with its aim along x and across fitted in CPU MuJoCo (aim_cpu_xy.json)."""
     args, name = AIMS[aim]
     out = tmp_path / "eval.json"
     proc = subprocess.run([sys.executable, "eval.py", str(POLICY), *SUBSET,
@@ -82,9 +83,9 @@ def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
 
 
 # (aim arguments, shipped eval file, rows at the target when this was written)
-AT_TARGET = {"policy": ([], "eval.json", 8),  # down 40 cm, over 40-70 cm, up 40, 50, 60 cm
-             # all but down 60 cm (one 3.84 cm landing) and up 70 cm (3.81 cm, a torso hit)
-             "with-cpu-aim-across": (AIMS["with-cpu-aim-across"][0], "eval_aim_cpu_xy.json", 10)}
+AT_TARGET = {"policy": ([], "eval.json", 10),  # all but down 70 cm and over 40 cm
+             # all but down 70 cm (one 3.14 cm landing)
+             "with-cpu-aim-across": (AIMS["with-cpu-aim-across"][0], "eval_aim_cpu_xy.json", 11)}
 
 
 @pytest.mark.timeout(600)
@@ -114,14 +115,17 @@ def test_the_rows_at_the_target_reach_it_afresh(tmp_path, aim):
 
 
 def grid_tables(run: Path) -> tuple[str, str]:
-    """(accuracy table, miss split policy alone / CPU-fitted aim) of a run's 12-task grid."""
+    """(accuracy table, miss split policy alone / CPU-fitted aim) of a run's 12-task grid: the
+    aim along x and across where the run has one, else the aim along x."""
     summary = shipped_eval(run=run)["summary"]
     assert {(r["type"], r["distance_m"]) for r in summary} == {
         (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
     assert all(r["episodes"] >= 10 for r in summary)
-    split = analysis.miss_components_markdown({
-        "policy alone": summary,
-        "CPU-fitted aim": shipped_eval("eval_aim_cpu.json", run)["summary"]})
+    if (run / "eval" / "eval_aim_cpu.json").exists():
+        aimed = {"CPU-fitted aim": shipped_eval("eval_aim_cpu.json", run)["summary"]}
+    else:
+        aimed = {"aim along x and across": shipped_eval("eval_aim_cpu_xy.json", run)["summary"]}
+    split = analysis.miss_components_markdown({"policy alone": summary, **aimed})
     return analysis.accuracy_table_markdown(summary), split
 
 
