@@ -38,3 +38,27 @@ def test_device_train_on_warp_needs_warp_lang_unpacked(tmp_path):
                cwd=tmp_path, env=env)
     assert proc.returncode == 2 and "--env.impl warp needs warp-lang in" in proc.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_device_train_pack_repacks_the_largest_wheels(tmp_path):
+    """pack turns .whl/tensorstore-*.whl into an xz tarball of its contents (the original moves
+    to .wpcache/) and reports what a call would carry against the limit."""
+    import zipfile  # noqa: PLC0415
+
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    (tmp_path / ".whl").mkdir()
+    wheel = tmp_path / ".whl" / "tensorstore-0.0-py3-none-any.whl"
+    with zipfile.ZipFile(wheel, "w") as z:
+        z.writestr("tensorstore/__init__.py", "VERSION = 0\n")
+    (tmp_path / ".whl" / "tyro-0.0-py3-none-any.whl").write_bytes(b"kept as it is")
+    proc = run("device_train.sh", "pack", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "bytes with the working tree (limit 64000000)" in proc.stdout
+    packed = tmp_path / ".whl" / "tensorstore-0.0-py3-none-any.whl.tar.xz"
+    assert packed.exists() and not wheel.exists()
+    assert (tmp_path / ".wpcache" / wheel.name).exists()
+    assert (tmp_path / ".whl" / "tyro-0.0-py3-none-any.whl").exists()
+    import tarfile  # noqa: PLC0415
+
+    with tarfile.open(packed) as t:
+        assert "./tensorstore/__init__.py" in t.getnames()

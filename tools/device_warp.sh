@@ -32,7 +32,7 @@ pack() {
     compgen -G ".whl/*.whl" > /dev/null || { echo "no .whl/: run ../shared/device/fetch-wheels.sh" >&2; exit 2; }
     grep -qxF "/.wp*/" .git/info/exclude 2>/dev/null || echo "/.wp*/" >> .git/info/exclude
     rm -rf .wpb .wp[0-9]* && mkdir -p .wpb .wpcache
-    cp .whl/*.whl .wpb/
+    cp .whl/* .wpb/  # wheels, and those tools/device_train.sh pack repacked (*.whl.tar.xz)
     rm -f .wpb/tensorstore-* .wpb/orbax_checkpoint-* .wpb/tensorboardx-* .wpb/stable_baselines3-* \
         .wpb/humanize-* .wpb/simplejson-* .wpb/aiofiles-*
     archive=.wpcache/${WARP/==/-}.tar.xz
@@ -74,6 +74,11 @@ stage() {
         python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
             --target "$site" .wpb/*.whl
     fi
+    for t in .wpb/*.whl.tar.xz; do
+        if [ -f "$t" ]; then
+            python3 -c "import sys, tarfile; tarfile.open(sys.argv[1]).extractall(sys.argv[2])" "$t" "$site"
+        fi
+    done
     [ -f ".wp$k/p" ] || { echo "piece $k was not carried (carry .wp$k)" >&2; exit 2; }
     mkdir -p /tmp/pieces && cp ".wp$k/p" "/tmp/pieces/$k"
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null || true
