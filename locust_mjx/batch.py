@@ -6,7 +6,7 @@ function is all it takes. Warp keeps some fields once for the whole batch ("shar
 contact buffer (every world's contacts in one flat list, each tagged with its world) and the
 sizes of its buffers. So a batch is stepped by a vmap whose axes are 0 for the per-env fields
 and None for the shared ones, envs are selected field by field with the shared fields left
-alone, and each env's contacts are found by their world tag (:func:`batch_touching`).
+alone, and each env's contacts are found by their world tag (:func:`warp_touching`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 from mujoco import mjx
 
 from locust_mjx import features as F
+from locust_mjx.constants import MJX_IMPLS as IMPLS
 
-IMPLS = ("jax", "warp")
 # Warp allocates contacts and constraint rows up front: contacts for all worlds together (one
 # buffer the batch shares), rows per world. The scripted jump peaks at 8 contacts and 45 rows
 # (CPU MuJoCo); these leave room for noisy starts and a policy's landings.
@@ -70,39 +70,41 @@ def make_one(model: mujoco.MjModel, mx, impl: str, worlds: int = 1):
     return mjx.make_data(mx)
 
 
-class Template:
-    """Fresh batches of mjx.Data for one back end: what ``mjx.make_data`` gives, for ``n``
-    envs. The one-env Data is read once (per batch size under Warp, whose contact buffer grows
-    with the batch); a field that holds one value throughout is rebuilt with ``jnp.full`` where
-    it is used, so that a jitted reset does not carry a copy of Warp's contact buffer as a
-    constant."""
+class WarpTemplate:
+    """Fresh batches of Warp's mjx.Data: what ``mjx.make_data`` gives, for ``n`` envs. The
+    one-env Data is read once per batch size (its contact buffer grows with the batch); a field
+    that holds one value throughout is rebuilt with ``jnp.full`` where it is used, so that a
+    jitted reset does not carry a copy of the contact buffer as a constant. (Under JAX the env
+    makes its Data per env, in its vmapped reset.)"""
 
-    def __init__(self, model: mujoco.MjModel, mx, impl: str):
-        self.model, self.mx, self.impl = model, mx, impl
+    def __init__(self, model: mujoco.MjModel, mx):
+        self.model, self.mx = model, mx
         self._by_worlds: dict[int, tuple] = {}
 
     def _one(self, worlds: int):
-        key = worlds if self.impl == "warp" else 1
-        if key not in self._by_worlds:
+        if worlds not in self._by_worlds:
             with jax.ensure_compile_time_eval():  # read once, also when first asked under jit
-                data = make_one(self.model, self.mx, self.impl, worlds)
+                data = make_one(self.model, self.mx, "warp", worlds)
             leaves, treedef = jax.tree.flatten(data)
-            kept = []
-            for x in leaves:
-                a = np.asarray(x)
-                uniform = a.size > 0 and bool(np.all(a == a.reshape(-1)[0]))
-                kept.append(("full", a.shape, a.dtype, a.reshape(-1)[0]) if uniform else ("array", a))
-            self._by_worlds[key] = (kept, treedef, shared_leaves(data))
-        return self._by_worlds[key]
+            self._by_worlds[worlds] = ([_rebuilder(np.asarray(x)) for x in leaves], treedef,
+                                       shared_leaves(data))
+        return self._by_worlds[worlds]
 
     def batch(self, n: int):
         """A batch of ``n`` fresh envs' Data (shared fields once, the others with an env axis)."""
-        kept, treedef, shared = self._one(n)
+        rebuild, treedef, shared = self._one(n)
         leaves = []
-        for k, is_shared in zip(kept, shared, strict=True):
-            x = jnp.full(k[1], k[3], k[2]) if k[0] == "full" else jnp.asarray(k[1])
+        for make, is_shared in zip(rebuild, shared, strict=True):
+            x = make()
             leaves.append(x if is_shared else jnp.broadcast_to(x, (n, *x.shape)))
         return treedef.unflatten(leaves)
+
+
+def _rebuilder(a: np.ndarray):
+    """A function giving ``a`` as a JAX array: ``jnp.full`` where it holds one value."""
+    if a.size > 0 and bool(np.all(a == a.reshape(-1)[0])):
+        return lambda: jnp.full(a.shape, a.reshape(-1)[0], a.dtype)
+    return lambda: jnp.asarray(a)
 
 
 def data_axes(data) -> list[int | None]:
@@ -134,11 +136,9 @@ def select(mask, new, old):
     return treedef.unflatten(out)
 
 
-def batch_touching(data, n: int, frame: F.Frame):
-    """(n, flags) :func:`locust_mjx.features.touching` of every env of a batch of ``n``."""
-    if not is_warp(data):
-        contact = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
-        return jax.vmap(lambda g, d: F.touching(g, d, frame, jnp))(contact.geom, contact.dist)
+def warp_touching(data, n: int, frame: F.Frame):
+    """(n, flags) :func:`locust_mjx.features.touching` of every env of a Warp batch of ``n``
+    (under JAX each env reads its own contact arrays, in the env's one-env step)."""
     im = data._impl  # noqa: SLF001  (Warp's contact buffer is only on the impl)
     return flat_touching(im.contact__geom, im.contact__dist, im.contact__worldid,
                          jnp.reshape(im.nacon, (-1,))[0], n, frame)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from locust_mjx.constants import MJX_IMPLS
 from locust_mjx.tasks import FixedTask, TaskRanges
 
 
@@ -110,8 +111,8 @@ class EnvConfig:
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
             raise ValueError(f"EnvConfig.mode = {self.mode!r}: choose 'jump' or 'walk'")
-        if self.impl not in ("jax", "warp"):
-            raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose 'jax' or 'warp'")
+        if self.impl not in MJX_IMPLS:
+            raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {MJX_IMPLS}")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):

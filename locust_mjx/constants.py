@@ -27,6 +27,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 XML_DIR = PACKAGE_DIR.parent / "xml"
 ROBOT_XML = XML_DIR / "locust.xml"
 SCENE_XML = XML_DIR / "scene.xml"
+MJX_IMPLS = ("jax", "warp")  # MJX's physics back ends (EnvConfig.impl; Warp needs warp-lang)
 
 TORSO = "torso"
 FORELIMBS = ("fore0", "fore1", "fore2", "fore3")  # front-left, front-right, mid-left, mid-right

@@ -54,7 +54,8 @@ class LocustEnv(Env):
         B.require_impl(self.cfg.impl)
         self.mj_model = scene.load_model(scene_xml)
         self.mjx_model = mjx.put_model(self.mj_model, impl=self.cfg.impl)
-        self._template = B.Template(self.mj_model, self.mjx_model, self.cfg.impl)
+        self._warp_template = (B.WarpTemplate(self.mj_model, self.mjx_model)
+                               if self.cfg.impl == "warp" else None)
         self.frame = F.Frame.from_model(self.mj_model)
         self.n_substeps = substeps(self.cfg, self.mj_model)
         self._box_geom = scene.obstacle_geom_id(self.mj_model)
@@ -106,7 +107,7 @@ class LocustEnv(Env):
         if tasks is None:  # as reset() splits its key
             k = jax.vmap(jax.random.split)(keys)
             keys, tasks = k[:, 1], jax.vmap(episode.choose_task, in_axes=(0, None))(k[:, 0], self.cfg)
-        fresh = self._template.batch(keys.shape[0])
+        fresh = self._warp_template.batch(keys.shape[0])
         start = jax.vmap(self._start)(keys, tasks, fresh.mocap_pos)
         return start.replace(data=fresh.replace(**start.data))
 
@@ -125,7 +126,7 @@ class LocustEnv(Env):
                                     length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos), axis=1) & jnp.all(jnp.isfinite(data.qvel), axis=1)
         data = B.select(finite, data, state.data)
-        touch = B.batch_touching(data, action.shape[0], self.frame)
+        touch = B.warp_touching(data, action.shape[0], self.frame)
         return jax.vmap(self._finish)(state, data.qpos, data.qvel, touch, action,
                                       jnp.sum(energy, axis=0), finite).replace(data=data)
 

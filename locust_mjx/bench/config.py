@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from locust_mjx.constants import MJX_IMPLS
+
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
                   "xla_flags", "backend", "backend_train"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
@@ -13,7 +15,7 @@ SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "
 # sac_variants and xla_flags compile a training epoch per variant, and the backend sections' Warp
 # needs an NVIDIA GPU and warp-lang: asked for by name only
 DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-4]
-IMPLS = ("jax", "warp")
+IMPLS = MJX_IMPLS
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bf16", "num_envs=8192"]
 # MJX's documentation suggests the first on NVIDIA GPUs; the second reorders the schedule to hide
