@@ -25,7 +25,7 @@ from mujoco import mjx
 from locust_mjx import constants as C
 from locust_mjx import scene
 from locust_mjx.batch import make_one, shared_leaves, vmap_over
-from locust_mjx.bench.common import aot_compile, best_seconds
+from locust_mjx.bench.common import aot_compile, best_seconds, impl_rows
 from locust_mjx.robot import loop_gaps
 from locust_mjx.scripted import run_scripted_jump
 
@@ -147,15 +147,5 @@ def print_row(r: dict) -> None:
 def backend_section(impls: list[str], n_envs: int, steps: int, repeats: int) -> list[dict]:
     model = scene.load_model()
     rec = record_jump(model)
-    rows = [backend_row(model, rec, impls[0], n_envs, steps, repeats)]  # the reference: raises
-    print_row(rows[0])
-    for impl in impls[1:]:
-        try:
-            rows.append(backend_row(model, rec, impl, n_envs, steps, repeats))
-        except Exception as err:  # noqa: BLE001  (a back end that fails is an answer: say why)
-            rows.append({"impl": impl, "failed": f"{type(err).__name__}: {err}"})
-        print_row(rows[-1])
-    for r in rows:
-        r["speed_vs_first"] = (r["physics_steps_per_s"] / rows[0]["physics_steps_per_s"]
-                               if "failed" not in r else None)
-    return rows
+    return impl_rows(impls, lambda impl: backend_row(model, rec, impl, n_envs, steps, repeats),
+                     print_row, {"speed_vs_first": "physics_steps_per_s"})

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from locust_mjx.bench.common import impl_rows
 from locust_mjx.bench.env_rates import mjx_row
 from locust_mjx.bench.sac_rates import sac_section
 from locust_mjx.env import LocustEnv
@@ -39,17 +40,6 @@ def print_row(r: dict) -> None:
 
 def backend_train_section(train: TrainConfig, impls: list[str], env_steps: int, repeats: int,
                           sac_repeats: int) -> list[dict]:
-    rows = [impl_row(train, impls[0], env_steps, repeats, sac_repeats)]  # the reference: raises
-    print_row(rows[0])
-    for impl in impls[1:]:
-        try:
-            rows.append(impl_row(train, impl, env_steps, repeats, sac_repeats))
-        except Exception as err:  # noqa: BLE001  (a back end that fails is an answer: say why)
-            rows.append({"impl": impl, "failed": f"{type(err).__name__}: {err}"})
-        print_row(rows[-1])
-    for r in rows:
-        ok = "failed" not in r
-        r["env_speed_vs_first"] = r["env_steps_per_s"] / rows[0]["env_steps_per_s"] if ok else None
-        r["train_speed_vs_first"] = (r["train_env_steps_per_s"] / rows[0]["train_env_steps_per_s"]
-                                     if ok else None)
-    return rows
+    return impl_rows(impls, lambda impl: impl_row(train, impl, env_steps, repeats, sac_repeats),
+                     print_row, {"env_speed_vs_first": "env_steps_per_s",
+                                 "train_speed_vs_first": "train_env_steps_per_s"})

@@ -29,6 +29,26 @@ def best_seconds(call: Callable[[], object], repeats: int) -> float:
     return float(best)
 
 
+def impl_rows(impls: list[str], row: Callable[[str], dict], show: Callable[[dict], None],
+              ratios: dict[str, str]) -> list[dict]:
+    """``row(impl)`` for each MJX implementation, each printed by ``show`` as it comes. The
+    first is the reference: its failure raises. A later one that fails (e.g. Warp without
+    warp-lang) is a row ``{"impl", "failed"}`` that says why. Each ``ratios`` entry (output key:
+    rate key) is a row's rate over the first's, None for a failed row."""
+    rows = [row(impls[0])]
+    show(rows[0])
+    for impl in impls[1:]:
+        try:
+            rows.append(row(impl))
+        except Exception as err:  # noqa: BLE001  (a back end that fails is an answer: say why)
+            rows.append({"impl": impl, "failed": f"{type(err).__name__}: {err}"})
+        show(rows[-1])
+    for r in rows:
+        for out, rate in ratios.items():
+            r[out] = r[rate] / rows[0][rate] if "failed" not in r else None
+    return rows
+
+
 def bytes_in_use() -> int | None:
     """Bytes the first device's allocator holds, where the backend reports it (GPU, not CPU)."""
     stats = jax.devices()[0].memory_stats()
