@@ -77,19 +77,19 @@ def batch_tasks():
 
 
 def open_loop(env: LocustEnv, steps: int):
-    """qpos, observations and contact flags of a batch (one env per task) driven by the same
+    """qpos, observations and stages of a batch (one env per task) driven by the same
     open-loop actions, after a hold of 20 steps."""
     keys = jax.random.split(jax.random.PRNGKey(0), len(TASKS))
     state = jax.jit(env.batch_reset)(keys, batch_tasks())
     step = jax.jit(env.batch_step)
     t = jnp.arange(steps)[:, None] * 0.1 + jnp.arange(9)[None, :]
-    qpos, obs, feet = [], [], []
+    qpos, obs, stages = [], [], []
     for action in 0.5 * jnp.sin(t):
         state = step(state, jnp.broadcast_to(action, (len(TASKS), 9)))
         qpos.append(np.asarray(state.data.qpos))
         obs.append(np.asarray(state.obs))
-        feet.append(np.asarray(state.metrics["stage"]))
-    return np.array(qpos), np.array(obs), np.array(feet)
+        stages.append(np.asarray(state.metrics["stage"]))
+    return np.array(qpos), np.array(obs), np.array(stages)
 
 
 def test_jax_batch_is_the_vmapped_env():
