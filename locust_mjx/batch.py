@@ -38,6 +38,20 @@ def require_impl(impl: str) -> None:
                               "back end is meant for NVIDIA GPUs): " + str(err)) from err
 
 
+def put_model(model: mujoco.MjModel, impl: str):
+    """The MJX model for ``impl``. Warp prints a warning from every step whose solver stops at
+    its iteration cap; the scene's solver caps are a measured choice (xml/locust.xml, held to
+    CPU MuJoCo by the tests) at which JAX stops silently, so those two warnings are switched
+    off and Warp's buffer overflow warnings stay on."""
+    mx = mjx.put_model(model, impl=impl)
+    if impl != "warp":
+        return mx
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType  # noqa: PLC0415  (Warp only)
+    opt = mx.opt._impl  # noqa: SLF001  (Warp's own options are only on the impl)
+    quiet = opt.warn_overflow & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    return mx.replace(opt=mx.opt.replace(_impl=opt.replace(warn_overflow=quiet)))
+
+
 def warp_rows(model: mujoco.MjModel) -> int:
     """Constraint rows one world may need: 3 per connect, 4 per pyramidal contact, 1 per
     limited joint (all at once, an upper bound)."""

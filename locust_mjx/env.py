@@ -53,7 +53,7 @@ class LocustEnv(Env):
         self.cfg = config or EnvConfig()
         B.require_impl(self.cfg.impl)
         self.mj_model = scene.load_model(scene_xml)
-        self.mjx_model = mjx.put_model(self.mj_model, impl=self.cfg.impl)
+        self.mjx_model = B.put_model(self.mj_model, self.cfg.impl)
         self._warp_template = (B.WarpTemplate(self.mj_model, self.mjx_model)
                                if self.cfg.impl == "warp" else None)
         self.frame = F.Frame.from_model(self.mj_model)

@@ -108,16 +108,27 @@ def warp():
     return pytest.importorskip("warp")
 
 
-def test_warp_env_steps_as_the_jax_env(warp):
+def test_warp_env_steps_as_the_jax_env(warp, capfd):
     """Under the hold the robot rests on its feet: both back ends agree closely; afterwards the
-    open-loop push takes both off the ground and they part slowly (different solvers)."""
+    open-loop push takes both off the ground and they part slowly (different solvers). Warp
+    prints nothing about the solver caps the scene chose (it would, every step, by default)."""
     cfg = EnvConfig(hold_steps=20)
     jq, jo, js = open_loop(LocustEnv(cfg), 30)
+    capfd.readouterr()
     wq, wo, ws = open_loop(LocustEnv(EnvConfig(hold_steps=20, impl="warp")), 30)
+    assert "iterations limit" not in capfd.readouterr().out
     assert np.abs(jq[:20] - wq[:20]).max() < 1e-4
     assert np.abs(jq - wq).max() < 5e-3
     np.testing.assert_array_equal(js, ws)  # the same stages, from each env's own contacts
     assert np.all(np.isfinite(wo))
+
+
+def test_warp_keeps_its_overflow_warnings_but_the_solver_caps(warp):
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType  # noqa: PLC0415
+
+    flags = OverflowType(LocustEnv(EnvConfig(impl="warp")).mjx_model.opt._impl.warn_overflow)  # noqa: SLF001
+    assert OverflowType.NARROWPHASE in flags and OverflowType.NJMAX_NNZ in flags
+    assert OverflowType.ITERATIONS not in flags and OverflowType.LS_ITERATIONS not in flags
 
 
 def test_training_on_warp_refuses_what_splits_the_batch_itself():

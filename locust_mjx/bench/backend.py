@@ -24,7 +24,7 @@ from mujoco import mjx
 
 from locust_mjx import constants as C
 from locust_mjx import scene
-from locust_mjx.batch import make_one, shared_leaves, vmap_over
+from locust_mjx.batch import make_one, put_model, shared_leaves, vmap_over
 from locust_mjx.bench.common import aot_compile, best_seconds, impl_rows
 from locust_mjx.robot import loop_gaps
 from locust_mjx.scripted import run_scripted_jump
@@ -62,7 +62,7 @@ def record_jump(model: mujoco.MjModel) -> Recording:
 def put(model: mujoco.MjModel, impl: str, worlds: int = 1):
     """(mjx.Model, one mjx.Data at ``home``) for ``impl``, sized for ``worlds`` envs (Warp's
     contact buffer is shared by the batch)."""
-    mx = mjx.put_model(model, impl=impl)
+    mx = put_model(model, impl)
     data = make_one(model, mx, impl, worlds)
     home = model.key(C.HOME_KEY).id
     return mx, data.replace(qpos=jnp.asarray(model.key_qpos[home], jnp.float32))
