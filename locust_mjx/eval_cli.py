@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -13,7 +14,7 @@ import tyro
 
 from locust_mjx import plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
-from locust_mjx.evaluation import grid_tasks, run_grid, summarize
+from locust_mjx.evaluation import env_config_of, grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.tasks import FixedTask
 
@@ -40,6 +41,9 @@ class EvalConfig:
     """seed of the first noisy start (seeds first_seed .. first_seed+seeds-1): starts apart from
     the shipped tables' 0, 1, ..., e.g. to choose between policies on episodes the reported table
     does not hold"""
+    hold_steps: int | None = None
+    """control steps at the start in which the hold PD drives the joints to the home crouch
+    before the policy acts (default: the policy's own, from the env config it was trained with)"""
     aim: bool = False
     """show the policy targets moved by its directory's aim.json, an aim correction fitted by
     python -m locust_mjx.aim; landings are measured from the real targets"""
@@ -93,7 +97,10 @@ def run(cfg: EvalConfig) -> int:
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')}, "
                   f"{axes})")
             warn_seed_overlap(aim, cfg.seed_range)
-        episodes = run_grid(policy, tasks, cfg.seeds, aim=aim, first_seed=cfg.first_seed)
+        env_cfg = env_config_of(policy)
+        if cfg.hold_steps is not None:
+            env_cfg = dataclasses.replace(env_cfg, hold_steps=cfg.hold_steps)  # checks the range
+        episodes = run_grid(policy, tasks, cfg.seeds, env_cfg, aim=aim, first_seed=cfg.first_seed)
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
@@ -112,7 +119,8 @@ def run(cfg: EvalConfig) -> int:
     write_outputs(cfg, episodes)
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
-        cfg.json.write_text(json.dumps({"policy": str(cfg.path), "summary": summary,
+        cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
+                                        "summary": summary,
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
     return 0

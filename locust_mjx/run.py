@@ -32,6 +32,8 @@ from locust_mjx.training import Trainer, evaluate
 CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
 # the policy of the best in-training evaluation so far, beside the latest one in policy/
 BEST_DIR = "policy-best"
+# the policies of the run's keep_top best evaluations, one directory each, named by env steps
+TOP_DIR = "policy-top"
 BEST_KEYS = ("epoch", "env_steps", "eval/tasks_at_target", "eval/worst_task_error_cm",
              "eval/landing_error_cm", "eval/max_landing_error_cm", "eval/flips", "eval/nonfinite")
 
@@ -55,6 +57,22 @@ def best_so_far(run_dir: Path) -> tuple[float, float] | None:
     except (ValueError, KeyError, TypeError) as err:
         raise ValueError(f"{path} is corrupt or has no 'selected' block ({err!r}): move "
                          f"{path.parent} aside to let this run choose its best policy again") from err
+
+
+def read_top(run_dir: Path) -> dict[str, tuple[float, float]]:
+    """The score of each policy kept in the run's ``policy-top/``, by directory name."""
+    top = run_dir / TOP_DIR
+    scores = {}
+    for path in sorted(top.glob("*/policy.json")) if top.is_dir() else ():
+        if not path.parent.name.isdigit():  # a .tmp or .old left by a run killed mid-write
+            continue
+        try:
+            scores[path.parent.name] = eval_score(json.loads(path.read_text())["selected"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise ValueError(f"{path} is corrupt or has no 'selected' block ({err!r}): move "
+                             f"{path.parent} aside to let this run keep its top policies "
+                             "again") from err
+    return scores
 
 
 def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
@@ -212,6 +230,7 @@ class Run:
         cfg, t_start = self.cfg, time.perf_counter()
         # read before any training, so that a damaged policy-best/ stops a resume at once
         self._best = best_so_far(self.run_dir) if self.main_process else None
+        self._top = read_top(self.run_dir) if self.main_process else {}
         carry, epoch, wall_before, restored = self._start()
         # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
         # or not) trains at least one epoch
@@ -243,6 +262,7 @@ class Run:
                     metrics.update(self.evaluate(carry))
                     if self.main_process:
                         self.keep_if_best(carry, metrics)
+                        self.keep_if_top(carry, metrics)
                 if epoch % cfg.checkpoint_every == 0 or last:
                     self.checkpoints.save(epoch, self.trainer.to_saved(carry))
                     if self.main_process:
@@ -283,6 +303,37 @@ class Run:
         return export_policy(self.run_dir / directory, carry.sac.params.actor, carry.sac.normalizer,
                              self.net, to_json(self.cfg.env), selected)
 
+    def _export_swapped(self, carry, directory: Path, metrics: dict) -> None:
+        """Export beside ``directory`` and swap it in, so that a run killed mid-write keeps a
+        complete policy there."""
+        tmp, old = (directory.with_name(directory.name + ext) for ext in (".tmp", ".old"))
+        for leftover in (tmp, old):
+            shutil.rmtree(leftover, ignore_errors=True)
+        self.export(carry, str(tmp.relative_to(self.run_dir)), {k: metrics[k] for k in BEST_KEYS})
+        if directory.exists():
+            directory.rename(old)
+        tmp.rename(directory)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def keep_if_top(self, carry, metrics: dict) -> None:
+        """Keep this evaluation's policy in ``policy-top/<env steps>/`` while it ranks among the
+        run's ``keep_top`` best (a tie with the worst kept one leaves the earlier one), and drop
+        the one it pushes out."""
+        score = eval_score(metrics)
+        n = self.cfg.keep_top
+        if n == 0 or score[0] == -math.inf:
+            return
+        name = f"{int(metrics['env_steps']):012d}"
+        others = {k: v for k, v in self._top.items() if k != name}
+        if len(others) >= n and score <= min(others.values()):
+            return
+        self._export_swapped(carry, self.run_dir / TOP_DIR / name, metrics)
+        self._top = {**others, name: score}
+        while len(self._top) > n:
+            worst = min(self._top, key=self._top.get)
+            shutil.rmtree(self.run_dir / TOP_DIR / worst)
+            del self._top[worst]
+
     def keep_if_best(self, carry, metrics: dict) -> None:
         """Export to ``policy-best/`` when this evaluation beats every earlier one of the run.
 
@@ -293,15 +344,7 @@ class Run:
         score = eval_score(metrics)
         if score[0] == -math.inf or (self._best is not None and score <= self._best):
             return
-        best, tmp, old = (self.run_dir / name for name in (BEST_DIR, BEST_DIR + ".tmp",
-                                                           BEST_DIR + ".old"))
-        for leftover in (tmp, old):
-            shutil.rmtree(leftover, ignore_errors=True)
-        self.export(carry, tmp.name, {k: metrics[k] for k in BEST_KEYS})
-        if best.exists():
-            best.rename(old)
-        tmp.rename(best)
-        shutil.rmtree(old, ignore_errors=True)
+        self._export_swapped(carry, self.run_dir / BEST_DIR, metrics)
         self._best = score
 
     def _log(self, writer, log, metrics: dict) -> None:

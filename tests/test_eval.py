@@ -313,3 +313,23 @@ def test_an_episodes_torques_are_what_the_motors_got_during_a_hold():
     for k in range(2):
         np.testing.assert_allclose(torque[k], scripted.hold_action(*seen[k], fr.q_home) * fr.gear)
     np.testing.assert_allclose(torque[2:], np.broadcast_to(0.5 * fr.gear, (2, 9)))
+
+
+def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
+    """--hold-steps N: for the first N steps the motors get the hold PD whatever the policy, so
+    two different policies (trained with no hold and with a 20-step one) give the same first N
+    steps to the digit, and part after; a hold as long as the episode is refused by name."""
+    from locust_mjx.eval_cli import EvalConfig, run
+
+    grid = {"types": ("down",), "distances": (0.4,), "seeds": 1, "hold_steps": 40}
+    rows = []
+    for name in ("gpu_all_150m/policy", "gpu_hold20_300m/policy-best"):
+        out = tmp_path / name.replace("/", "_")
+        assert run(EvalConfig(ROOT / "results" / name, **grid, csv=out, json=out / "e.json")) == 0
+        assert json.loads((out / "e.json").read_text())["hold_steps"] == 40
+        rows.append(np.loadtxt(out / "down_d0.40_h0.06_s0.csv", delimiter=",", skiprows=1))
+    np.testing.assert_array_equal(rows[0][:40], rows[1][:40])
+    assert not np.array_equal(rows[0][40:45], rows[1][40:45])
+    capsys.readouterr()
+    assert run(EvalConfig(ROOT / "results" / "gpu_all_150m" / "policy", **{**grid, "hold_steps": 150})) == 2
+    assert "hold_steps = 150" in capsys.readouterr().err

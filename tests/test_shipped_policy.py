@@ -151,3 +151,27 @@ def test_meets_target_by_hand():
     assert analysis.meets_target(row)
     for change in ({"mean_error_pct": 3.0}, {"max_error_cm": 3.0}, {"flips": 1}, {"hits": 1}):
         assert not analysis.meets_target({**row, **change}), change
+
+
+@pytest.mark.timeout(600)
+def test_pick_ranks_the_shipped_policy_above_the_runs_last_one(tmp_path):
+    """python -m locust_mjx.pick on the shipped run's two policies, on two rows where the stored
+    tables part them (the last policy lands 6.29 cm off at over 70 cm, seed 1, and hits the
+    platform at up 70 cm, seed 0): each row's mean error is the stored episodes' mean, and the
+    best-evaluated policy comes first."""
+    out = tmp_path / "pick.json"
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.pick", str(SHIPPED), "--types", "over",
+                           "up", "--distances", "0.7", "--seeds", "2", "--first-seed", "0",
+                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600, env=user_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ranking = json.loads(out.read_text())["ranking"]
+    assert [Path(c["path"]).name for c in ranking] == ["policy-best", "policy"]
+    for cand, stored in zip(ranking, ("eval.json", "eval_latest.json"), strict=True):
+        episodes = shipped_eval(stored)["episodes"]
+        for row in cand["rows"]:
+            errors = [e["error_cm"] for e in episodes if e["seed"] < 2
+                      and (e["task"]["kind"], e["task"]["distance"]) == (row["type"], 0.7)]
+            assert row["mean_error_cm"] == pytest.approx(sum(errors) / 2, abs=ERROR_TOLERANCE_CM)
+    assert ranking[0]["rows_at_target"] > ranking[1]["rows_at_target"] == 0
+    assert sum(r["hits"] for r in ranking[1]["rows"]) >= 1

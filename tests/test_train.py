@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import jax
@@ -11,7 +12,7 @@ import pytest
 
 from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.policy import Policy, PolicyError
-from locust_mjx.run import BEST_KEYS, Run, eval_score, prepare_run_dir
+from locust_mjx.run import BEST_KEYS, Run, eval_score, prepare_run_dir, read_top
 from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
 
 
@@ -49,7 +50,7 @@ def test_smoke_preset_end_to_end(smoke_run):
 def test_resume_continues_exactly(tmp_path):
     straight = Run(tiny(tmp_path / "a", 3))
     straight.train()
-    resumed = Run(tiny(tmp_path / "b", 2))
+    resumed = Run(tiny(tmp_path / "b", 2, keep_top=2))
     resumed.train()
     # as if killed after logging epoch 3 but before its checkpoint: that row is set aside
     log = tmp_path / "b" / "metrics.jsonl"
@@ -68,6 +69,7 @@ def test_resume_continues_exactly(tmp_path):
     assert [r["epoch"] for r in evals] == [2, 3]
     best_json = tmp_path / "b" / "policy-best" / "policy.json"
     assert json.loads(best_json.read_text())["selected"]["epoch"] == max(evals, key=eval_score)["epoch"]
+    check_policy_top_keeps_the_best_evaluations(again, evals)
     check_policy_best_is_kept_only_for_a_better_evaluation(again, best_json)
     like = straight.trainer.init(jax.random.PRNGKey(0))
     a = Checkpointer(tmp_path / "a" / "checkpoints").restore(like)
@@ -77,6 +79,37 @@ def test_resume_continues_exactly(tmp_path):
     for x, y in zip(jax.tree.leaves(a.sac), jax.tree.leaves(b.sac), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     np.testing.assert_array_equal(np.asarray(a.buffer.data.obs), np.asarray(b.buffer.data.obs))
+
+
+def check_policy_top_keeps_the_best_evaluations(run: Run, evals: list[dict]):
+    top = run.run_dir / "policy-top"
+
+    def kept():
+        assert run._top == read_top(run.run_dir)  # what the run holds is what is on disk
+        return sorted(p.name for p in top.iterdir())
+
+    # keep_top 2: both evaluations, one from before the resume (read back from disk)
+    assert kept() == [f"{r['env_steps']:012d}" for r in evals]
+    carry = run.trainer.init(jax.random.PRNGKey(0))
+    fake = {k: 0.0 for k in BEST_KEYS}
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9, "eval/worst_task_error_cm": 1e9})
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 1, "eval/tasks_at_target": 12.0,
+                            "eval/nonfinite": 1.0})
+    assert kept() == [f"{r['env_steps']:012d}" for r in evals]  # worse, diverged: not kept
+    better = max(evals, key=eval_score)  # the better of the two stays
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 2, "eval/tasks_at_target": 12.0,
+                            "eval/worst_task_error_cm": 0.5})
+    assert kept() == sorted([f"{better['env_steps']:012d}", f"{10**9 + 2:012d}"])
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 3, "eval/tasks_at_target": 12.0,
+                            "eval/worst_task_error_cm": 0.4})
+    assert kept() == [f"{10**9 + 2:012d}", f"{10**9 + 3:012d}"]
+    selected = json.loads((top / f"{10**9 + 3:012d}" / "policy.json").read_text())["selected"]
+    assert selected["eval/worst_task_error_cm"] == 0.4
+    assert Policy(top / f"{10**9 + 3:012d}")(np.zeros((1, 62), np.float32)).shape == (1, 9)
+    (top / f"{10**9 + 2:012d}" / "policy.json").write_text("{")
+    with pytest.raises(ValueError, match=f"{10**9 + 2:012d}/policy.json is corrupt"):
+        read_top(run.run_dir)
+    shutil.rmtree(top)
 
 
 def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: Path):

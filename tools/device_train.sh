@@ -15,8 +15,9 @@
 # A RUN_DIR that holds a run is resumed; otherwise a new run starts there with the arguments
 # (e.g. `gpu --warm-start results/x --total-env-steps 200000000`). What is needed to go on
 # elsewhere comes back under $OUT as run.tgz: the latest and the best-evaluated policy (policy/,
-# policy-best/), the learner snapshot (agent/), metrics.jsonl and config.json; beside it card.txt
-# and the log's last lines. The 2 GB checkpoint stays on the machine for a --resume in the next call.
+# policy-best/), the keep_top best-evaluated ones (policy-top/, the gpu preset's 5), the learner
+# snapshot (agent/), metrics.jsonl and config.json; beside it card.txt and the log's last lines.
+# The 2 GB checkpoint stays on the machine for a --resume in the next call.
 set -euo pipefail
 LIMIT_BYTES=64000000
 if [ "${1:-}" = pack ]; then
@@ -76,7 +77,7 @@ status=0
 python3 train.py "${args[@]}" --time-limit-min "$minutes" > /tmp/train.log 2>&1 || status=$?
 { tr '\r' '\n' < /tmp/train.log | grep -v '^ *$' || true; } | tail -20 > "$out/train.log"
 keep=()
-for f in policy policy-best agent metrics.jsonl config.json; do
+for f in policy policy-best policy-top agent metrics.jsonl config.json; do
     if [ -e "$run_dir/$f" ]; then keep+=("$f"); fi
 done
 if [ ${#keep[@]} -gt 0 ]; then

@@ -1,0 +1,145 @@
+"""Choose among a run's kept policies in CPU MuJoCo.
+
+The in-training evaluation ranks policies on a few noisy MJX starts per task, and its ranking
+moves a lot from one evaluation to the next (docs/results.md). This replays every candidate
+(a run's ``policy-best/``, ``policy/`` and ``policy-top/*``, or exported policy directories)
+on the same grid and the same starts in the CPU MuJoCo twin, and ranks them by the rows at the
+accuracy target, then by the mean landing error. Its default starts (seeds 2000 and on) are
+none of the reported tables' (0-9, 500-509) or the aim fits' (1000-1095), so that the policy
+picked here is then measured on episodes the pick did not see.
+
+    python -m locust_mjx.pick runs/x --types over down up --distances 0.4 0.5 0.6 0.7
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import tyro
+
+from locust_mjx.evaluation import grid_tasks, run_grid, summarize
+from locust_mjx.metrics import at_target
+from locust_mjx.policy import JSON_NAME, Policy, PolicyError
+from locust_mjx.run import BEST_DIR, TOP_DIR
+
+
+@dataclass
+class PickConfig:
+    paths: Annotated[tuple[Path, ...], tyro.conf.Positional]
+    """run directories (their policy-best/, policy/ and policy-top/*) or exported policies"""
+    types: tuple[str, ...] = ("over", "down", "up")
+    """task types: flat, over, down, up"""
+    distances: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7)
+    """target distances, m"""
+    heights: tuple[float, ...] = (0.06,)
+    """obstacle / platform heights, m"""
+    seeds: int = 10
+    """noisy initial states per task"""
+    first_seed: int = 2000
+    """seed of the first start: apart from the reported tables' and the aim fits' by default"""
+    json: Path | None = None
+    """write each candidate's rows and the ranking here"""
+    overwrite: bool = False
+    """allow replacing an existing --json file"""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    path: Path
+    rows: list[dict]  # summarize()'s rows, each with "at_target"
+
+    @property
+    def at_target(self) -> int:
+        return sum(r["at_target"] for r in self.rows)
+
+    @property
+    def mean_error_cm(self) -> float:
+        return float(np.mean([r["mean_error_cm"] for r in self.rows]))
+
+    def rank_key(self) -> tuple[int, float]:
+        """Larger is better: more rows at the target, then a smaller mean landing error."""
+        return self.at_target, -self.mean_error_cm
+
+    def to_dict(self) -> dict:
+        return {"path": str(self.path), "rows_at_target": self.at_target,
+                "mean_error_cm": self.mean_error_cm, "rows": self.rows}
+
+
+def candidates(path: Path) -> list[Path]:
+    """The exported policies under ``path``: itself, or a run directory's kept ones."""
+    if (path / JSON_NAME).is_file():
+        return [path]
+    kept = [path / BEST_DIR, path / "policy"]
+    top = path / TOP_DIR
+    if top.is_dir():  # a run killed mid-write may leave a .tmp or .old beside them: not kept
+        kept += sorted(p for p in top.iterdir() if p.name.isdigit())
+    found = [p for p in kept if (p / JSON_NAME).is_file()]
+    if not found:
+        raise PolicyError(f"{path}: no exported policy there, and no {BEST_DIR}/, policy/ or "
+                          f"{TOP_DIR}/* in it")
+    return found
+
+
+def measure(path: Path, tasks, cfg: PickConfig) -> Candidate:
+    rows = summarize(run_grid(Policy(path), tasks, cfg.seeds, first_seed=cfg.first_seed))
+    for r in rows:
+        r["at_target"] = bool(at_target(r["mean_error_pct"] / 100, r["max_error_cm"] / 100,
+                                        r["flips"], r["hits"]))
+    return Candidate(path, rows)
+
+
+def ranked(found: list[Candidate]) -> list[Candidate]:
+    """Best first; a tie keeps the order the candidates were given in."""
+    return sorted(found, key=Candidate.rank_key, reverse=True)
+
+
+def print_ranking(order: list[Candidate], n_rows: int) -> None:
+    print(f"{'rank':>4} {'at target':>9} {'mean cm':>8} {'worst row cm':>12} {'max cm':>7} "
+          f"{'flips':>5} {'hits':>4}  policy")
+    for i, c in enumerate(order, 1):
+        worst = max(r["mean_error_cm"] for r in c.rows)
+        largest = max(r["max_error_cm"] for r in c.rows)
+        flips, hits = (sum(r[k] for r in c.rows) for k in ("flips", "hits"))
+        print(f"{i:>4} {c.at_target:>4} / {n_rows:<2} {c.mean_error_cm:>8.2f} {worst:>12.2f} "
+              f"{largest:>7.2f} {flips:>5} {hits:>4}  {c.path}")
+
+
+def run(cfg: PickConfig) -> int:
+    if cfg.json is not None and cfg.json.exists() and not cfg.overwrite:
+        print(f"pick: {cfg.json} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    try:
+        if cfg.seeds < 1 or cfg.first_seed < 0:
+            raise ValueError(f"--seeds {cfg.seeds} --first-seed {cfg.first_seed}: give at least "
+                             "one seed, the first one 0 or more")
+        paths = [p for path in cfg.paths for p in candidates(path)]
+        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,), (0.2,))
+        if not tasks:
+            raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
+        order = ranked([measure(p, tasks, cfg) for p in paths])
+    except (PolicyError, ValueError) as err:
+        print(f"pick: {err}", file=sys.stderr)
+        return 2
+    print_ranking(order, len(tasks))
+    if cfg.json is not None:
+        cfg.json.parent.mkdir(parents=True, exist_ok=True)
+        seeds = [cfg.first_seed, cfg.first_seed + cfg.seeds - 1]
+        cfg.json.write_text(json.dumps({"seeds": seeds, "ranking": [c.to_dict() for c in order]},
+                                       indent=2))
+    return 0
+
+
+def main(argv=None) -> int:
+    from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
+
+    configure_cpu_runtime()
+    return run(tyro.cli(PickConfig, args=argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,39 @@
+"""locust_mjx.pick's ranking and its candidates, on hand-made rows and directories (the replay
+itself is checked against the shipped tables in test_shipped_policy.py)."""
+
+from pathlib import Path
+
+import pytest
+
+from locust_mjx.pick import Candidate, candidates, ranked
+from locust_mjx.policy import PolicyError
+
+
+def cand(name: str, *rows: tuple[bool, float]) -> Candidate:
+    return Candidate(Path(name), [{"at_target": ok, "mean_error_cm": e} for ok, e in rows])
+
+
+def test_more_rows_at_target_rank_first_then_the_smaller_mean_error():
+    a = cand("a", (True, 2.0), (False, 2.0))  # 1 row, 2.0 cm
+    b = cand("b", (True, 1.0), (True, 2.9))  # 2 rows, 1.95 cm
+    c = cand("c", (True, 0.5), (False, 0.5))  # 1 row, 0.5 cm
+    d = cand("d", (True, 2.5), (False, 1.5))  # 1 row, 2.0 cm: ties with a, given after it
+    assert [x.path.name for x in ranked([a, b, c, d])] == ["b", "c", "a", "d"]
+    assert b.to_dict()["rows_at_target"] == 2 and b.to_dict()["mean_error_cm"] == pytest.approx(1.95)
+
+
+def touch_policy(path: Path) -> Path:
+    path.mkdir(parents=True)
+    (path / "policy.json").write_text("{}")
+    return path
+
+
+def test_a_run_directory_offers_its_kept_policies(tmp_path):
+    run = tmp_path / "run"
+    best, last = touch_policy(run / "policy-best"), touch_policy(run / "policy")
+    top = [touch_policy(run / "policy-top" / f"{n:012d}") for n in (4_000_000, 2_000_000)]
+    touch_policy(run / "policy-top" / "000006000000.tmp")  # left by a killed run: not a candidate
+    assert candidates(run) == [best, last, top[1], top[0]]
+    assert candidates(best) == [best]  # an exported policy is its own candidate
+    with pytest.raises(PolicyError, match="no exported policy there"):
+        candidates(tmp_path / "empty")
