@@ -63,3 +63,31 @@ def test_yaw_slope_of_a_kept_heading_error():
     assert slope == pytest.approx(0.5, abs=1e-9)
     yaws = np.concatenate([2 * np.arctan2(s[:, 6], s[:, 3]) for s, _ in per_task])
     assert yaw_sd == pytest.approx(np.concatenate([y - y.mean() for y in np.split(yaws, 2)]).std())
+
+
+def test_the_initial_state_is_the_one_the_policy_first_acts_on():
+    """With a hold, the state the policy's first real action sees (its call number hold_steps,
+    after that many held steps), not the reset's."""
+    from types import SimpleNamespace
+
+    from locust_mjx import evaluation
+    from locust_mjx.config import EnvConfig
+    from locust_mjx.cpu_env import CpuLocustEnv
+    from locust_mjx.features import OBS_SIZE
+
+    task = FixedTask("down", 0.5)
+    seen = []
+
+    def policy(obs):
+        seen.append(np.asarray(obs).copy())
+        return np.full(9, 0.3)
+
+    policy.net = SimpleNamespace(obs_size=OBS_SIZE)
+    for hold in (0, 3):
+        twin = CpuLocustEnv(EnvConfig(hold_steps=hold, episode_seconds=0.06))
+        seen.clear()
+        evaluation.run_episode(twin, policy, task, seed=4)
+        state = ms.initial_state(twin, task, seed=4)
+        np.testing.assert_array_equal(state[:ms.N_OBS_HEAD], seen[hold][:ms.N_OBS_HEAD])
+        assert not np.array_equal(state[:ms.N_OBS_HEAD], seen[hold + 1][:ms.N_OBS_HEAD])
+        np.testing.assert_array_equal(state[ms.N_OBS_HEAD:], twin.info["start_pos"][:2])

@@ -1,11 +1,15 @@
 """How much of a policy's landing scatter its initial state predicts, in CPU MuJoCo.
 
+The initial state is the one the policy first acts on: the noisy reset, or, for a policy trained
+with a hold (EnvConfig.hold_steps), the state at the hold's end.
+
 Runs eval.py's episodes (optionally with an aim correction) on two disjoint sets of seeds, fits a
 ridge regression of each task-centred miss (along x, across) on the task-centred initial state
 (the start's x, y offset, the attitude, velocities, joint angles and speeds, each also times the
 target distance, so that a sensitivity may grow with it) over the first set, and reports the
 share of the second set's variance it explains (R^2 on unseen starts), with the slope of the
-sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected).
+sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected),
+and the largest initial yaws with their sideways misses.
 The episodes are deterministic, so each landing is a function of its initial state; a high R^2
 would mean a correction computed linearly from that state could remove the scatter, a low one
 that it cannot (the landing depends on the start in a way no linear map captures).
@@ -39,7 +43,13 @@ N_STATE = N_OBS_HEAD + 2
 
 
 def initial_state(twin: CpuLocustEnv, task: FixedTask, seed: int) -> np.ndarray:
-    obs = np.asarray(twin.reset(jax.random.PRNGKey(seed), task.to_task()))
+    """The state the policy first acts on: after the reset, and after the env's hold where it
+    has one (the hold PD drives the joints then, whatever the action, and the noisy start
+    settles, turning the body by a few degrees on some starts: docs/results.md)."""
+    obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
+    for _ in range(twin.cfg.hold_steps):
+        obs, *_ = twin.step(np.zeros(9))
+    obs = np.asarray(obs)
     return np.concatenate([obs[:N_OBS_HEAD], np.asarray(twin.info["start_pos"])[:2]])
 
 
@@ -93,6 +103,18 @@ def yaw_slope(per_task, tasks) -> tuple[float, float]:
     return float(lever @ side / (lever @ lever)), float(np.concatenate(yaws).std())
 
 
+def largest_yaws(per_task, tasks, first_seed: int, count: int = 5) -> list[tuple]:
+    """The starts whose initial yaw is farthest from their task's mean: (task, seed, yaw in
+    degrees, sideways miss in cm), largest first."""
+    start = F.slot_start("quat")
+    rows = []
+    for task, (states, misses) in zip(tasks, per_task, strict=True):
+        yaw = np.degrees(F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2])
+        rows += [(task, first_seed + i, yaw[i], 100 * misses[i, 1], abs(yaw[i] - yaw.mean()))
+                 for i in range(len(yaw))]
+    return [r[:4] for r in sorted(rows, key=lambda r: -r[4])[:count]]
+
+
 def main() -> None:
     top = argparse.ArgumentParser(description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -128,6 +150,10 @@ def main() -> None:
     slope, yaw_sd = yaw_slope(test, tasks)
     print(f"sideways miss per (distance x initial yaw): {slope:.2f} "
           "(1: the initial heading error is kept, 0: corrected)")
+    print("largest initial yaws (test seeds):")
+    for task, seed, yaw, side in largest_yaws(test, tasks, test_first):
+        print(f"  {task.kind} {100 * task.distance:.0f} cm, seed {seed}: yaw {yaw:+.2f} deg, "
+              f"sideways miss {side:+.2f} cm")
     far = max(args.distances)
     print(f"initial yaw sd {yaw_sd:.3f} rad: a sideways sd of {100 * slope * far * yaw_sd:.2f} cm "
           f"at {100 * far:.0f} cm comes from it")
