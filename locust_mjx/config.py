@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from locust_mjx.constants import MJX_IMPLS
+from locust_mjx.constants import MJX_IMPLS, TARGET_FRAMES
 from locust_mjx.tasks import FixedTask, TaskRanges
 
 
@@ -102,6 +102,11 @@ class EnvConfig:
     crouch) drives the joints instead of the policy, so that the noisy start comes down onto
     its feet before the policy acts; the observation's stage slots are all 0 meanwhile
     (0: the policy acts from the first step, as every policy trained before this field)"""
+    target_frame: str = "world"
+    """frame of the observation's target and obstacle vectors: 'world' (every policy trained
+    before this field), or 'heading', turned about z into the torso's heading, so that a start
+    that settles turned by a few degrees reads as a target off to the side (docs/results.md, "A
+    third set of starts")"""
     bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
     """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
     impl: str = "jax"
@@ -111,6 +116,9 @@ class EnvConfig:
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
             raise ValueError(f"EnvConfig.mode = {self.mode!r}: choose 'jump' or 'walk'")
+        if self.target_frame not in TARGET_FRAMES:
+            raise ValueError(f"EnvConfig.target_frame = {self.target_frame!r}: choose one of "
+                             f"{TARGET_FRAMES}")
         if self.impl not in MJX_IMPLS:
             raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {MJX_IMPLS}")
         for f in fields(self):

@@ -61,7 +61,7 @@ class CpuLocustEnv:
         mujoco.mj_forward(self.model, self.data)
         self.info, self.steps = info, 0
         snap = F.resting_snapshot(self.data.qpos.copy(), self.data.qvel.copy(), self.frame, np)
-        return episode.observe(snap, self.info, self.frame, np)
+        return episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)
 
     def _snapshot(self) -> F.Snapshot:
         d = self.data
@@ -88,7 +88,7 @@ class CpuLocustEnv:
         snap = self._snapshot()
         reward, terminated, metrics, self.info = episode.transition(
             snap, self.info, action, np.float32(energy), self.frame, self.cfg, np)
-        obs = episode.observe(snap, self.info, self.frame, np)
+        obs = episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)
         self.steps += 1
         metrics = {k: float(v) for k, v in metrics.items()}
         metrics["nonfinite"] = float(not finite)

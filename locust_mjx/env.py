@@ -147,7 +147,7 @@ class LocustEnv(Env):
                   "mocap_pos": scene.place_mocap(mocap_pos, self._mocap, lay)}
         info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
         snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
-        obs = episode.observe(snap, info, self.frame, jnp)
+        obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)
         _, _, metrics, _ = episode.transition(snap, info, jnp.zeros(9), jnp.float32(0), self.frame,
                                               self.cfg, jnp)
         metrics = jax.tree.map(jnp.zeros_like, metrics)
@@ -189,7 +189,7 @@ class LocustEnv(Env):
         snap = F.snapshot_touching(qpos, qvel, touch, self.frame)
         reward, terminated, metrics, info = episode.transition(snap, state.info, action, energy,
                                                                self.frame, self.cfg, jnp)
-        obs = episode.observe(snap, info, self.frame, jnp)
+        obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)
         bad = 1.0 - finite.astype(jnp.float32)
         # keep any metric a wrapper added (brax's EvalWrapper adds 'reward')
         metrics = {**state.metrics, **jax.tree.map(lambda x: jnp.where(finite, x, 0.0), metrics),

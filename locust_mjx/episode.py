@@ -65,13 +65,14 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) 
 
 
 
-def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp):
+def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str = "world"):
     # no stage while the hold lasts: the critic can tell steps whose action is ignored
     stage = info["stage"]
     if "hold_left" in info:
         stage = xp.where(info["hold_left"] > 0, -1, stage)
     return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],
-                         info["box_pos"], info["box_half"], stage, info["prev_action"], xp)
+                         info["box_pos"], info["box_half"], stage, info["prev_action"], xp,
+                         target_frame)
 
 
 def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):

@@ -99,6 +99,10 @@ def run(cfg: EvalConfig) -> int:
             warn_seed_overlap(aim, cfg.seed_range)
         env_cfg = env_config_of(policy)
         if cfg.hold_steps is not None:
+            if aim is not None and cfg.hold_steps != env_cfg.hold_steps:
+                print(f"eval.py: warning: the aim was fitted with the policy's own hold of "
+                      f"{env_cfg.hold_steps} steps, not the {cfg.hold_steps} of --hold-steps",
+                      file=sys.stderr)
             env_cfg = dataclasses.replace(env_cfg, hold_steps=cfg.hold_steps)  # checks the range
         episodes = run_grid(policy, tasks, cfg.seeds, env_cfg, aim=aim, first_seed=cfg.first_seed)
     except (PolicyError, ValueError) as err:

@@ -152,8 +152,8 @@ OBS_SLOTS = (  # name, size, scale; the observation is the concatenation, each s
     ("ang_vel", 3, 0.1),  # torso angular velocity, body frame, rad/s
     ("joint_pos", 9, 1.0),  # actuated joint angles - home angles, rad
     ("joint_vel", 9, 0.05),  # actuated joint velocities, rad/s
-    ("target", 3, 1.0),  # target - torso, world frame, m
-    ("obstacle_pos", 3, 1.0),  # obstacle box centre - torso, m
+    ("target", 3, 1.0),  # target - torso, world frame (or heading frame: target_frame), m
+    ("obstacle_pos", 3, 1.0),  # obstacle box centre - torso, in the target's frame, m
     ("obstacle_size", 3, 1.0),  # obstacle box half sizes, m
     ("stage", 3, 1.0),  # one-hot take-off / soaring / landing
     ("prev_action", 9, 1.0),  # the previous action
@@ -169,13 +169,26 @@ def slot_start(name: str) -> int:
     return sum(size for _, size, _ in OBS_SLOTS[:names.index(name)])
 
 
+def to_heading(vec, quat, xp):
+    """A world vector in the torso's heading frame: turned about z by minus the torso's yaw (x
+    along the way the robot faces, on the ground plane; z stays up)."""
+    yaw = roll_pitch_yaw(quat, xp)[2]
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    return xp.stack([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
+
+
 def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_pos, box_half,
-                stage, prev_action, xp):
+                stage, prev_action, xp, target_frame: str = "world"):
+    """The observation; ``target_frame`` "heading" gives the target and obstacle vectors in the
+    torso's heading frame (:func:`to_heading`) instead of the world frame."""
     quat = snap.quat * xp.where(snap.quat[0] < 0, -1.0, 1.0)
+    target, box = target_pos - snap.pos, box_pos - snap.pos
+    if target_frame == "heading":
+        target, box = to_heading(target, quat, xp), to_heading(box, quat, xp)
     parts = {
         "position": snap.pos - start_pos, "quat": quat, "lin_vel": snap.lin_vel,
         "ang_vel": snap.ang_vel, "joint_pos": snap.q - frame.q_home, "joint_vel": snap.qd,
-        "target": target_pos - snap.pos, "obstacle_pos": box_pos - snap.pos,
+        "target": target, "obstacle_pos": box,
         "obstacle_size": box_half, "stage": (xp.arange(3) == stage).astype(xp.float32),
         "prev_action": prev_action, "task_type": (xp.arange(4) == kind).astype(xp.float32),
         "feet": snap.feet,

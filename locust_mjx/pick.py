@@ -4,15 +4,17 @@ The in-training evaluation ranks policies on a few noisy MJX starts per task, an
 moves a lot from one evaluation to the next (docs/results.md). This replays every candidate
 (a run's ``policy-best/``, ``policy/`` and ``policy-top/*``, or exported policy directories)
 on the same grid and the same starts in the CPU MuJoCo twin, and ranks them by the rows at the
-accuracy target, then by the mean landing error. Its default starts (seeds 2000 and on) are
-none of the reported tables' (0-9, 500-509) or the aim fits' (1000-1095), so that the policy
-picked here is then measured on episodes the pick did not see.
+accuracy target, then by the mean landing error. Its default starts (seeds 3000 and on) are
+none of the reported tables' (0-9, 500-509, 2000-2009) or the aim fits' (1000-1095), so that
+the policy picked here is then measured on episodes the pick did not see. Policies with the
+same parameters (``policy-best/`` is always one of ``policy-top/``) are replayed once.
 
     python -m locust_mjx.pick runs/x --types over down up --distances 0.4 0.5 0.6 0.7
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from dataclasses import dataclass
@@ -22,9 +24,9 @@ from typing import Annotated
 import numpy as np
 import tyro
 
+from locust_mjx.analysis import meets_target
 from locust_mjx.evaluation import grid_tasks, run_grid, summarize
-from locust_mjx.metrics import at_target
-from locust_mjx.policy import JSON_NAME, Policy, PolicyError
+from locust_mjx.policy import JSON_NAME, PARAMS_NAME, Policy, PolicyError
 from locust_mjx.run import BEST_DIR, TOP_DIR
 
 
@@ -40,7 +42,7 @@ class PickConfig:
     """obstacle / platform heights, m"""
     seeds: int = 10
     """noisy initial states per task"""
-    first_seed: int = 2000
+    first_seed: int = 3000
     """seed of the first start: apart from the reported tables' and the aim fits' by default"""
     json: Path | None = None
     """write each candidate's rows and the ranking here"""
@@ -52,6 +54,7 @@ class PickConfig:
 class Candidate:
     path: Path
     rows: list[dict]  # summarize()'s rows, each with "at_target"
+    same_as: tuple[Path, ...] = ()  # other candidates with the same parameters
 
     @property
     def at_target(self) -> int:
@@ -66,8 +69,9 @@ class Candidate:
         return self.at_target, -self.mean_error_cm
 
     def to_dict(self) -> dict:
-        return {"path": str(self.path), "rows_at_target": self.at_target,
-                "mean_error_cm": self.mean_error_cm, "rows": self.rows}
+        return {"path": str(self.path), "same_as": [str(p) for p in self.same_as],
+                "rows_at_target": self.at_target, "mean_error_cm": self.mean_error_cm,
+                "rows": self.rows}
 
 
 def candidates(path: Path) -> list[Path]:
@@ -85,12 +89,20 @@ def candidates(path: Path) -> list[Path]:
     return found
 
 
-def measure(path: Path, tasks, cfg: PickConfig) -> Candidate:
+def distinct(paths: list[Path]) -> dict[Path, tuple[Path, ...]]:
+    """The paths whose parameters differ (the first of each), each with its duplicates."""
+    groups: dict[str, list[Path]] = {}
+    for path in paths:
+        digest = hashlib.sha256((path / PARAMS_NAME).read_bytes()).hexdigest()
+        groups.setdefault(digest, []).append(path)
+    return {group[0]: tuple(group[1:]) for group in groups.values()}
+
+
+def measure(path: Path, tasks, cfg: PickConfig, same_as: tuple[Path, ...] = ()) -> Candidate:
     rows = summarize(run_grid(Policy(path), tasks, cfg.seeds, first_seed=cfg.first_seed))
     for r in rows:
-        r["at_target"] = bool(at_target(r["mean_error_pct"] / 100, r["max_error_cm"] / 100,
-                                        r["flips"], r["hits"]))
-    return Candidate(path, rows)
+        r["at_target"] = meets_target(r)
+    return Candidate(path, rows, same_as)
 
 
 def ranked(found: list[Candidate]) -> list[Candidate]:
@@ -106,7 +118,8 @@ def print_ranking(order: list[Candidate], n_rows: int) -> None:
         largest = max(r["max_error_cm"] for r in c.rows)
         flips, hits = (sum(r[k] for r in c.rows) for k in ("flips", "hits"))
         print(f"{i:>4} {c.at_target:>4} / {n_rows:<2} {c.mean_error_cm:>8.2f} {worst:>12.2f} "
-              f"{largest:>7.2f} {flips:>5} {hits:>4}  {c.path}")
+              f"{largest:>7.2f} {flips:>5} {hits:>4}  {c.path}"
+              + "".join(f" = {p}" for p in c.same_as))
 
 
 def run(cfg: PickConfig) -> int:
@@ -121,15 +134,18 @@ def run(cfg: PickConfig) -> int:
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,), (0.2,))
         if not tasks:
             raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
-        order = ranked([measure(p, tasks, cfg) for p in paths])
+        for path in paths:  # every candidate loads before the first replay
+            Policy(path)
+        order = ranked([measure(p, tasks, cfg, dup) for p, dup in distinct(paths).items()])
     except (PolicyError, ValueError) as err:
         print(f"pick: {err}", file=sys.stderr)
         return 2
     print_ranking(order, len(tasks))
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
-        seeds = [cfg.first_seed, cfg.first_seed + cfg.seeds - 1]
-        cfg.json.write_text(json.dumps({"seeds": seeds, "ranking": [c.to_dict() for c in order]},
+        grid = {"types": cfg.types, "distances": cfg.distances, "heights": cfg.heights,
+                "seeds": [cfg.first_seed, cfg.first_seed + cfg.seeds - 1]}
+        cfg.json.write_text(json.dumps({**grid, "ranking": [c.to_dict() for c in order]},
                                        indent=2))
     return 0
 

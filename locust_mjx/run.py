@@ -330,9 +330,18 @@ class Run:
         self._export_swapped(carry, self.run_dir / TOP_DIR / name, metrics)
         self._top = {**others, name: score}
         while len(self._top) > n:
-            worst = min(self._top, key=self._top.get)
-            shutil.rmtree(self.run_dir / TOP_DIR / worst)
+            # of equal scores the latest goes first, so that a tie keeps the earlier one
+            worst = min(self._top, key=lambda k: (self._top[k], -int(k)))
+            self._drop_top(worst)
             del self._top[worst]
+
+    def _drop_top(self, name: str) -> None:
+        """Renamed aside before it is deleted, so a run killed meanwhile leaves no half-deleted
+        policy under a name that counts."""
+        gone = self.run_dir / TOP_DIR / (name + ".old")
+        shutil.rmtree(gone, ignore_errors=True)
+        (self.run_dir / TOP_DIR / name).rename(gone)
+        shutil.rmtree(gone)
 
     def keep_if_best(self, carry, metrics: dict) -> None:
         """Export to ``policy-best/`` when this evaluation beats every earlier one of the run.

@@ -129,15 +129,19 @@ def test_a2c_drives_the_point_mass_to_its_goal():
 
 @pytest.mark.timeout(600)
 def test_brax_ppo_finds_the_bandit_optimum():
+    """At learning rate 3e-3 the mean action reached 0.5 after one update and then wandered
+    (to 0.34-0.83 by the fourth, by seed and XLA's float rounding): PPO's normalised advantages
+    amplify noise once every reward is near the best. At 1e-3, for twice as long, seeds 0-3 all
+    ended within 0.015 of it."""
     net = NetworkConfig(1, 1, (16, 16), (16, 16))
     policy, actions = PPOPolicy(net), []
     cfg = PPOConfig(num_envs=16, unroll_length=1, batch_size=16, num_minibatches=4, num_evals=4,
-                    learning_rate=3e-3, discounting=0.9)
-    final = train_ppo(Bandit(0.5), cfg, net, 1, 4 * cfg.env_steps_per_update() * 16, 0,
+                    learning_rate=1e-3, discounting=0.9)
+    final = train_ppo(Bandit(0.5), cfg, net, 1, 8 * cfg.env_steps_per_update() * 16, 0,
                       lambda step, state: actions.append(
                           float(policy.act(state, jnp.ones((1, 1)), None, deterministic=True)[0, 0])))
     assert len(actions) == 5  # the initial policy and one per evaluation point
-    assert abs(actions[-1] - 0.5) < 0.1 < abs(actions[0] - 0.5)
+    assert abs(actions[-1] - 0.5) < 0.05 < 0.1 < abs(actions[0] - 0.5)
     assert float(policy.act(final, jnp.ones((1, 1)), None, deterministic=True)[0, 0]) == \
         pytest.approx(actions[-1])
 

@@ -140,3 +140,46 @@ def test_walking_task_runs_on_flat_ground():
 def test_bad_values_raise_errors_that_name_them(make, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         make()
+
+
+def test_to_heading_turns_a_world_vector_by_minus_the_yaw_by_hand():
+    from locust_mjx import features as F
+
+    yaw, roll = 0.3, 0.2  # the roll must not matter: the heading frame turns about z only
+    # turned by the yaw about z, then rolled about the body's x: q_z(yaw) * q_x(roll)
+    quat = np.array([np.cos(roll / 2) * np.cos(yaw / 2), np.sin(roll / 2) * np.cos(yaw / 2),
+                     np.sin(roll / 2) * np.sin(yaw / 2), np.cos(roll / 2) * np.sin(yaw / 2)])
+    for xp in (np, jnp):
+        ahead = F.to_heading(xp.asarray([np.cos(yaw), np.sin(yaw), 0.1]), xp.asarray(quat), xp)
+        np.testing.assert_allclose(np.asarray(ahead), [1.0, 0.0, 0.1], atol=1e-6)
+        world_x = F.to_heading(xp.asarray([1.0, 0.0, 0.0]), xp.asarray(quat), xp)
+        np.testing.assert_allclose(np.asarray(world_x), [np.cos(yaw), -np.sin(yaw), 0.0], atol=1e-6)
+
+
+def test_target_frame_heading_shows_the_target_and_obstacle_turned_by_the_torsos_yaw():
+    """The same noisy start in both frames: only the target and obstacle slots differ, by the
+    torso's heading from MuJoCo's own rotation matrix; MJX's reset shows the same."""
+    import mujoco
+
+    from locust_mjx import features as F
+
+    noise = InitNoise(yaw=0.3)  # a clearly turned start
+    key, task = jax.random.PRNGKey(5), FixedTask("over", 0.6, lateral=0.03).to_task()
+    world = CpuLocustEnv(EnvConfig(noise=noise)).reset(key, task)
+    twin = CpuLocustEnv(EnvConfig(noise=noise, target_frame="heading"))
+    heading = twin.reset(key, task)
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, twin.data.qpos[3:7])
+    facing = np.arctan2(mat[3], mat[0])  # the body x axis's angle on the ground plane
+    assert abs(facing) > 0.05
+    c, s = np.cos(facing), np.sin(facing)
+    turn = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    moved = np.zeros(world.size, bool)
+    for name in ("target", "obstacle_pos"):
+        i = F.slot_start(name)
+        np.testing.assert_allclose(heading[i:i + 3], turn @ world[i:i + 3], atol=1e-5)
+        moved[i:i + 3] = True
+    np.testing.assert_array_equal(heading[~moved], world[~moved])
+    mjx_env = LocustEnv(EnvConfig(noise=noise, target_frame="heading"))
+    mjx_obs = jax.jit(mjx_env.reset_with_task)(key, task).obs
+    np.testing.assert_allclose(np.asarray(mjx_obs), heading, atol=1e-4)

@@ -331,5 +331,7 @@ def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
     np.testing.assert_array_equal(rows[0][:40], rows[1][:40])
     assert not np.array_equal(rows[0][40:45], rows[1][40:45])
     capsys.readouterr()
-    assert run(EvalConfig(ROOT / "results" / "gpu_all_150m" / "policy", **{**grid, "hold_steps": 150})) == 2
-    assert "hold_steps = 150" in capsys.readouterr().err
+    for bad in (150, -1):
+        policy = ROOT / "results" / "gpu_all_150m" / "policy"
+        assert run(EvalConfig(policy, **{**grid, "hold_steps": bad})) == 2
+        assert f"hold_steps = {bad}" in capsys.readouterr().err

@@ -90,4 +90,3 @@ def test_the_initial_state_is_the_one_the_policy_first_acts_on():
         state = ms.initial_state(twin, task, seed=4)
         np.testing.assert_array_equal(state[:ms.N_OBS_HEAD], seen[hold][:ms.N_OBS_HEAD])
         assert not np.array_equal(state[:ms.N_OBS_HEAD], seen[hold + 1][:ms.N_OBS_HEAD])
-        np.testing.assert_array_equal(state[ms.N_OBS_HEAD:], twin.info["start_pos"][:2])

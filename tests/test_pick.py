@@ -37,3 +37,34 @@ def test_a_run_directory_offers_its_kept_policies(tmp_path):
     assert candidates(best) == [best]  # an exported policy is its own candidate
     with pytest.raises(PolicyError, match="no exported policy there"):
         candidates(tmp_path / "empty")
+
+
+def test_bad_input_is_refused_by_name_before_any_replay(tmp_path, capsys):
+    from locust_mjx.pick import PickConfig, run
+
+    shipped = Path(__file__).resolve().parents[1] / "results" / "gpu_hold20_300m"
+    mine = tmp_path / "pick.json"
+    mine.write_text("mine")
+    assert run(PickConfig((shipped,), json=mine)) == 2
+    assert "exists; pass --overwrite" in capsys.readouterr().err and mine.read_text() == "mine"
+    for bad in ({"seeds": 0}, {"first_seed": -1}):
+        assert run(PickConfig((shipped,), **bad)) == 2
+        assert "give at least one seed" in capsys.readouterr().err
+    assert run(PickConfig((shipped,), types=("sideways",))) == 2
+    assert "sideways" in capsys.readouterr().err
+    broken = tmp_path / "run" / "policy-top" / "000000000001"
+    broken.mkdir(parents=True)
+    (broken / "policy.json").write_text("{}")  # its params never written
+    assert run(PickConfig((tmp_path / "run",))) == 2
+    assert "policy.msgpack is missing" in capsys.readouterr().err
+
+
+def test_policies_with_the_same_parameters_are_one_candidate(tmp_path):
+    from locust_mjx.pick import distinct
+
+    paths = []
+    for name, params in (("a", b"1"), ("b", b"2"), ("c", b"1")):
+        paths.append(tmp_path / name)
+        paths[-1].mkdir()
+        (paths[-1] / "policy.msgpack").write_bytes(params)
+    assert distinct(paths) == {paths[0]: (paths[2],), paths[1]: ()}

@@ -160,10 +160,11 @@ def test_pick_ranks_the_shipped_policy_above_the_runs_last_one(tmp_path):
     platform at up 70 cm, seed 0): each row's mean error is the stored episodes' mean, and the
     best-evaluated policy comes first."""
     out = tmp_path / "pick.json"
-    proc = subprocess.run([sys.executable, "-m", "locust_mjx.pick", str(SHIPPED), "--types", "over",
-                           "up", "--distances", "0.7", "--seeds", "2", "--first-seed", "0",
-                           "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600, env=user_env())
+    # the worse one first: the ranking, not the order given, puts the best-evaluated one first
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.pick", str(SHIPPED / "policy"),
+                           str(POLICY), "--types", "over", "up", "--distances", "0.7", "--seeds",
+                           "2", "--first-seed", "0", "--json", str(out)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     ranking = json.loads(out.read_text())["ranking"]
     assert [Path(c["path"]).name for c in ranking] == ["policy-best", "policy"]

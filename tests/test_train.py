@@ -103,11 +103,26 @@ def check_policy_top_keeps_the_best_evaluations(run: Run, evals: list[dict]):
     run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 3, "eval/tasks_at_target": 12.0,
                             "eval/worst_task_error_cm": 0.4})
     assert kept() == [f"{10**9 + 2:012d}", f"{10**9 + 3:012d}"]
-    selected = json.loads((top / f"{10**9 + 3:012d}" / "policy.json").read_text())["selected"]
-    assert selected["eval/worst_task_error_cm"] == 0.4
-    assert Policy(top / f"{10**9 + 3:012d}")(np.zeros((1, 62), np.float32)).shape == (1, 9)
-    (top / f"{10**9 + 2:012d}" / "policy.json").write_text("{")
-    with pytest.raises(ValueError, match=f"{10**9 + 2:012d}/policy.json is corrupt"):
+    # a tie with the worst kept one leaves the earlier one
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 4, "eval/tasks_at_target": 12.0,
+                            "eval/worst_task_error_cm": 0.5})
+    assert kept() == [f"{10**9 + 2:012d}", f"{10**9 + 3:012d}"]
+    # a better one pushes out the worst
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 5, "eval/tasks_at_target": 12.0,
+                            "eval/worst_task_error_cm": 0.4})
+    assert kept() == [f"{10**9 + 3:012d}", f"{10**9 + 5:012d}"]
+    # of two equal worst ones, the later goes
+    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 6, "eval/tasks_at_target": 12.0,
+                            "eval/worst_task_error_cm": 0.3})
+    assert kept() == [f"{10**9 + 3:012d}", f"{10**9 + 6:012d}"]
+    # a half-written export left by a killed run is not one of the kept policies
+    shutil.copytree(top / f"{10**9 + 6:012d}", top / f"{10**9 + 7:012d}.tmp")
+    assert set(read_top(run.run_dir)) == {f"{10**9 + 3:012d}", f"{10**9 + 6:012d}"}
+    selected = json.loads((top / f"{10**9 + 6:012d}" / "policy.json").read_text())["selected"]
+    assert selected["eval/worst_task_error_cm"] == 0.3
+    assert Policy(top / f"{10**9 + 6:012d}")(np.zeros((1, 62), np.float32)).shape == (1, 9)
+    (top / f"{10**9 + 3:012d}" / "policy.json").write_text("{")
+    with pytest.raises(ValueError, match=f"{10**9 + 3:012d}/policy.json is corrupt"):
         read_top(run.run_dir)
     shutil.rmtree(top)
 

@@ -9,7 +9,7 @@ ridge regression of each task-centred miss (along x, across) on the task-centred
 target distance, so that a sensitivity may grow with it) over the first set, and reports the
 share of the second set's variance it explains (R^2 on unseen starts), with the slope of the
 sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected),
-and the largest initial yaws with their sideways misses.
+and each test start's initial yaw with its sideways miss.
 The episodes are deterministic, so each landing is a function of its initial state; a high R^2
 would mean a correction computed linearly from that state could remove the scatter, a low one
 that it cannot (the landing depends on the start in a way no linear map captures).
@@ -48,7 +48,7 @@ def initial_state(twin: CpuLocustEnv, task: FixedTask, seed: int) -> np.ndarray:
     settles, turning the body by a few degrees on some starts: docs/results.md)."""
     obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
     for _ in range(twin.cfg.hold_steps):
-        obs, *_ = twin.step(np.zeros(9))
+        obs, *_ = twin.step(np.zeros(twin.model.nu))
     obs = np.asarray(obs)
     return np.concatenate([obs[:N_OBS_HEAD], np.asarray(twin.info["start_pos"])[:2]])
 
@@ -83,7 +83,7 @@ def ridge_r2(fit, test, distances, lam: float) -> np.ndarray:
     """R^2 on ``test`` of a ridge fit on ``fit`` (standardised inputs), per miss component."""
     (xf, yf), (xt, yt) = centred(fit, distances), centred(test, distances)
     sd = xf.std(0)
-    keep = sd > 1e-9  # slots with no noise (the torso - start position at the reset) carry nothing
+    keep = sd > 1e-9  # slots that never vary (torso - start, 0 at a reset without a hold) carry nothing
     zf, zt = xf[:, keep] / sd[keep], xt[:, keep] / sd[keep]
     w = np.linalg.solve(zf.T @ zf + lam * np.eye(zf.shape[1]), zf.T @ yf)
     return 1 - ((yt - zt @ w) ** 2).sum(0) / (yt ** 2).sum(0)
@@ -103,16 +103,16 @@ def yaw_slope(per_task, tasks) -> tuple[float, float]:
     return float(lever @ side / (lever @ lever)), float(np.concatenate(yaws).std())
 
 
-def largest_yaws(per_task, tasks, first_seed: int, count: int = 5) -> list[tuple]:
-    """The starts whose initial yaw is farthest from their task's mean: (task, seed, yaw in
-    degrees, sideways miss in cm), largest first."""
+def yaws_by_seed(per_task, tasks, first_seed: int) -> list[tuple[int, float, float]]:
+    """Per start (seed): its initial yaw in degrees, averaged over the tasks (a start's noise
+    and settle hardly depend on the task), and its sideways miss in cm, task-centred and
+    averaged; the yaws farthest from their mean first."""
     start = F.slot_start("quat")
-    rows = []
-    for task, (states, misses) in zip(tasks, per_task, strict=True):
-        yaw = np.degrees(F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2])
-        rows += [(task, first_seed + i, yaw[i], 100 * misses[i, 1], abs(yaw[i] - yaw.mean()))
-                 for i in range(len(yaw))]
-    return [r[:4] for r in sorted(rows, key=lambda r: -r[4])[:count]]
+    yaw = np.array([np.degrees(F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2])
+                    for states, _ in per_task]).mean(0)
+    side = np.array([100 * (m[:, 1] - m[:, 1].mean()) for _, m in per_task]).mean(0)
+    order = np.argsort(-np.abs(yaw - yaw.mean()))
+    return [(first_seed + int(i), float(yaw[i]), float(side[i])) for i in order]
 
 
 def main() -> None:
@@ -150,10 +150,10 @@ def main() -> None:
     slope, yaw_sd = yaw_slope(test, tasks)
     print(f"sideways miss per (distance x initial yaw): {slope:.2f} "
           "(1: the initial heading error is kept, 0: corrected)")
-    print("largest initial yaws (test seeds):")
-    for task, seed, yaw, side in largest_yaws(test, tasks, test_first):
-        print(f"  {task.kind} {100 * task.distance:.0f} cm, seed {seed}: yaw {yaw:+.2f} deg, "
-              f"sideways miss {side:+.2f} cm")
+    print("initial yaw per test start (mean over the tasks), farthest from the mean first, and "
+          "its task-centred sideways miss:")
+    for seed, yaw, side in yaws_by_seed(test, tasks, test_first):
+        print(f"  seed {seed}: yaw {yaw:+.2f} deg, sideways miss {side:+.2f} cm")
     far = max(args.distances)
     print(f"initial yaw sd {yaw_sd:.3f} rad: a sideways sd of {100 * slope * far * yaw_sd:.2f} cm "
           f"at {100 * far:.0f} cm comes from it")
