@@ -14,7 +14,7 @@ import tyro
 
 from locust_mjx import plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
-from locust_mjx.evaluation import env_config_of, grid_tasks, run_grid, summarize
+from locust_mjx.evaluation import check_seeds, env_config_of, grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.tasks import FixedTask
 
@@ -74,14 +74,10 @@ def run(cfg: EvalConfig) -> int:
             print(f"eval.py: {out} exists; pass --overwrite to replace it", file=sys.stderr)
             return 2
     try:
-        if cfg.seeds < 1 or cfg.first_seed < 0:
-            raise ValueError(f"--seeds {cfg.seeds} --first-seed {cfg.first_seed}: give at least one "
-                             "seed, the first one 0 or more")
+        check_seeds(cfg.seeds, cfg.first_seed)
         policy = Policy(cfg.path)
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
                            cfg.laterals)
-        if not tasks:
-            raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
         if cfg.plots is not None or cfg.csv is not None:
             check_names_differ(tasks)
         clash = [] if cfg.overwrite else existing_outputs(cfg, tasks)

@@ -76,7 +76,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
 
 def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) -> list[FixedTask]:
     """Every combination; a combination that is not a valid task (an obstacle that does not fit
-    before the target, say) is skipped."""
+    before the target, say) is skipped, and a grid with none left is refused."""
     unknown = [k for k in types if k not in scene.TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
@@ -91,7 +91,16 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) 
             tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x, y))
         except ValueError:
             continue
+    if not tasks:
+        raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
     return list(dict.fromkeys(tasks))
+
+
+def check_seeds(seeds: int, first_seed: int) -> None:
+    """Refuse a grid of no starts, or one starting at a negative seed, by name."""
+    if seeds < 1 or first_seed < 0:
+        raise ValueError(f"--seeds {seeds} --first-seed {first_seed}: give at least one seed, the "
+                         "first one 0 or more")
 
 
 def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,

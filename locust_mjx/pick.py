@@ -25,9 +25,9 @@ import numpy as np
 import tyro
 
 from locust_mjx.analysis import meets_target
-from locust_mjx.evaluation import grid_tasks, run_grid, summarize
+from locust_mjx.evaluation import check_seeds, grid_tasks, run_grid, summarize
 from locust_mjx.policy import JSON_NAME, PARAMS_NAME, Policy, PolicyError
-from locust_mjx.run import BEST_DIR, TOP_DIR
+from locust_mjx.run import BEST_DIR, TOP_DIR, top_dirs
 
 
 @dataclass
@@ -78,10 +78,7 @@ def candidates(path: Path) -> list[Path]:
     """The exported policies under ``path``: itself, or a run directory's kept ones."""
     if (path / JSON_NAME).is_file():
         return [path]
-    kept = [path / BEST_DIR, path / "policy"]
-    top = path / TOP_DIR
-    if top.is_dir():  # a run killed mid-write may leave a .tmp or .old beside them: not kept
-        kept += sorted(p for p in top.iterdir() if p.name.isdigit())
+    kept = [path / BEST_DIR, path / "policy", *top_dirs(path)]
     found = [p for p in kept if (p / JSON_NAME).is_file()]
     if not found:
         raise PolicyError(f"{path}: no exported policy there, and no {BEST_DIR}/, policy/ or "
@@ -98,8 +95,9 @@ def distinct(paths: list[Path]) -> dict[Path, tuple[Path, ...]]:
     return {group[0]: tuple(group[1:]) for group in groups.values()}
 
 
-def measure(path: Path, tasks, cfg: PickConfig, same_as: tuple[Path, ...] = ()) -> Candidate:
-    rows = summarize(run_grid(Policy(path), tasks, cfg.seeds, first_seed=cfg.first_seed))
+def measure(path: Path, policy: Policy, tasks, cfg: PickConfig,
+            same_as: tuple[Path, ...] = ()) -> Candidate:
+    rows = summarize(run_grid(policy, tasks, cfg.seeds, first_seed=cfg.first_seed))
     for r in rows:
         r["at_target"] = meets_target(r)
     return Candidate(path, rows, same_as)
@@ -127,16 +125,13 @@ def run(cfg: PickConfig) -> int:
         print(f"pick: {cfg.json} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
     try:
-        if cfg.seeds < 1 or cfg.first_seed < 0:
-            raise ValueError(f"--seeds {cfg.seeds} --first-seed {cfg.first_seed}: give at least "
-                             "one seed, the first one 0 or more")
+        check_seeds(cfg.seeds, cfg.first_seed)
         paths = [p for path in cfg.paths for p in candidates(path)]
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,), (0.2,))
-        if not tasks:
-            raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
-        for path in paths:  # every candidate loads before the first replay
-            Policy(path)
-        order = ranked([measure(p, tasks, cfg, dup) for p, dup in distinct(paths).items()])
+        # every candidate loads (and a broken one is named) before the first replay
+        loaded = {path: Policy(path) for path in paths}
+        unique = distinct(paths)
+        order = ranked([measure(path, loaded[path], tasks, cfg, dup) for path, dup in unique.items()])
     except (PolicyError, ValueError) as err:
         print(f"pick: {err}", file=sys.stderr)
         return 2

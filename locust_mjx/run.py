@@ -59,12 +59,18 @@ def best_so_far(run_dir: Path) -> tuple[float, float] | None:
                          f"{path.parent} aside to let this run choose its best policy again") from err
 
 
+def top_dirs(run_dir: Path) -> list[Path]:
+    """The policies kept in the run's ``policy-top/``, earliest first: the directories named by
+    env steps (not a .tmp or .old that a run killed mid-write left beside them)."""
+    top = run_dir / TOP_DIR
+    return sorted(p for p in top.iterdir() if p.name.isdigit()) if top.is_dir() else []
+
+
 def read_top(run_dir: Path) -> dict[str, tuple[float, float]]:
     """The score of each policy kept in the run's ``policy-top/``, by directory name."""
-    top = run_dir / TOP_DIR
     scores = {}
-    for path in sorted(top.glob("*/policy.json")) if top.is_dir() else ():
-        if not path.parent.name.isdigit():  # a .tmp or .old left by a run killed mid-write
+    for path in (d / "policy.json" for d in top_dirs(run_dir)):
+        if not path.is_file():
             continue
         try:
             scores[path.parent.name] = eval_score(json.loads(path.read_text())["selected"])

@@ -92,37 +92,34 @@ def check_policy_top_keeps_the_best_evaluations(run: Run, evals: list[dict]):
     assert kept() == [f"{r['env_steps']:012d}" for r in evals]
     carry = run.trainer.init(jax.random.PRNGKey(0))
     fake = {k: 0.0 for k in BEST_KEYS}
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9, "eval/worst_task_error_cm": 1e9})
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 1, "eval/tasks_at_target": 12.0,
-                            "eval/nonfinite": 1.0})
-    assert kept() == [f"{r['env_steps']:012d}" for r in evals]  # worse, diverged: not kept
+
+    def offer(steps: int, worst_cm: float, **more) -> list[str]:
+        """An evaluation of 12 tasks at the target, ``10**9 + steps`` env steps in."""
+        run.keep_if_top(carry, {**fake, "env_steps": 10**9 + steps, "eval/tasks_at_target": 12.0,
+                                "eval/worst_task_error_cm": worst_cm, **more})
+        return kept()
+
+    def names(*steps: int) -> list[str]:
+        return [f"{10**9 + k:012d}" for k in steps]
+
+    real = [f"{r['env_steps']:012d}" for r in evals]
+    assert offer(0, 1e9, **{"eval/tasks_at_target": 0.0}) == real  # worse: not kept
+    assert offer(1, 0.0, **{"eval/nonfinite": 1.0}) == real  # diverged: not kept
     better = max(evals, key=eval_score)  # the better of the two stays
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 2, "eval/tasks_at_target": 12.0,
-                            "eval/worst_task_error_cm": 0.5})
-    assert kept() == sorted([f"{better['env_steps']:012d}", f"{10**9 + 2:012d}"])
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 3, "eval/tasks_at_target": 12.0,
-                            "eval/worst_task_error_cm": 0.4})
-    assert kept() == [f"{10**9 + 2:012d}", f"{10**9 + 3:012d}"]
-    # a tie with the worst kept one leaves the earlier one
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 4, "eval/tasks_at_target": 12.0,
-                            "eval/worst_task_error_cm": 0.5})
-    assert kept() == [f"{10**9 + 2:012d}", f"{10**9 + 3:012d}"]
-    # a better one pushes out the worst
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 5, "eval/tasks_at_target": 12.0,
-                            "eval/worst_task_error_cm": 0.4})
-    assert kept() == [f"{10**9 + 3:012d}", f"{10**9 + 5:012d}"]
-    # of two equal worst ones, the later goes
-    run.keep_if_top(carry, {**fake, "env_steps": 10**9 + 6, "eval/tasks_at_target": 12.0,
-                            "eval/worst_task_error_cm": 0.3})
-    assert kept() == [f"{10**9 + 3:012d}", f"{10**9 + 6:012d}"]
+    assert offer(2, 0.5) == sorted([f"{better['env_steps']:012d}", *names(2)])
+    assert offer(3, 0.4) == names(2, 3)
+    assert offer(4, 0.5) == names(2, 3)  # a tie with the worst kept one leaves the earlier one
+    assert offer(5, 0.4) == names(3, 5)  # a better one pushes out the worst
+    assert offer(6, 0.3) == names(3, 6)  # of two equal worst ones, the later goes
     # a half-written export left by a killed run is not one of the kept policies
-    shutil.copytree(top / f"{10**9 + 6:012d}", top / f"{10**9 + 7:012d}.tmp")
-    assert set(read_top(run.run_dir)) == {f"{10**9 + 3:012d}", f"{10**9 + 6:012d}"}
-    selected = json.loads((top / f"{10**9 + 6:012d}" / "policy.json").read_text())["selected"]
+    (third, sixth), (seventh,) = names(3, 6), names(7)
+    shutil.copytree(top / sixth, top / f"{seventh}.tmp")
+    assert set(read_top(run.run_dir)) == {third, sixth}
+    selected = json.loads((top / sixth / "policy.json").read_text())["selected"]
     assert selected["eval/worst_task_error_cm"] == 0.3
-    assert Policy(top / f"{10**9 + 6:012d}")(np.zeros((1, 62), np.float32)).shape == (1, 9)
-    (top / f"{10**9 + 3:012d}" / "policy.json").write_text("{")
-    with pytest.raises(ValueError, match=f"{10**9 + 3:012d}/policy.json is corrupt"):
+    assert Policy(top / sixth)(np.zeros((1, 62), np.float32)).shape == (1, 9)
+    (top / third / "policy.json").write_text("{")
+    with pytest.raises(ValueError, match=f"{third}/policy.json is corrupt"):
         read_top(run.run_dir)
     shutil.rmtree(top)
 
