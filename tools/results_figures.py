@@ -14,7 +14,9 @@ flip rate and evaluation landing error against env steps, one line per run. comp
 the columns of docs/results.md's comparison table that compare's own table.md lacks (best mean
 landing error on the way, final evaluation flips over seeds, last training flip rate per seed).
 eval-table: the accuracy table of eval.py files (README, docs/results.md), one row per task, with
-whether the row is at the target.
+whether the row is at the target, then the rows at the target and the mean landing error over the
+rows. miss-table: each row's miss split along x and across, mean and sd, one block of columns per
+LABEL=EVAL.json.
 """
 
 import argparse
@@ -72,7 +74,9 @@ def eval_table(args) -> None:
     summary = [row for path in args.evals for row in analysis.load_eval(path)["summary"]]
     print(analysis.accuracy_table_markdown(summary))
     at = sum(analysis.meets_target(r) for r in summary)
-    print(f"\n{at} of {len(summary)} rows at the target")
+    mean = np.mean([r["mean_error_cm"] for r in summary])  # every row has the same episodes
+    print(f"\n{at} of {len(summary)} rows at the target, {mean:.2f} cm mean landing error "
+          "over the rows")
 
 
 def miss_table(args) -> None:
