@@ -30,7 +30,7 @@ TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_varia
         "--sac-variants", "baseline", "hidden=32x32",
         # baseline (a child that loads the sac section's epoch from the compilation cache), and
         # a flag XLA refuses: that child fails at once, which shows the flag reached it
-        "--xla-flag-variants", "baseline", "no_such_xla_flag=1",
+        "--compiler-flag-variants", "baseline", "no_such_xla_flag=1",
         # compile times are not what this test checks; the cache keeps CI reruns short
         "--compile-cache"]
 
@@ -201,8 +201,36 @@ def test_xla_flag_variants_run_in_their_own_process(bench):
     assert "--xla_backend_optimization_level=0" in base["xla_flags_seen"]
     # ... and gets the variant's: XLA aborted on this one, and the row names it
     assert unknown["flags"] == "--no_such_xla_flag=1"
+    # the child loaded all three programs the parent's sac section compiled: the parent's
+    # command line must not hold an argument JAX takes into the cache key (one starting with --xla)
+    assert base["compile_cache_hits"] == 3
     assert "no_such_xla_flag" in unknown["failed"] and "speed_vs_first" not in unknown
     assert "SAC under XLA flags" in bench[1]
+
+
+def test_no_command_line_option_starts_with_xla():
+    """JAX hashes every argument of sys.argv that starts with ``--xla`` into its compilation-cache
+    key, so an option of ours named so would keep other processes (children, later runs) from
+    loading what that command compiled."""
+    import dataclasses
+    import typing
+
+    from locust_mjx.bench import BenchConfig
+    from locust_mjx.eval_cli import EvalConfig
+    from locust_mjx.pick import PickConfig
+    from locust_mjx.train_config import TrainConfig
+
+    def names(cls, prefix=""):
+        hints = typing.get_type_hints(cls)  # the field types, not the strings of annotations
+        for f in dataclasses.fields(cls):
+            yield prefix + f.name
+            if dataclasses.is_dataclass(hints[f.name]):
+                yield from names(hints[f.name], f"{prefix}{f.name}.")
+
+    flat = [n for cls in (BenchConfig, EvalConfig, PickConfig, TrainConfig) for n in names(cls)]
+    assert "sac.preset" in flat and "compiler_flag_variants" in flat  # the walk reaches nesting
+    assert not [n for n in flat if n.split(".")[0].startswith("xla")]
+    assert not [a for a in TINY if a.startswith("--xla")]
 
 
 def test_xla_flag_variants_name_mistakes():

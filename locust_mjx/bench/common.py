@@ -11,6 +11,22 @@ from pathlib import Path
 import jax
 import numpy as np
 
+CACHE_HIT_EVENT = "/jax/compilation_cache/cache_hits"
+_cache_hits = [0]
+
+
+def _count_cache_hits(event: str, **_) -> None:
+    if event == CACHE_HIT_EVENT:
+        _cache_hits[0] += 1
+
+
+jax.monitoring.register_event_listener(_count_cache_hits)
+
+
+def cache_hits() -> int:
+    """Programs this process has loaded from JAX's persistent compilation cache so far."""
+    return _cache_hits[0]
+
 
 def aot_compile(jitted, *args) -> tuple[Callable, float]:
     """The compiled executable and the seconds that lowering and compiling took."""

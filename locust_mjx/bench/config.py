@@ -110,7 +110,10 @@ class BenchConfig:
     """sac_variants section: changes to --sac.* (KEY=VALUE[,...]: num_envs, steps_per_epoch,
     updates_per_step, batch_size, hidden=WxW, precision=default/high/highest/bf16; the first
     is the reference of the speed ratios, ``baseline`` the preset unchanged)"""
-    xla_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
+    # not ``xla_...``: JAX puts every command-line argument that starts with ``--xla`` into its
+    # compilation-cache key, so such an option would keep this process's compiled programs
+    # from ever being reused by another (the xla_flags section's children, a later run)
+    compiler_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
     """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';
     ``baseline`` adds none; the first is the reference of the speed ratios)"""
     backend_impls: list[str] = field(default_factory=lambda: list(IMPLS))

@@ -12,7 +12,7 @@ import dataclasses
 import jax
 
 from locust_mjx.agents.sac import SAC
-from locust_mjx.bench.common import aot_compile, best_seconds
+from locust_mjx.bench.common import aot_compile, best_seconds, cache_hits
 from locust_mjx.bench.config import SacBench
 from locust_mjx.env import LocustEnv
 from locust_mjx.networks import NetworkConfig
@@ -43,11 +43,13 @@ def make_trainer(train: TrainConfig) -> Trainer:
 def sac_section(train: TrainConfig, repeats: int) -> dict:
     trainer, loop = make_trainer(train), train.loop
     key = jax.random.PRNGKey(0)
+    hits = cache_hits()
     init, init_s = aot_compile(trainer.init, key)
     carry = init(key)
     prefill, prefill_s = aot_compile(trainer.prefill, carry)
     carry = prefill(carry)
     epoch, epoch_s = aot_compile(trainer.epoch, carry)
+    hits = cache_hits() - hits
     holder = {"carry": epoch(carry)[0]}  # untimed first epoch
     jax.block_until_ready(holder["carry"])
 
@@ -61,7 +63,9 @@ def sac_section(train: TrainConfig, repeats: int) -> dict:
             "batch_size": train.sac.batch_size, "hidden": list(train.critic_hidden),
             "epoch_s": best, "env_steps_per_s": loop.num_envs * loop.steps_per_epoch / best,
             "grad_steps_per_s": loop.steps_per_epoch * loop.updates_per_step / best,
-            "init_compile_s": init_s, "prefill_compile_s": prefill_s, "epoch_compile_s": epoch_s}
+            "init_compile_s": init_s, "prefill_compile_s": prefill_s, "epoch_compile_s": epoch_s,
+            # of the three: how many the persistent compilation cache gave (--compile-cache)
+            "compile_cache_hits": hits}
 
 
 def train_name(train: TrainConfig) -> str:

@@ -48,7 +48,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
         "solver": lambda: solver_section(cfg.solver_variants, cfg.solver_envs, cfg.steps,
                                          cfg.repeats),
         "sac_variants": lambda: sac_variants_section(cfg.sac, cfg.sac_variants, cfg.sac.repeats),
-        "xla_flags": lambda: xla_flags_section(cfg.sac, cfg.xla_flag_variants, cfg.compile_cache),
+        "xla_flags": lambda: xla_flags_section(cfg.sac, cfg.compiler_flag_variants, cfg.compile_cache),
         "backend": lambda: backend_section(cfg.backend_impls, cfg.backend_envs, cfg.backend_steps,
                                            cfg.repeats),
         "backend_train": lambda: backend_train_section(train, cfg.backend_impls, cfg.steps,

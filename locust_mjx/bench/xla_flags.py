@@ -57,7 +57,7 @@ def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) 
 def xla_flags_section(sac: SacBench, variants: list[str], compile_cache: bool,
                       timeout_s: float = 900.0) -> list[dict]:
     if not variants:
-        raise ValueError("--xla-flag-variants is empty: name at least one (e.g. baseline)")
+        raise ValueError("--compiler-flag-variants is empty: name at least one (e.g. baseline)")
     flags = [(v, variant_flags(v)) for v in variants]  # all checked before any runs; repeats kept
     rows = []
     for name, extra in flags:
