@@ -124,6 +124,8 @@ def test_backend_train_times_the_env_and_training_per_impl(bench):
                 "grad_steps_per_s", "epoch_s", "step_compile_s", "epoch_compile_s"):
         assert positive(jax_row[key]), key
     assert jax_row["env_speed_vs_first"] == 1.0 and jax_row["train_speed_vs_first"] == 1.0
+    # the same programs as the sac section's (whose preset this is), loaded from the cache
+    assert jax_row["train_compile_cache_hits"] == 3
     if "failed" in warp_row:  # no warp-lang here: the env names what it needs
         assert "needs warp-lang" in warp_row["failed"] and warp_row["train_speed_vs_first"] is None
         assert "backend_train warp   failed" in stdout

@@ -29,7 +29,8 @@ def impl_row(train: TrainConfig, impl: str, env_steps: int, repeats: int, sac_re
             "step_compile_s": env["step_compile_s"],
             "train_env_steps_per_s": sac["env_steps_per_s"],
             "grad_steps_per_s": sac["grad_steps_per_s"], "epoch_s": sac["epoch_s"],
-            "epoch_compile_s": sac["epoch_compile_s"]}
+            "epoch_compile_s": sac["epoch_compile_s"],
+            "train_compile_cache_hits": sac["compile_cache_hits"]}
 
 
 def print_row(r: dict) -> None:

@@ -59,6 +59,11 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
                     "xla_flags", "backend", "backend_train"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
+            # JAX's in-memory trace caches make a program's HLO depend on what this process
+            # traced before (a helper traced earlier is lowered as one more private function),
+            # and with it the persistent-cache key: cleared, each section lowers its programs as
+            # a fresh process would, so it loads what another section or run already compiled
+            jax.clear_caches()
             result[names.get(section, section)] = steps[section]()
             if cfg.json:  # a run cut short by a time limit still leaves the sections it finished
                 report.write_json(result, cfg.json)
