@@ -199,13 +199,13 @@ def test_xla_flag_variants_run_in_their_own_process(bench):
     base, unknown = bench[0]["xla_flags"]
     assert base["speed_vs_first"] == 1.0 and base["flags"] == ""
     assert positive(base["env_steps_per_s"]) and base["num_envs"] == 8
+    # the child loaded all three programs the parent's sac section compiled: the parent's
+    # command line must not hold an argument JAX takes into the cache key (one starting with --xla)
+    assert base["compile_cache_hits"] == 3
     # the child inherits the parent's flags (this one only the test suite sets, tests/conftest.py) ...
     assert "--xla_backend_optimization_level=0" in base["xla_flags_seen"]
     # ... and gets the variant's: XLA aborted on this one, and the row names it
     assert unknown["flags"] == "--no_such_xla_flag=1"
-    # the child loaded all three programs the parent's sac section compiled: the parent's
-    # command line must not hold an argument JAX takes into the cache key (one starting with --xla)
-    assert base["compile_cache_hits"] == 3
     assert "no_such_xla_flag" in unknown["failed"] and "speed_vs_first" not in unknown
     assert "SAC under XLA flags" in bench[1]
 
