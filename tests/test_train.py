@@ -17,9 +17,10 @@ from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
 
 
 def tiny(run_dir, epochs, **kw):
-    steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + epochs * 10)
-    loop = dataclasses.replace(SMOKE.loop, steps_per_epoch=10)
-    return dataclasses.replace(SMOKE, run_dir=run_dir, total_env_steps=steps, loop=loop,
+    """The smoke preset cut to ``epochs`` epochs. Its epochs keep the smoke run's length, so
+    that these runs load the smoke run's compiled programs from the persistent cache."""
+    steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + epochs * SMOKE.loop.steps_per_epoch)
+    return dataclasses.replace(SMOKE, run_dir=run_dir, total_env_steps=steps,
                                checkpoint_every=1, progress=False, **kw)
 
 
@@ -210,8 +211,9 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     save_snapshot(tmp_path / "a" / "agent", state, algo="sac", network=first.net.to_json(),
                   progress={k: meta[k] for k in ("epoch", "env_steps", "wall_s")})
     # jca-star trains the same SAC state (on an env without SIM), so it may continue it; with
-    # epochs twice as long, a budget of exactly one more such epoch (the budget is in env steps,
-    # the snapshot's and the refill's included: counted in epochs it would run three)
+    # epochs of another length (20 steps), a budget of exactly one more such epoch (the budget
+    # is in env steps, the snapshot's and the refill's included: counted in epochs it would run
+    # three)
     refill = SMOKE.loop.num_envs * SMOKE.loop.prefill_steps  # the new replay, from the policy
     cfg = tiny(tmp_path / "w", 3)
     cfg = dataclasses.replace(cfg, warm_start=tmp_path / "a", algo="jca-star",
@@ -224,8 +226,10 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     assert row["wall_s"] > meta["wall_s"]
     like = warm.trainer.init(jax.random.PRNGKey(0))
     done = Checkpointer(tmp_path / "w" / "checkpoints").restore(like)
-    # the learner went on counting from the snapshot's 20 updates (a fresh one would be at 20)
-    assert int(done.sac.grad_steps) == int(first.cfg.loop.updates_per_step) * 40
+    # the learner went on counting from the snapshot's 2 epochs of updates (a fresh one would
+    # be at 20, the one epoch's)
+    per_step = int(first.cfg.loop.updates_per_step)
+    assert int(done.sac.grad_steps) == per_step * (2 * SMOKE.loop.steps_per_epoch + 20)
     assert int(done.buffer.size) == refill + 8 * 20  # the replay started empty
     # and was refilled by the snapshot's policy, not by uniform actions
     np.testing.assert_allclose(np.asarray(done.buffer.data.action[:refill]), np.tanh(0.5), atol=0.05)
@@ -237,7 +241,7 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
     from locust_mjx.run import check_warm_start
     from locust_mjx.snapshot import SnapshotError, load_snapshot, read_meta, save_snapshot
 
-    cfg = tiny(tmp_path / "new", 3)
+    cfg = tiny(tmp_path / "new", 1)
     env_net = NetworkConfig(62, 9, cfg.actor_hidden, cfg.critic_hidden)
     state = SAC(env_net, cfg.sac).init(jax.random.PRNGKey(0))
     snap = save_snapshot(tmp_path / "snap", state, algo="sac", network=env_net.to_json(),
@@ -252,7 +256,7 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
         read_meta(snap, algo="a2c", network=env_net.to_json())
     with pytest.raises(SnapshotError, match="is missing"):
         read_meta(tmp_path / "nothing", algo="sac", network=env_net.to_json())
-    with pytest.raises(ValueError, match="raise it"):  # 1000 env steps done, 640 asked for
+    with pytest.raises(ValueError, match="raise it"):  # 1000 env steps done, 800 asked for
         Run(dataclasses.replace(cfg, warm_start=snap))
     with pytest.raises(ValueError, match="pass one of them"):
         prepare_run_dir(dataclasses.replace(cfg, warm_start=snap, resume=tmp_path / "a"), "smoke")
