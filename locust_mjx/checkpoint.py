@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 
@@ -16,6 +17,16 @@ def _nonempty_leaves(tree) -> dict:
     """The leaves of a pytree keyed by position, without zero-size arrays (orbax refuses them;
     mjx.Data has several, such as ``act`` for a model without actuator state)."""
     return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if jax.numpy.size(x) > 0}
+
+
+def _restore_target(leaf):
+    """What orbax restores ``leaf`` as. An uncommitted array (the single-device loop's) is read
+    into host memory, to be placed as a fresh one is: orbax's arrays come back committed to their
+    device, a committed argument lowers with a sharding annotation, and so a resumed run's
+    programs would miss the compilation-cache entries of the run that wrote the checkpoint."""
+    if isinstance(leaf, jax.Array) and not leaf.committed:
+        return np.empty(leaf.shape, leaf.dtype)  # numpy target: orbax restores a numpy array
+    return ocp.utils.to_shape_dtype_struct(leaf)
 
 
 class CheckpointError(ValueError):
@@ -39,9 +50,11 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.manager.directory}")
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _nonempty_leaves(like))
+        abstract = {k: _restore_target(x) for k, x in _nonempty_leaves(like).items()}
         self._check_fits(step, abstract)
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        saved = {k: jax.numpy.asarray(x) if isinstance(abstract[k], np.ndarray) else x
+                 for k, x in saved.items()}
         leaves, treedef = jax.tree.flatten(like)
         return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
 

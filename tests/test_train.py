@@ -159,6 +159,20 @@ def test_a_checkpoint_of_another_training_state_is_named(tmp_path):
                                               "b": jnp.ones((4, 3))})
 
 
+def test_a_restored_state_lowers_as_the_fresh_one(tmp_path):
+    """A resumed single-device run compiles the programs of the run that wrote the checkpoint
+    (and so finds them in the compilation cache): its arrays are placed as fresh ones are."""
+    fresh = {"a": jnp.arange(4.0), "b": jnp.ones((2, 3), jnp.int32)}
+    saved = Checkpointer(tmp_path / "c")
+    saved.save(1, jax.tree.map(lambda x: x + 1, fresh))
+    saved.close()
+    back = Checkpointer(tmp_path / "c").restore(fresh)
+    np.testing.assert_array_equal(np.asarray(back["a"]), np.arange(4.0) + 1)
+    assert back["b"].dtype == jnp.int32 and not any(x.committed for x in jax.tree.leaves(back))
+    step = jax.jit(lambda s: jax.tree.map(lambda x: x * 2, s), donate_argnums=0)
+    assert step.lower(back).as_text() == step.lower(fresh).as_text()
+
+
 def test_existing_run_dir_is_not_overwritten(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
