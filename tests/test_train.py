@@ -225,26 +225,27 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     save_snapshot(tmp_path / "a" / "agent", state, algo="sac", network=first.net.to_json(),
                   progress={k: meta[k] for k in ("epoch", "env_steps", "wall_s")})
     # jca-star trains the same SAC state (on an env without SIM), so it may continue it; with
-    # epochs of another length (20 steps), a budget of exactly one more such epoch (the budget
-    # is in env steps, the snapshot's and the refill's included: counted in epochs it would run
-    # three)
+    # epochs of another length, a budget of exactly one more such epoch (the budget is in env
+    # steps, the snapshot's and the refill's included: counted in epochs it would run three)
     refill = SMOKE.loop.num_envs * SMOKE.loop.prefill_steps  # the new replay, from the policy
+    epoch_len = 20
+    one_epoch = SMOKE.loop.num_envs * epoch_len
     cfg = tiny(tmp_path / "w", 3)
     cfg = dataclasses.replace(cfg, warm_start=tmp_path / "a", algo="jca-star",
-                              loop=dataclasses.replace(cfg.loop, steps_per_epoch=20),
-                              total_env_steps=meta["env_steps"] + refill + 8 * 20)
+                              loop=dataclasses.replace(cfg.loop, steps_per_epoch=epoch_len),
+                              total_env_steps=meta["env_steps"] + refill + one_epoch)
     warm = Run(cfg)
     warm.train()
     (row,) = [json.loads(line) for line in (tmp_path / "w" / "metrics.jsonl").read_text().splitlines()]
-    assert row["epoch"] == 3 and row["env_steps"] == meta["env_steps"] + refill + 8 * 20
+    assert row["epoch"] == 3 and row["env_steps"] == meta["env_steps"] + refill + one_epoch
     assert row["wall_s"] > meta["wall_s"]
     like = warm.trainer.init(jax.random.PRNGKey(0))
     done = Checkpointer(tmp_path / "w" / "checkpoints").restore(like)
     # the learner went on counting from the snapshot's 2 epochs of updates (a fresh one would
-    # be at 20, the one epoch's)
+    # be at the one epoch's)
     per_step = int(first.cfg.loop.updates_per_step)
-    assert int(done.sac.grad_steps) == per_step * (2 * SMOKE.loop.steps_per_epoch + 20)
-    assert int(done.buffer.size) == refill + 8 * 20  # the replay started empty
+    assert int(done.sac.grad_steps) == per_step * (2 * SMOKE.loop.steps_per_epoch + epoch_len)
+    assert int(done.buffer.size) == refill + one_epoch  # the replay started empty
     # and was refilled by the snapshot's policy, not by uniform actions
     np.testing.assert_allclose(np.asarray(done.buffer.data.action[:refill]), np.tanh(0.5), atol=0.05)
 
