@@ -90,3 +90,32 @@ def test_the_initial_state_is_the_one_the_policy_first_acts_on():
         state = ms.initial_state(twin, task, seed=4)
         np.testing.assert_array_equal(state[:ms.N_OBS_HEAD], seen[hold][:ms.N_OBS_HEAD])
         assert not np.array_equal(state[:ms.N_OBS_HEAD], seen[hold + 1][:ms.N_OBS_HEAD])
+
+
+def _turned(rng, tasks, count, shortfall, odd=0.0):
+    """Made-up episodes whose along-x miss is ``shortfall`` x distance x yaw^2 + ``odd`` x
+    distance x yaw, plus 0.1 mm noise and a per-task bias the fit must ignore."""
+    per_task = []
+    for k, task in enumerate(tasks):
+        yaw = rng.normal(size=count) * 0.04
+        states = np.zeros((count, ms.N_STATE))
+        quat = 3
+        states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+        along = task.distance * (shortfall * yaw ** 2 + odd * yaw) + 0.01 * k
+        along += rng.normal(size=count) * 1e-4
+        per_task.append((states, np.stack([along, np.zeros(count)], axis=1)))
+    return per_task
+
+
+def test_yaw_shortfall_finds_a_turn_that_costs_distance_either_way():
+    rng = np.random.default_rng(3)
+    tasks = [FixedTask("down", 0.4), FixedTask("down", 0.7)]
+    # -10 per rad^2: a 3 degree turn costs 1.9 mm at 70 cm, against 0.1 mm of noise
+    slope, r2 = ms.yaw_shortfall(_turned(rng, tasks, 400, -10.0), _turned(rng, tasks, 100, -10.0),
+                                 tasks)
+    assert slope == pytest.approx(-10.0, rel=0.02)
+    assert r2 > 0.95
+    # a miss that is odd in the yaw (long one way, short the other) has no such part
+    odd = _turned(rng, tasks, 400, 0.0, odd=0.5)
+    slope, r2 = ms.yaw_shortfall(odd, _turned(rng, tasks, 100, 0.0, odd=0.5), tasks)
+    assert abs(slope) < 0.5 and r2 < 0.05

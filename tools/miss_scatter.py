@@ -9,7 +9,9 @@ ridge regression of each task-centred miss (along x, across) on the task-centred
 target distance, so that a sensitivity may grow with it) over the first set, and reports the
 share of the second set's variance it explains (R^2 on unseen starts), with the slope of the
 sideways miss on distance x initial yaw (1 = the initial heading error is kept, 0 = corrected),
-and each test start's initial yaw with its sideways miss.
+the fit of the along-x miss on distance x squared initial yaw (a turned start, either way,
+jumping short: a dependence no linear map captures) with its R^2 on the unseen starts, and each
+test start's initial yaw with its misses.
 The episodes are deterministic, so each landing is a function of its initial state; a high R^2
 would mean a correction computed linearly from that state could remove the scatter, a low one
 that it cannot (the landing depends on the start in a way no linear map captures).
@@ -103,16 +105,41 @@ def yaw_slope(per_task, tasks) -> tuple[float, float]:
     return float(lever @ side / (lever @ lever)), float(np.concatenate(yaws).std())
 
 
-def yaws_by_seed(per_task, tasks, first_seed: int) -> list[tuple[int, float, float]]:
+def _turn_lever(per_task, tasks):
+    """Per start, stacked over the tasks: distance x squared task-centred initial yaw (m rad^2),
+    itself centred per task, and the task-centred miss along x (m)."""
+    start = F.slot_start("quat")
+    lever, along = [], []
+    for task, (states, misses) in zip(tasks, per_task, strict=True):
+        yaw = F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
+        turn = task.distance * (yaw - yaw.mean()) ** 2
+        lever.append(turn - turn.mean())
+        along.append(misses[:, 0] - misses[:, 0].mean())
+    return np.concatenate(lever), np.concatenate(along)
+
+
+def yaw_shortfall(fit, test, tasks) -> tuple[float, float]:
+    """Least-squares slope (on ``fit``) of the along-x miss on distance x squared initial yaw,
+    negative where turned starts jump short whichever way they turn, and the share of
+    ``test``'s along-x variance that slope explains (R^2 on unseen starts)."""
+    lever, along = _turn_lever(fit, tasks)
+    slope = float(lever @ along / (lever @ lever))
+    lever_t, along_t = _turn_lever(test, tasks)
+    r2 = 1 - float(((along_t - slope * lever_t) ** 2).sum() / (along_t ** 2).sum())
+    return slope, r2
+
+
+def yaws_by_seed(per_task, tasks, first_seed: int) -> list[tuple[int, float, float, float]]:
     """Per start (seed): its initial yaw in degrees, averaged over the tasks (a start's noise
-    and settle hardly depend on the task), and its sideways miss in cm, task-centred and
-    averaged; the yaws farthest from their mean first."""
+    and settle hardly depend on the task), and its sideways and along-x misses in cm,
+    task-centred and averaged; the yaws farthest from their mean first."""
     start = F.slot_start("quat")
     yaw = np.array([np.degrees(F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2])
                     for states, _ in per_task]).mean(0)
-    side = np.array([100 * (m[:, 1] - m[:, 1].mean()) for _, m in per_task]).mean(0)
+    side, along = (np.array([100 * (m[:, k] - m[:, k].mean()) for _, m in per_task]).mean(0)
+                   for k in (1, 0))
     order = np.argsort(-np.abs(yaw - yaw.mean()))
-    return [(first_seed + int(i), float(yaw[i]), float(side[i])) for i in order]
+    return [(first_seed + int(i), float(yaw[i]), float(side[i]), float(along[i])) for i in order]
 
 
 def main() -> None:
@@ -150,10 +177,14 @@ def main() -> None:
     slope, yaw_sd = yaw_slope(test, tasks)
     print(f"sideways miss per (distance x initial yaw): {slope:.2f} "
           "(1: the initial heading error is kept, 0: corrected)")
+    short, short_r2 = yaw_shortfall(fit, test, tasks)
+    print(f"along-x miss per (distance x initial yaw^2), fitted on the {fit_n}: {short:.2f} per rad^2 "
+          f"(negative: a turned start jumps short), R^2 on the {test_n} unseen {short_r2:.2f}")
     print("initial yaw per test start (mean over the tasks), farthest from the mean first, and "
-          "its task-centred sideways miss:")
-    for seed, yaw, side in yaws_by_seed(test, tasks, test_first):
-        print(f"  seed {seed}: yaw {yaw:+.2f} deg, sideways miss {side:+.2f} cm")
+          "its task-centred misses:")
+    for seed, yaw, side, along in yaws_by_seed(test, tasks, test_first):
+        print(f"  seed {seed}: yaw {yaw:+.2f} deg, sideways miss {side:+.2f} cm, "
+              f"along x {along:+.2f} cm")
     far = max(args.distances)
     print(f"initial yaw sd {yaw_sd:.3f} rad: a sideways sd of {100 * slope * far * yaw_sd:.2f} cm "
           f"at {100 * far:.0f} cm comes from it")
