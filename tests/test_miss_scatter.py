@@ -92,16 +92,21 @@ def test_the_initial_state_is_the_one_the_policy_first_acts_on():
         assert not np.array_equal(state[:ms.N_OBS_HEAD], seen[hold + 1][:ms.N_OBS_HEAD])
 
 
+
 def _turned(rng, tasks, count, shortfall, odd=0.0):
-    """Made-up episodes whose along-x miss is ``shortfall`` x distance x yaw^2 + ``odd`` x
-    distance x yaw, plus 0.1 mm noise and a per-task bias the fit must ignore."""
+    """Made-up episodes whose along-x miss is ``shortfall`` x distance x turn^2 + ``odd`` x
+    distance x turn, the turn being the yaw from its task's mean (each task has its own), plus
+    0.1 mm noise and a per-task bias the fit must ignore. The yaws come in mirrored pairs
+    about that mean, so a miss odd in the turn has no even part at all."""
     per_task = []
     for k, task in enumerate(tasks):
-        yaw = rng.normal(size=count) * 0.04
+        half = rng.normal(size=count // 2) * 0.04
+        turn = np.concatenate([half, -half])
+        yaw = 0.02 * (k + 1) + turn
         states = np.zeros((count, ms.N_STATE))
         quat = 3
         states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
-        along = task.distance * (shortfall * yaw ** 2 + odd * yaw) + 0.01 * k
+        along = task.distance * (shortfall * turn ** 2 + odd * turn) + 0.01 * k
         along += rng.normal(size=count) * 1e-4
         per_task.append((states, np.stack([along, np.zeros(count)], axis=1)))
     return per_task
@@ -110,12 +115,15 @@ def _turned(rng, tasks, count, shortfall, odd=0.0):
 def test_yaw_shortfall_finds_a_turn_that_costs_distance_either_way():
     rng = np.random.default_rng(3)
     tasks = [FixedTask("down", 0.4), FixedTask("down", 0.7)]
-    # -10 per rad^2: a 3 degree turn costs 1.9 mm at 70 cm, against 0.1 mm of noise
-    slope, r2 = ms.yaw_shortfall(_turned(rng, tasks, 400, -10.0), _turned(rng, tasks, 100, -10.0),
-                                 tasks)
-    assert slope == pytest.approx(-10.0, rel=0.02)
-    assert r2 > 0.95
-    # a miss that is odd in the yaw (long one way, short the other) has no such part
-    odd = _turned(rng, tasks, 400, 0.0, odd=0.5)
-    slope, r2 = ms.yaw_shortfall(odd, _turned(rng, tasks, 100, 0.0, odd=0.5), tasks)
-    assert abs(slope) < 0.5 and r2 < 0.05
+    # -10 per rad^2: a 3 degree turn costs 1.9 cm at 70 cm, against 0.1 mm of noise
+    short_fit, short_test = _turned(rng, tasks, 400, -10.0), _turned(rng, tasks, 100, -10.0)
+    slope, r2 = ms.yaw_shortfall(short_fit, short_test, tasks)
+    assert slope == pytest.approx(-10.0, rel=0.01)
+    assert r2 > 0.99
+    # a miss odd in the turn (long one way, short the other) has no such part
+    odd_fit, odd_test = (_turned(rng, tasks, n, 0.0, odd=0.5) for n in (400, 100))
+    slope, r2 = ms.yaw_shortfall(odd_fit, odd_test, tasks)
+    assert abs(slope) < 0.05 and r2 < 0.01
+    # the R^2 is the unseen starts': a slope fitted where turns cost distance explains nothing
+    # where they do not
+    assert ms.yaw_shortfall(short_fit, odd_test, tasks)[1] < 0

@@ -91,13 +91,18 @@ def ridge_r2(fit, test, distances, lam: float) -> np.ndarray:
     return 1 - ((yt - zt @ w) ** 2).sum(0) / (yt ** 2).sum(0)
 
 
+def _yaw(states) -> np.ndarray:
+    """The initial yaw (rad) of each start, from its observed quaternion."""
+    start = F.slot_start("quat")
+    return F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
+
+
 def yaw_slope(per_task, tasks) -> tuple[float, float]:
     """Least-squares slope of the sideways miss on distance x initial yaw, and the standard
     deviation of the initial yaw (rad)."""
-    start = F.slot_start("quat")
     lever, side, yaws = [], [], []
     for task, (states, misses) in zip(tasks, per_task, strict=True):
-        yaw = F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
+        yaw = _yaw(states)
         lever.append(task.distance * (yaw - yaw.mean()))
         side.append(misses[:, 1] - misses[:, 1].mean())
         yaws.append(yaw - yaw.mean())
@@ -108,12 +113,13 @@ def yaw_slope(per_task, tasks) -> tuple[float, float]:
 def _turn_lever(per_task, tasks):
     """Per start, stacked over the tasks: distance x squared task-centred initial yaw (m rad^2),
     itself centred per task, and the task-centred miss along x (m)."""
-    start = F.slot_start("quat")
     lever, along = [], []
     for task, (states, misses) in zip(tasks, per_task, strict=True):
-        yaw = F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
+        # the turn is measured from the task's mean yaw, not 0: the settle gives every start a
+        # common yaw (about +0.8 degrees on the shipped policy), which the aim already absorbs
+        yaw = _yaw(states)
         turn = task.distance * (yaw - yaw.mean()) ** 2
-        lever.append(turn - turn.mean())
+        lever.append(turn - turn.mean())  # centring each task stands in for its own intercept
         along.append(misses[:, 0] - misses[:, 0].mean())
     return np.concatenate(lever), np.concatenate(along)
 
@@ -133,11 +139,12 @@ def yaws_by_seed(per_task, tasks, first_seed: int) -> list[tuple[int, float, flo
     """Per start (seed): its initial yaw in degrees, averaged over the tasks (a start's noise
     and settle hardly depend on the task), and its sideways and along-x misses in cm,
     task-centred and averaged; the yaws farthest from their mean first."""
-    start = F.slot_start("quat")
-    yaw = np.array([np.degrees(F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2])
-                    for states, _ in per_task]).mean(0)
-    side, along = (np.array([100 * (m[:, k] - m[:, k].mean()) for _, m in per_task]).mean(0)
-                   for k in (1, 0))
+    yaw = np.array([np.degrees(_yaw(states)) for states, _ in per_task]).mean(0)
+
+    def centred_cm(column: int) -> np.ndarray:
+        return np.array([100 * (m[:, column] - m[:, column].mean()) for _, m in per_task]).mean(0)
+
+    side, along = centred_cm(1), centred_cm(0)
     order = np.argsort(-np.abs(yaw - yaw.mean()))
     return [(first_seed + int(i), float(yaw[i]), float(side[i]), float(along[i])) for i in order]
 
