@@ -47,15 +47,21 @@ def test_ridge_r2_finds_a_sensitivity_that_grows_with_distance():
     assert ms.ridge_r2(fit, test, distances, lam=1.0)[0] == pytest.approx(1.0, abs=1e-3)
 
 
+def yawed(yaw):
+    """Initial states, zero but for a quaternion turned by ``yaw`` (rad) about z."""
+    states = np.zeros((len(yaw), ms.N_STATE))
+    quat = 3  # the quaternion follows the 3 position slots
+    states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+    return states
+
+
 def test_yaw_slope_of_a_kept_heading_error():
     rng = np.random.default_rng(1)
     tasks = [FixedTask("over", 0.4), FixedTask("over", 0.7)]
     per_task = []
     for task in tasks:
         yaw = rng.normal(size=50) * 0.03
-        states = np.zeros((50, ms.N_STATE))
-        quat = 3  # the quaternion follows the 3 position slots
-        states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+        states = yawed(yaw)
         # half the initial heading error kept over the jump, plus a sideways offset of 1 cm
         misses = np.stack([np.zeros(50), 0.5 * task.distance * yaw + 0.01], axis=1)
         per_task.append((states, misses))
@@ -92,7 +98,6 @@ def test_the_initial_state_is_the_one_the_policy_first_acts_on():
         assert not np.array_equal(state[:ms.N_OBS_HEAD], seen[hold + 1][:ms.N_OBS_HEAD])
 
 
-
 def _turned(rng, tasks, count, shortfall, odd=0.0):
     """Made-up episodes whose along-x miss is ``shortfall`` x distance x turn^2 + ``odd`` x
     distance x turn, the turn being the yaw from its task's mean (each task has its own), plus
@@ -102,10 +107,7 @@ def _turned(rng, tasks, count, shortfall, odd=0.0):
     for k, task in enumerate(tasks):
         half = rng.normal(size=count // 2) * 0.04
         turn = np.concatenate([half, -half])
-        yaw = 0.02 * (k + 1) + turn
-        states = np.zeros((count, ms.N_STATE))
-        quat = 3
-        states[:, quat], states[:, quat + 3] = np.cos(yaw / 2), np.sin(yaw / 2)
+        states = yawed(0.02 * (k + 1) + turn)
         along = task.distance * (shortfall * turn ** 2 + odd * turn) + 0.01 * k
         along += rng.normal(size=count) * 1e-4
         per_task.append((states, np.stack([along, np.zeros(count)], axis=1)))

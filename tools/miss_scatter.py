@@ -97,30 +97,36 @@ def _yaw(states) -> np.ndarray:
     return F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
 
 
+def _turns(per_task, tasks):
+    """Per task: its distance, each start's turn (initial yaw from the task's mean, rad) and
+    its task-centred misses (m). The turn is taken from the mean, not 0: the settle gives every
+    start a common yaw (about +0.8 degrees on the shipped policy), as the aim absorbs a common
+    miss."""
+    for task, (states, misses) in zip(tasks, per_task, strict=True):
+        yaw = _yaw(states)
+        yield task.distance, yaw - yaw.mean(), misses - misses.mean(0)
+
+
 def yaw_slope(per_task, tasks) -> tuple[float, float]:
     """Least-squares slope of the sideways miss on distance x initial yaw, and the standard
     deviation of the initial yaw (rad)."""
     lever, side, yaws = [], [], []
-    for task, (states, misses) in zip(tasks, per_task, strict=True):
-        yaw = _yaw(states)
-        lever.append(task.distance * (yaw - yaw.mean()))
-        side.append(misses[:, 1] - misses[:, 1].mean())
-        yaws.append(yaw - yaw.mean())
+    for distance, turn, misses in _turns(per_task, tasks):
+        lever.append(distance * turn)
+        side.append(misses[:, 1])
+        yaws.append(turn)
     lever, side = np.concatenate(lever), np.concatenate(side)
     return float(lever @ side / (lever @ lever)), float(np.concatenate(yaws).std())
 
 
 def _turn_lever(per_task, tasks):
-    """Per start, stacked over the tasks: distance x squared task-centred initial yaw (m rad^2),
-    itself centred per task, and the task-centred miss along x (m)."""
+    """Per start, stacked over the tasks: distance x squared turn (m rad^2), itself centred
+    per task, and the task-centred miss along x (m)."""
     lever, along = [], []
-    for task, (states, misses) in zip(tasks, per_task, strict=True):
-        # the turn is measured from the task's mean yaw, not 0: the settle gives every start a
-        # common yaw (about +0.8 degrees on the shipped policy), which the aim already absorbs
-        yaw = _yaw(states)
-        turn = task.distance * (yaw - yaw.mean()) ** 2
-        lever.append(turn - turn.mean())  # centring each task stands in for its own intercept
-        along.append(misses[:, 0] - misses[:, 0].mean())
+    for distance, turn, misses in _turns(per_task, tasks):
+        squared = distance * turn ** 2
+        lever.append(squared - squared.mean())  # centring each task stands in for its intercept
+        along.append(misses[:, 0])
     return np.concatenate(lever), np.concatenate(along)
 
 
