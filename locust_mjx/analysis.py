@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from locust_mjx.constants import METRICS_NAME
 from locust_mjx.metrics import SUCCESS_ERROR, at_target
-from locust_mjx.run import METRICS_NAME
 
 
 def load_metrics(run_dir) -> dict[str, np.ndarray]:
@@ -148,8 +149,16 @@ def plot_energy(rows: list[dict]):
 
 def meets_target(row: dict) -> bool:
     """A summary row (evaluation.summarize) at the accuracy target (metrics.at_target)."""
-    return bool(at_target(row["mean_error_pct"] / 100, row["max_error_cm"] / 100, row["flips"],
-                          row["hits"]))
+    # a diverged episode is no landing: it fails its row as a flip does
+    return bool(at_target(row["mean_error_pct"] / 100, row["max_error_cm"] / 100,
+                          row["flips"] + row.get("diverged", 0), row["hits"]))
+
+
+def _opt(value, spec: str) -> str:
+    """A cell of a field that older eval files lack (None, or nan where it was not measured)."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return spec.format(value)
 
 
 def _cm(value, spec: str = ".0f") -> str:
@@ -174,17 +183,22 @@ def accuracy_table_markdown(summary: list[dict]) -> str:
     extra = [(key, name) for key, name in TASK_COLUMNS[1:]  # height always has its column
              if len({_task_field(r, key) for r in summary}) > 1]
     head = (["type", "distance", "height"] + [name for _, name in extra]
-            + ["episodes", "mean error", "max error", "mean error / distance", "mean overshoot",
-               "successful episodes", "flips", "torso hits", "at target"])
+            + ["episodes", "mean error", "95% interval", "max error", "mean error / distance",
+               "mean overshoot", "touch-down error", "successful episodes", "flips", "torso hits",
+               "leg hits", "diverged", "at target"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in summary:
         over = r.get("mean_overshoot_cm")
         cells = ([r["type"], _cm(r["distance_m"]), _cm(r.get("height_m"))]
                  + [_cm(_task_field(r, key)) for key, _ in extra]
-                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm", f"{r['max_error_cm']:.2f} cm",
+                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm",
+                    _opt(r.get("mean_error_ci95_cm"), "+-{:.2f} cm"), f"{r['max_error_cm']:.2f} cm",
                     f"{r['mean_error_pct']:.1f}%", "-" if over is None else f"{over:+.2f} cm",
-                    f"{round(100 * r['success_rate'])}%", str(r["flips"]), str(r["hits"]),
-                    "yes" if meets_target(r) else "no"])
+                    _opt(r.get("mean_touchdown_error_cm"), "{:.2f} cm"),
+                    f"{round(100 * r['success_rate'])}%", str(r["flips"]),
+                    # files from before link contacts counted the torso's hits alone
+                    str(r.get("torso_hits", r["hits"])), _opt(r.get("leg_hits"), "{}"),
+                    _opt(r.get("diverged"), "{}"), "yes" if meets_target(r) else "no"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -167,3 +167,18 @@ def flat_touching(geom, dist, world, n_used, n: int, frame: F.Frame):
     world = jnp.where(in_use, world, n)  # unused slots go to a segment dropped below
     touched = jax.ops.segment_max(hits.astype(jnp.float32), world, num_segments=n + 1)
     return jnp.maximum(touched[:n], 0.0)  # segment_max gives -inf to a world without contacts
+
+
+def warp_hits(data, top_allowed, frame: F.Frame):
+    """(n, 2) :func:`locust_mjx.features.hits` of every env of a Warp batch (``top_allowed``:
+    one flag per env), from the flat contact buffer as :func:`flat_touching` reads it."""
+    im = data._impl  # noqa: SLF001  (Warp's contact buffer is only on the impl)
+    n = top_allowed.shape[0]
+    world, dist = im.contact__worldid, im.contact__dist
+    in_use = jnp.arange(dist.shape[0]) < jnp.reshape(im.nacon, (-1,))[0]
+    world = jnp.where(in_use, world, n)
+    per_contact = jnp.append(top_allowed, True)[world]
+    hit = F.contact_hits(im.contact__geom, dist, im.contact__frame[:, 0, 2], per_contact, frame,
+                         jnp) & in_use[:, None]
+    return jnp.maximum(jax.ops.segment_max(hit.astype(jnp.float32), world,
+                                           num_segments=n + 1)[:n], 0.0)

@@ -29,7 +29,8 @@ class RewardWeights:
     flip: float = 20.0
     """terminal: penalty on flipping over"""
     hit: float = 1.0
-    """per step: penalty while the torso touches the obstacle"""
+    """per step: penalty on a step in which the torso or a link hit the obstacle or a
+    platform's side (any physics substep)"""
     energy: float = 0.0
     """per step: penalty per joule of actuator work (used by the walking task)"""
     flight: float = 0.0

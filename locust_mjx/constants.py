@@ -66,3 +66,6 @@ FLOOR_GEOM = "floor"
 OBSTACLE_BODY = "obstacle"  # mocap: the box to jump over, the platform to jump down from or up on
 OBSTACLE_GEOM = "obstacle_box"
 TARGET_BODY = "target"  # mocap, visual only
+
+# a run directory's files (read by analysis and the notebooks without importing the training code)
+CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"

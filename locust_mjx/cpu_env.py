@@ -63,10 +63,14 @@ class CpuLocustEnv:
         snap = F.resting_snapshot(self.data.qpos.copy(), self.data.qvel.copy(), self.frame, np)
         return episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)
 
-    def _snapshot(self) -> F.Snapshot:
+    def _snapshot(self, hit) -> F.Snapshot:
         d = self.data
-        return F.snapshot(d.qpos.copy(), d.qvel.copy(), d.contact.geom.copy(), d.contact.dist.copy(),
-                          self.frame, np)
+        touch = F.touching(d.contact.geom.copy(), d.contact.dist.copy(), self.frame, np)
+        return F.snapshot_touching(d.qpos.copy(), d.qvel.copy(), touch, hit, self.frame)
+
+    def _hits(self, top_ok):
+        c = self.data.contact
+        return F.hits(c.geom, c.dist, c.frame[:, 2], top_ok, self.frame, np)
 
     def step(self, action):
         """Returns (obs, reward, terminated, truncated, metrics)."""
@@ -74,18 +78,20 @@ class CpuLocustEnv:
                                         self.data.qvel, self.info, self.frame, np)
         self.applied = action  # what the motors get this step (kept: a divergence zeroes ctrl)
         self.data.ctrl[:] = action
-        energy = 0.0
+        energy, hit = 0.0, np.zeros(2, np.float32)
+        top_ok = episode.platform_top_allowed(self.info["task"].kind)
         good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
-        for _ in range(self.n_substeps):
+        for _ in range(self.n_substeps):  # hits after every substep, as the MJX env reads them
             mujoco.mj_step(self.model, self.data)
             energy += F.actuator_power(self.data.qvel, self.data.actuator_force, self.frame,
                                        np).sum() * self.frame.timestep
+            hit = np.maximum(hit, self._hits(top_ok))
         finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
                       and not self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         if not finite:  # MuJoCo may have reset itself: put back the last good state
             self.data.qpos[:], self.data.qvel[:], self.data.time = good
             mujoco.mj_forward(self.model, self.data)
-        snap = self._snapshot()
+        snap = self._snapshot(hit)
         reward, terminated, metrics, self.info = episode.transition(
             snap, self.info, action, np.float32(energy), self.frame, self.cfg, np)
         obs = episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)

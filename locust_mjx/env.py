@@ -116,19 +116,21 @@ class LocustEnv(Env):
         if self.cfg.impl == "jax":
             return jax.vmap(self.step)(state, action)
         action = jax.vmap(self._applied_action)(state, action)
+        top_ok = episode.platform_top_allowed(state.info["task"].kind)
 
         def physics(data, _):
             data = B.vmap_over(lambda d, half: mjx.step(self._model_for(half), d), data,
                                state.info["box_half"])
-            return data, jax.vmap(self._power)(data.qvel, data.actuator_force)
+            return data, (jax.vmap(self._power)(data.qvel, data.actuator_force),
+                          B.warp_hits(data, top_ok, self.frame))
 
-        data, energy = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
-                                    length=self.n_substeps)
+        data, (energy, hit) = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
+                                           length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos), axis=1) & jnp.all(jnp.isfinite(data.qvel), axis=1)
         data = B.select(finite, data, state.data)
         touch = B.warp_touching(data, action.shape[0], self.frame)
-        return jax.vmap(self._finish)(state, data.qpos, data.qvel, touch, action,
-                                      jnp.sum(energy, axis=0), finite).replace(data=data)
+        return jax.vmap(self._finish)(state, data.qpos, data.qvel, touch, jnp.max(hit, axis=0),
+                                      action, jnp.sum(energy, axis=0), finite).replace(data=data)
 
     # --- one env's pieces ------------------------------------------------------------------
     def _require_jax(self, what: str) -> None:
@@ -168,25 +170,30 @@ class LocustEnv(Env):
     def _advance(self, state: State, action: jax.Array) -> State:
         action = self._applied_action(state, action)
         model = self._model_for(state.info["box_half"])
+        top_ok = episode.platform_top_allowed(state.info["task"].kind)
 
         def physics(data, _):
             data = mjx.step(model, data)
-            return data, self._power(data.qvel, data.actuator_force)
+            c = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
+            return data, (self._power(data.qvel, data.actuator_force),
+                          F.hits(c.geom, c.dist, c.frame[:, 0, 2], top_ok, self.frame, jnp))
 
-        data, energy = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
-                                    length=self.n_substeps)
+        # hits are read after every physics substep, so that a graze between two control steps
+        # counts; the feet and stage only need the step's end
+        data, (energy, hit) = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
+                                           length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         # a diverged state is replaced by the last good one, so nothing non-finite leaves here
         data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
         contact = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
         touch = F.touching(contact.geom, contact.dist, self.frame, jnp)
-        return self._finish(state, data.qpos, data.qvel, touch, action, jnp.sum(energy),
-                            finite).replace(data=data)
+        return self._finish(state, data.qpos, data.qvel, touch, jnp.max(hit, axis=0), action,
+                            jnp.sum(energy), finite).replace(data=data)
 
-    def _finish(self, state: State, qpos, qvel, touch, action, energy, finite) -> State:
+    def _finish(self, state: State, qpos, qvel, touch, hit, action, energy, finite) -> State:
         """Stage, reward, termination, observation and metrics once the physics has stepped
         (``state.data`` is left for the caller to replace)."""
-        snap = F.snapshot_touching(qpos, qvel, touch, self.frame)
+        snap = F.snapshot_touching(qpos, qvel, touch, hit, self.frame)
         reward, terminated, metrics, info = episode.transition(snap, state.info, action, energy,
                                                                self.frame, self.cfg, jnp)
         obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)

@@ -65,6 +65,12 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) 
 
 
 
+def platform_top_allowed(kind):
+    """Whether a touch of the obstacle box's top is allowed (it is ground on a platform, ``up``
+    and ``down``) rather than a hit (``over``), for :func:`locust_mjx.features.contact_hits`."""
+    return kind != scene.TASK_TYPES.index("over")
+
+
 def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str = "world"):
     # no stage while the hold lasts: the critic can tell steps whose action is ignored
     stage = info["stage"]
@@ -113,7 +119,8 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
         **terms, "stage": stage.astype(xp.float32), "energy": step_energy, "distance": dist,
         "height": snap.pos[2] - start_z, "roll": rpy[0], "pitch": rpy[1],
         "flipped": flipped, "out_of_bounds": out.astype(xp.float32), "settled": settled,
-        "obstacle_hit": snap.torso_obstacle,
+        "torso_hit": snap.torso_hit, "leg_hit": snap.leg_hit,
+        "obstacle_hit": xp.maximum(snap.torso_hit, snap.leg_hit),
         "took_off": ((info["stage"] == F.TAKEOFF) & (stage == F.SOARING)).astype(xp.float32),
         "touched_down": ((info["stage"] == F.SOARING) & (stage == F.LANDING)).astype(xp.float32),
     }

@@ -14,6 +14,7 @@ import tyro
 
 from locust_mjx import plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
+from locust_mjx.analysis import accuracy_table_markdown
 from locust_mjx.evaluation import check_seeds, env_config_of, grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.tasks import FixedTask
@@ -31,8 +32,9 @@ class EvalConfig:
     """obstacle / platform heights, m"""
     depths: tuple[float, ...] = (0.06,)
     """obstacle depths along x, m (over)"""
-    obstacle_xs: tuple[float, ...] = (0.2,)
-    """obstacle centre (over) or platform near edge (up), m"""
+    obstacle_xs: tuple[float, ...] | None = None
+    """obstacle centre (over) or platform near edge (up), m (default: the published layout, the
+    obstacle centred at 0.2, the platform's edge at 0.3)"""
     laterals: tuple[float, ...] = (0.0,)
     """sideways target offsets (y), m; 0: straight ahead"""
     seeds: int = 3
@@ -105,17 +107,7 @@ def run(cfg: EvalConfig) -> int:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
     summary = summarize(episodes)
-    print(f"{'type':<6} {'dist m':>6} {'h m':>5} {'depth':>5} {'x m':>5} {'y m':>5} {'n':>3} {'mean cm':>8} "
-          f"{'max cm':>7} {'mean %':>7} {'over cm':>7} {'sd x':>5} {'side cm':>7} {'sd y':>5} "
-          f"{'success':>7} {'flips':>5} {'hits':>4}")
-    for r in summary:
-        print(f"{r['type']:<6} {r['distance_m']:>6.2f} {r['height_m']:>5.2f} {r['depth_m']:>5.2f} "
-              f"{r['obstacle_x_m']:>5.2f} {r['lateral_m']:>+5.2f} {r['episodes']:>3} "
-              f"{r['mean_error_cm']:>8.2f} "
-              f"{r['max_error_cm']:>7.2f} {r['mean_error_pct']:>7.2f} {r['mean_overshoot_cm']:>+7.2f} "
-              f"{r['along_sd_cm']:>5.2f} {r['lateral_mean_cm']:>+7.2f} {r['lateral_sd_cm']:>5.2f} "
-              f"{r['success_rate']:>7.2f} "
-              f"{r['flips']:>5} {r['hits']:>4}")
+    print(accuracy_table_markdown(summary))
     write_outputs(cfg, episodes)
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)

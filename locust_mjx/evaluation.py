@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import jax
 import numpy as np
+from scipy import stats
 
 from locust_mjx import features as F
 from locust_mjx import scene
@@ -16,7 +17,7 @@ from locust_mjx.config import EnvConfig
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.metrics import JumpMetrics, jump_metrics
 from locust_mjx.serialize import from_json
-from locust_mjx.tasks import MAX_LATERAL, FixedTask
+from locust_mjx.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
 
 
 @dataclass
@@ -24,8 +25,8 @@ class Episode:
     task: FixedTask
     seed: int
     metrics: JumpMetrics
-    trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torque,
-    # joint_pos, qpos
+    trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torso_hit,
+    # leg_hit, nonfinite, torque, joint_pos, qpos
     layout: scene.Layout  # the obstacle and target of the episode
     aim_dx: float = 0.0  # m: the aim correction the policy was shown along x (0: none)
     aim_dy: float = 0.0  # m: and across (0: none)
@@ -58,6 +59,8 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
         rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
                      "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
                      "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
+                     "torso_hit": m["torso_hit"], "leg_hit": m["leg_hit"],
+                     "nonfinite": m["nonfinite"],
                      "env_flipped": m["flipped"],
                      # what the motors got: the hold PD's action while a hold lasts
                      "torque": twin.applied * twin.frame.gear,
@@ -68,15 +71,19 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
     traj = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
                            traj["obstacle_hit"], info["target_pos"], info["start_pos"],
-                           float(info["start_pos"][2]), traj["env_flipped"])
+                           float(info["start_pos"][2]), traj["env_flipped"],
+                           torso_hit=traj["torso_hit"], leg_hit=traj["leg_hit"],
+                           nonfinite=traj["nonfinite"], distance=task.distance)
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
     return Episode(task, seed, metrics, traj, lay, aim_dx, aim_dy)
 
 
-def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) -> list[FixedTask]:
+def grid_tasks(types, distances, heights, depths, obstacle_xs=None,
+               laterals=(0.0,)) -> list[FixedTask]:
     """Every combination; a combination that is not a valid task (an obstacle that does not fit
-    before the target, say) is skipped, and a grid with none left is refused."""
+    before the target, say) is skipped, and a grid with none left is refused. ``obstacle_xs``
+    None: each type's place in the published layout (``tasks.GRID_OBSTACLE_X``)."""
     unknown = [k for k in types if k not in scene.TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
@@ -85,8 +92,9 @@ def grid_tasks(types, distances, heights, depths, obstacle_xs, laterals=(0.0,)) 
         if not abs(y) <= MAX_LATERAL:
             raise ValueError(f"sideways target offset {y} m is outside +-{MAX_LATERAL} m")
     tasks = []
-    for kind, d, h, depth, x, y in itertools.product(types, distances, heights, depths, obstacle_xs,
-                                                     laterals):
+    for kind, d, h, depth, x, y in itertools.product(types, distances, heights, depths,
+                                                     obstacle_xs or (None,), laterals):
+        x = GRID_OBSTACLE_X[kind] if x is None else x
         try:
             tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x, y))
         except ValueError:
@@ -113,11 +121,25 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
             for seed in range(first_seed, first_seed + seeds)]
 
 
+def mean_interval(values, level: float = 0.95) -> float:
+    """Half-width of the Student-t interval of the mean of ``values`` (nan for fewer than 2)."""
+    values = np.asarray(values, float)
+    if values.size < 2:
+        return float("nan")
+    t = stats.t.ppf(0.5 + level / 2, values.size - 1)
+    return float(t * values.std(ddof=1) / np.sqrt(values.size))
+
+
+def _count(eps: list[Episode], flag: str) -> int:
+    return int(sum(getattr(e.metrics, flag) for e in eps))
+
+
 def summarize(episodes: list[Episode]) -> list[dict]:
     """Per task (type, distance, obstacle height, depth and position, sideways target offset):
-    mean and max landing error; the miss split along x (mean overshoot, its spread from one
-    start to the next) and across it (mean sideways miss, its spread); success rate, flips,
-    hits."""
+    mean and max landing error, with the 95% interval of the mean; the miss split along x (mean
+    overshoot, its spread from one start to the next) and across it (mean sideways miss, its
+    spread); the touch-down point's error; success rate, flips, hits (torso and links) and
+    diverged episodes."""
     groups: dict[FixedTask, list[Episode]] = {}
     for ep in episodes:
         groups.setdefault(ep.task, []).append(ep)
@@ -131,13 +153,19 @@ def summarize(episodes: list[Episode]) -> list[dict]:
                      "depth_m": task.depth, "obstacle_x_m": task.obstacle_x,
                      "lateral_m": task.lateral, "episodes": len(eps),
                      "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
-                     "mean_error_pct": float(np.mean([e.metrics.error_pct for e in eps])),
+                     "mean_error_ci95_cm": mean_interval(err),
+                     # of the nominal distance, as the target is stated
+                     "mean_error_pct": float(err.mean() / task.distance),
                      # signed, along x: negative where the jumps fall short of the target
                      "mean_overshoot_cm": float(along.mean()), "along_sd_cm": float(along.std()),
                      # signed, across: positive to the robot's left (+y)
                      "lateral_mean_cm": float(across.mean()),
                      "lateral_sd_cm": float(across.std()),
+                     "mean_touchdown_error_cm": float(np.nanmean(
+                         [e.metrics.touchdown_error_cm for e in eps]))
+                     if any(np.isfinite(e.metrics.touchdown_error_cm) for e in eps) else None,
                      "success_rate": float(np.mean([e.metrics.success for e in eps])),
-                     "flips": int(sum(e.metrics.flipped for e in eps)),
-                     "hits": int(sum(e.metrics.obstacle_hit for e in eps))})
+                     "flips": _count(eps, "flipped"), "hits": _count(eps, "obstacle_hit"),
+                     "torso_hits": _count(eps, "torso_hit"), "leg_hits": _count(eps, "leg_hit"),
+                     "diverged": _count(eps, "diverged")})
     return rows

@@ -17,6 +17,9 @@ from locust_mjx import constants as C
 
 CONTACT_DIST = 0.0  # m: touching = penetrating; CPU MuJoCo only lists contacts within margin (0)
 LIFT = 0.01  # m: the torso must rise this much above its standing height to be airborne
+# |z| of a contact normal below this: the contact is on a box's side, not on its top (a box's
+# normals are along its axes, so anything but a corner contact is 0 or 1)
+SIDE_NORMAL_Z = 0.5
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,7 @@ class Frame:
     home_z: float  # torso height standing in ``home``
     femur_max: float  # femur angle at full extension
     foot_geoms: np.ndarray
+    leg_geoms: np.ndarray  # every other robot geom that collides (the links)
     torso_geom: int
     floor_geom: int
     obstacle_geom: int
@@ -40,12 +44,15 @@ class Frame:
         joints = [m.joint(j).id for j in C.ACTUATED_JOINTS]
         qadr = np.array([m.jnt_qposadr[j] for j in joints])
         key = m.key(C.HOME_KEY)
+        feet, torso = [m.geom(g).id for g in C.FOOT_GEOMS], m.geom(C.TORSO_GEOM).id
+        # the robot's geoms are the only ones with a contype (the world's have conaffinity)
+        legs = [g for g in range(m.ngeom) if m.geom_contype[g] and g not in feet and g != torso]
         return cls(
             act_qadr=qadr, act_dadr=np.array([m.jnt_dofadr[j] for j in joints]),
             gear=m.actuator_gear[:, 0].copy(), q_home=key.qpos[qadr].copy(),
             home_z=float(key.qpos[2]), femur_max=float(m.jnt_range[m.joint(C.FEMUR).id, 1]),
-            foot_geoms=np.array([m.geom(g).id for g in C.FOOT_GEOMS]),
-            torso_geom=m.geom(C.TORSO_GEOM).id, floor_geom=m.geom(C.FLOOR_GEOM).id,
+            foot_geoms=np.array(feet), leg_geoms=np.array(legs, dtype=np.int64),
+            torso_geom=torso, floor_geom=m.geom(C.FLOOR_GEOM).id,
             obstacle_geom=m.geom(C.OBSTACLE_GEOM).id, timestep=float(m.opt.timestep))
 
 
@@ -59,7 +66,9 @@ class Snapshot:
     qd: Any  # (9,) actuated joint velocities
     feet: Any  # (6,) 1.0 where a foot touches the world
     torso_ground: Any  # () 1.0 where the torso touches the floor
-    torso_obstacle: Any  # () 1.0 where the torso touches the obstacle
+    torso_obstacle: Any  # () 1.0 where the torso touches the obstacle (any face)
+    torso_hit: Any  # () 1.0 where the torso hit the obstacle in the step (:func:`contact_hits`)
+    leg_hit: Any  # () 1.0 where a link (not a foot) hit it in the step
 
 
 def touch_pairs(frame: Frame) -> list[tuple[int, tuple[int, ...]]]:
@@ -90,26 +99,47 @@ def touching(geom, dist, frame: Frame, xp):
     return xp.any(pair_hits(geom, dist, frame, xp), axis=0).astype(xp.float32)
 
 
-def snapshot(qpos, qvel, contact_geom, contact_dist, frame: Frame, xp) -> Snapshot:
-    return snapshot_touching(qpos, qvel, touching(contact_geom, contact_dist, frame, xp), frame)
+def contact_hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
+    """(contacts, 2) booleans: contact i is a hit of the torso (column 0) or of a link (column
+    1) on the obstacle box. Any touch of an ``over`` obstacle is a hit; on a platform (``up``,
+    ``down``: ``top_allowed``, a scalar or one flag per contact) only a touch of its side is, as
+    the top is ground to stand and land on. Feet never hit."""
+    g0, g1 = geom[:, 0], geom[:, 1]
+    box = frame.obstacle_geom
+    other = xp.where(g0 == box, g1, g0)
+    counts = (((g0 == box) | (g1 == box)) & (dist < CONTACT_DIST)
+              & (xp.logical_not(top_allowed) | (xp.abs(normal_z) < SIDE_NORMAL_Z)))
+    legs = xp.zeros_like(counts)
+    for g in frame.leg_geoms:
+        legs = legs | (other == int(g))
+    return xp.stack([counts & (other == frame.torso_geom), counts & legs], axis=1)
 
 
-def snapshot_touching(qpos, qvel, touch, frame: Frame) -> Snapshot:
-    """The snapshot from the state and the flags of :func:`touching`."""
+def hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
+    """(2,) float flags of one env's contacts: the torso hit, a link hit (:func:`contact_hits`)."""
+    return xp.any(contact_hits(geom, dist, normal_z, top_allowed, frame, xp),
+                  axis=0).astype(xp.float32)
+
+
+def snapshot_touching(qpos, qvel, touch, hit, frame: Frame) -> Snapshot:
+    """The snapshot from the state, the flags of :func:`touching` (at the step's end) and those
+    of :func:`hits` (the largest over the step's physics substeps, so a graze is not missed)."""
     n_feet = len(frame.foot_geoms)
     return Snapshot(
         pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
         q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr], feet=touch[:n_feet],
-        torso_ground=touch[n_feet], torso_obstacle=touch[n_feet + 1])
+        torso_ground=touch[n_feet], torso_obstacle=touch[n_feet + 1], torso_hit=hit[0],
+        leg_hit=hit[1])
 
 
 def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:
     """The snapshot of an episode's first state: at rest on its feet, every foot touches and
     nothing else does (both back ends start from it, before any contact is computed)."""
+    zero = xp.float32(0)
     return Snapshot(pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
                     q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr],
                     feet=xp.ones(len(frame.foot_geoms), xp.float32),
-                    torso_ground=xp.float32(0), torso_obstacle=xp.float32(0))
+                    torso_ground=zero, torso_obstacle=zero, torso_hit=zero, leg_hit=zero)
 
 
 def up_z(quat, xp):

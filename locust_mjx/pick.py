@@ -127,7 +127,7 @@ def run(cfg: PickConfig) -> int:
     try:
         check_seeds(cfg.seeds, cfg.first_seed)
         paths = [p for path in cfg.paths for p in candidates(path)]
-        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,), (0.2,))
+        tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,))
         # every candidate loads (and a broken one is named) before the first replay
         loaded = {path: Policy(path) for path in paths}
         unique = distinct(paths)

@@ -47,7 +47,8 @@ def flip(flipped, xp):
 
 
 def hit(snap: Snapshot, xp):
-    return -snap.torso_obstacle
+    """Per step in which the torso or a link hit the obstacle (or a platform's side)."""
+    return -xp.maximum(snap.torso_hit, snap.leg_hit)
 
 
 def energy(step_energy, xp):

@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from locust_mjx.agents.sac import SAC
 from locust_mjx.checkpoint import Checkpointer
+from locust_mjx.constants import CONFIG_NAME, METRICS_NAME
 from locust_mjx.env import LocustEnv
 from locust_mjx.metrics import tasks_at_target
 from locust_mjx.networks import NetworkConfig
@@ -29,7 +30,6 @@ from locust_mjx.snapshot import AGENT_OF_ALGO, SNAPSHOT_DIR, load_snapshot, read
 from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
-CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
 # the policy of the best in-training evaluation so far, beside the latest one in policy/
 BEST_DIR = "policy-best"
 # the policies of the run's keep_top best evaluations, one directory each, named by env steps
@@ -219,8 +219,10 @@ class Run:
         out = jax.device_get(self._evaluate(sac, jax.random.PRNGKey(self.cfg.seed + 1)))
         dist, bad = np.asarray(out["distance"]), np.asarray(out["nonfinite"]) > 0
         shape = (len(self.cfg.eval_tasks), self.cfg.eval_seeds)  # episodes are task-major
-        # a diverged episode is no landing: it counts against its task like a flip
-        failed = np.asarray(out["flipped"]) + bad
+        # a diverged episode is no landing, and a hit misses the target as the reported tables
+        # count it: each counts against its task like a flip
+        hit = np.asarray(out["hit"]) > 0
+        failed = np.asarray(out["flipped"]) + bad + hit
         per_task, at_target = tasks_at_target(dist.reshape(shape), failed.reshape(shape),
                                               [t.distance for t in self.cfg.eval_tasks])
         return {"eval/return": float(np.mean(out["return"])),
@@ -230,6 +232,7 @@ class Run:
                 "eval/tasks_at_target": float(np.sum(at_target)),
                 "eval/flips": float(np.sum(out["flipped"])),
                 "eval/nonfinite": float(np.sum(bad)),
+                "eval/hits": float(np.sum(hit)),
                 "eval/settled": float(np.mean(out["settled"]))}
 
     def train(self) -> Path:

@@ -20,6 +20,9 @@ from locust_mjx.scene import PLATFORM_LENGTH, TASK_TYPES
 CLEARANCE = 0.05  # an obstacle ends at least this far before the target
 MAX_LATERAL = 0.2  # m: a sideways target stays well on the 0.6 m wide obstacle / platform
 ROBOT_FRONT = 0.08  # and starts beyond the robot's front feet
+# the evaluation grid's layout, as published: the over obstacle centred 20 cm ahead of the
+# robot's centre, the up platform's near edge 30 cm ahead
+GRID_OBSTACLE_X = {"over": 0.2, "up": 0.3, "down": 0.2, "flat": 0.2}
 
 
 @struct.dataclass

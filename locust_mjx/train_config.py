@@ -14,14 +14,15 @@ from locust_mjx.agents.sac import SACConfig
 from locust_mjx.config import EnvConfig, walk_config
 from locust_mjx.onpolicy import OnPolicyConfig
 from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
-from locust_mjx.tasks import FixedTask, TaskRanges
+from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
 from locust_mjx.training import LoopConfig
 
 DEFAULT_EVAL_TASKS = (FixedTask("over", 0.5, 0.06, 0.06, 0.2), FixedTask("down", 0.5, 0.06),
                       FixedTask("up", 0.5, 0.06, 0.06, 0.3))
 # the accuracy grid of docs/results.md (eval.py's defaults for the obstacle): the gpu preset
 # watches every one of its tasks in training
-GRID_EVAL_TASKS = tuple(FixedTask(kind, d, 0.06, 0.06, 0.2) for kind in ("over", "down", "up")
+GRID_EVAL_TASKS = tuple(FixedTask(kind, d, 0.06, 0.06, GRID_OBSTACLE_X[kind])
+                        for kind in ("over", "down", "up")
                         for d in (0.4, 0.5, 0.6, 0.7))
 
 

@@ -246,7 +246,8 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
     Per task: return, and at the episode's end (its first done, or the time limit) the distance
     to the target, the signed overshoot along x (torso x minus target x), the signed miss across
     it (``across``: torso y minus target y), flipped, settled, and nonfinite (the physics
-    diverged: the env ends such an episode with zeroed metrics, so its distance says nothing).
+    diverged: the env ends such an episode with zeroed metrics, so its distance says nothing);
+    and ``hit``, 1 where the torso or a link hit the obstacle at any step of the episode.
     """
     n = tasks.kind.shape[0]
     s0 = env.batch_reset(jax.random.split(key, n), tasks)
@@ -257,14 +258,15 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
                 "across": s.data.qpos[:, 1] - s.info["target_pos"][:, 1]}
 
     def body(carry, _):
-        s, ret, alive, final = carry
+        s, ret, alive, final, hit = carry
         s = env.batch_step(s, act(s.obs))
         ret = ret + alive * s.reward
+        hit = jnp.maximum(hit, alive * s.metrics["obstacle_hit"])
         final = jax.tree.map(lambda f, e: jnp.where(alive > 0, e, f), final, ends(s))
-        return (s, ret, alive * (1.0 - s.done), final), ()
+        return (s, ret, alive * (1.0 - s.done), final, hit), ()
 
     zeros = jnp.zeros(n)
     final = jax.tree.map(jnp.zeros_like, ends(s0))
-    (_, ret, _, final), _ = jax.lax.scan(body, (s0, zeros, jnp.ones(n), final), None,
-                                         length=episode_length)
-    return {"return": ret, **final}
+    (_, ret, _, final, hit), _ = jax.lax.scan(body, (s0, zeros, jnp.ones(n), final, zeros), None,
+                                              length=episode_length)
+    return {"return": ret, "hit": hit, **final}

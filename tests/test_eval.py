@@ -11,6 +11,7 @@ import pytest
 
 from locust_mjx import analysis
 from locust_mjx import metrics as M
+from locust_mjx.evaluation import mean_interval
 from locust_mjx.features import LANDING, SOARING, TAKEOFF
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,6 +76,39 @@ def test_the_environments_flip_termination_counts_as_a_flip():
                               start=[0, 0, 0], start_z=0.0, env_flipped=0 * env_flipped).flipped
 
 
+def test_error_pct_is_of_the_nominal_distance():
+    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.51)
+    # a noisy start 1 cm behind: 1 cm off over the nominal 50 cm is 2%, not 1/51
+    m = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
+                       start=[-0.01, 0, 0], start_z=0.0, distance=0.5)
+    assert m.error_pct == pytest.approx(2.0)
+
+
+def test_touchdown_point_is_the_first_landing_sample():
+    m = metrics_of()
+    first = int(np.flatnonzero(hand_trajectory()[3] >= LANDING)[0])
+    assert m.touchdown_x == pytest.approx(hand_trajectory()[1][first, 0])
+    assert m.touchdown_error_cm == pytest.approx(100 * abs(m.touchdown_x - 0.5))
+
+
+def test_a_diverged_episode_or_a_leg_hit_is_a_failure():
+    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.5)
+    bad = np.zeros_like(t)
+    bad[-1] = 1.0
+    kw = dict(target=[0.5, 0, 0], start=[0, 0, 0], start_z=0.0)
+    assert M.jump_metrics(t, pos, rpy, stage, energy, obstacle, **kw).success
+    diverged = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, nonfinite=bad, **kw)
+    assert diverged.diverged and not diverged.success
+    leg = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, leg_hit=bad, **kw)
+    assert leg.leg_hit and leg.obstacle_hit and not leg.torso_hit and not leg.success
+
+
+def test_mean_interval_is_students_t():
+    # 4 values, sd 1.2910 (ddof 1), t(0.975, 3) = 3.1824: half-width 3.1824 * 1.2910 / 2
+    assert mean_interval([1.0, 2.0, 3.0, 4.0]) == pytest.approx(3.18245 * 1.290994 / 2, rel=1e-4)
+    assert math.isnan(mean_interval([1.0]))
+
+
 def test_known_energy():
     m = metrics_of()
     assert m.energy_j == pytest.approx(0.5)
@@ -100,11 +134,12 @@ def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
                     out / "eval.json", "--video", out / "jump.gif", "--plots", out / "plots",
                     "--csv", out / "csv")
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "mean cm" in proc.stdout
+    assert "| type | distance |" in proc.stdout and "at target" in proc.stdout
     report = json.loads((out / "eval.json").read_text())
     assert {r["type"] for r in report["summary"]} == {"over", "up"}
     assert len(report["episodes"]) == 2
-    for key in ("error_cm", "error_pct", "flipped", "obstacle_hit", "takeoff_s", "flight_s",
+    for key in ("error_cm", "error_pct", "flipped", "obstacle_hit", "torso_hit", "leg_hit",
+                "diverged", "touchdown_x", "touchdown_error_cm", "takeoff_s", "flight_s",
                 "peak_height", "energy_j", "energy_per_10cm_j", "success"):
         assert key in report["episodes"][0]
     assert (out / "jump.gif").stat().st_size > 10_000

@@ -13,14 +13,15 @@ from locust_mjx.config import EnvConfig, RewardWeights
 def frame():
     return F.Frame(act_qadr=np.arange(9), act_dadr=np.arange(9), gear=np.ones(9),
                    q_home=np.zeros(9), home_z=0.065, femur_max=1.2, foot_geoms=np.arange(6),
-                   torso_geom=0, floor_geom=0, obstacle_geom=0, timestep=0.001)
+                   leg_geoms=np.arange(0), torso_geom=0, floor_geom=0, obstacle_geom=0, timestep=0.001)
 
 
 def snap(pos=(0.0, 0.0, 0.065), ang_vel=(0.0, 0.0, 0.0), q=None, qd=None, feet=1.0, hit=0.0):
     return F.Snapshot(pos=np.array(pos), quat=np.array([1.0, 0, 0, 0]), lin_vel=np.zeros(3),
                       ang_vel=np.array(ang_vel), q=np.zeros(9) if q is None else np.array(q),
                       qd=np.zeros(9) if qd is None else np.array(qd), feet=np.full(6, feet),
-                      torso_ground=np.float32(0), torso_obstacle=np.float32(hit))
+                      torso_ground=np.float32(0), torso_obstacle=np.float32(hit),
+                      torso_hit=np.float32(hit), leg_hit=np.float32(0))
 
 
 def terms(s, stage, cfg=None, settled=0.0, flipped=0.0, energy=0.0, prev_dist=0.5):

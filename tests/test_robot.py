@@ -70,14 +70,38 @@ def test_mass_is_realistic(model):
     assert np.all(model.body_inertia[massive] > 0)
 
 
-def test_only_feet_and_torso_collide(model):
-    robot_geoms = set(robot.robot_geom_ids(model).tolist())
-    colliders = {g for g in robot_geoms if model.geom_contype[g] or model.geom_conaffinity[g]}
-    assert {model.geom(g).name for g in colliders} == {*C.FOOT_GEOMS, C.TORSO_GEOM}
+def test_every_link_collides_with_the_world_but_not_with_the_robot(model):
+    robot_geoms = robot.robot_geom_ids(model)
+    colliders = [g for g in robot_geoms if model.geom_contype[g]]
+    # every body of the robot has a geom that collides
+    assert {int(model.geom_bodyid[g]) for g in colliders} == {
+        int(model.geom_bodyid[g]) for g in robot_geoms}
     for g in colliders:
         assert mujoco.mjtGeom(model.geom_type[g]) in (mujoco.mjtGeom.mjGEOM_SPHERE,
                                                       mujoco.mjtGeom.mjGEOM_CAPSULE,
                                                       mujoco.mjtGeom.mjGEOM_BOX)
+    # MuJoCo's filter: a pair collides if either's contype meets the other's conaffinity
+    pair = (lambda a, b: bool(model.geom_contype[a] & model.geom_conaffinity[b]
+                              or model.geom_contype[b] & model.geom_conaffinity[a]))
+    assert not any(pair(a, b) for a in robot_geoms for b in robot_geoms)
+    for world in (C.FLOOR_GEOM, C.OBSTACLE_GEOM):
+        assert all(pair(g, model.geom(world).id) for g in colliders)
+    # the feet keep their tuned contact; links are frictionless
+    feet = {model.geom(name).id for name in C.FOOT_GEOMS}
+    for g in colliders:
+        assert model.geom_condim[g] == (1 if g not in feet and g != model.geom(C.TORSO_GEOM).id
+                                        else 3)
+
+
+def test_the_robot_stands_on_its_feet_not_on_its_links(model):
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
+    mujoco.mj_forward(model, data)
+    feet = [model.geom(name).id for name in C.FOOT_GEOMS]
+    others = [g for g in robot.robot_geom_ids(model) if model.geom_contype[g] and g not in feet]
+    lowest_foot = min(robot.geom_extents(model, data, [g])[0][2] for g in feet)
+    lowest_link = min(robot.geom_extents(model, data, [g])[0][2] for g in others)
+    assert lowest_link > lowest_foot + 0.001  # at least 1 mm of clearance under every link
 
 
 def test_options_tuned_for_mjx(model):

@@ -59,10 +59,20 @@ COLORS = {"fore": "0.85 0.6 0.25 1", "femur": "0.8 0.2 0.2 1", "extensor": "0.2 
           "foot": "0.15 0.15 0.15 1"}
 
 
-def capsule(name, frm, to, r, mass, part, cls="visual"):
+def capsule(name, frm, to, r, mass, part, cls="link"):
     n = f' name="{name}"' if name else ""
     return (f'<geom{n} class="{cls}" type="capsule" fromto="{fmt(frm)} {fmt(to)}" size="{r}" '
             f'mass="{mass:.6g}" rgba="{COLORS[part]}"/>')
+
+
+def tibia_contact(end):
+    """The tibia's collision capsule: the tibia to ``end`` (the foot point E, in its frame),
+    stopped one radius short of it. The whole capsule, as thick as the foot sphere is wide,
+    would reach half a millimetre below the foot and stand the robot on its shins; massless,
+    so the visual capsule keeps the link's inertia, and hidden (group 3)."""
+    u = np.asarray(end, float) / np.linalg.norm(end)
+    return (f'<geom class="link" group="3" type="capsule" fromto="0 0 0 '
+            f'{fmt(xz(np.asarray(end) - u * HIND_R))}" size="{HIND_R}" mass="0"/>')
 
 
 def leg_points():
@@ -83,10 +93,12 @@ def hind_side(p, s, y):
         {chr(10).join("        " + g for g in ext).strip()}
         <body name="tibia_{s}" pos="{fmt(xz(c - a))}">
           <joint name="tibia_{s}" class="passive"/>
-          {capsule(None, xz((0, 0)), xz(e - c), HIND_R, m["tibia"], "tibia")}
+          {capsule(None, xz((0, 0)), xz(e - c), HIND_R, m["tibia"], "tibia", cls="visual")}
+          {tibia_contact(e - c)}
           <body name="tarsus_{s}" pos="{fmt(xz(e - c))}">
             <joint name="tarsus_{s}" class="tarsus"/>
-            {capsule(None, (heel, 0, 0), (toe, 0, 0), pad_r * 0.75, m["tarsus"] * 0.8, "foot")}
+            {capsule(None, (heel, 0, 0), (toe, 0, 0), pad_r * 0.75, m["tarsus"] * 0.8, "foot",
+                     cls="visual")}
             <geom name="tarsus_{s}_foot" class="foot" type="sphere" size="{pad_r}" mass="{m["tarsus"] * 0.2:.6g}"/>
             <site name="hind_foot_{s}" pos="0 0 0" size="0.004"/>
           </body>
@@ -174,6 +186,12 @@ def build():
     <joint type="hinge" axis="0 -1 0" solreflimit="0.002 1"/>
     <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
     <default class="visual"><geom group="1"/></default>
+    <!-- every link collides with the floor, the obstacle and platforms (contype 2, which their
+         conaffinity 3 takes), never with the robot itself; frictionless (condim 1): a link on
+         an obstacle is a hit, so its contact only has to stop the link passing through, and 1
+         solver row per contact instead of 4 keeps MJX's solver small. The feet are their
+         contact spheres (class foot); the hind tarsus capsule is the foot's, visual only -->
+    <default class="link"><geom group="1" contype="2" conaffinity="0" condim="1"/></default>
     <default class="foot">
       <geom contype="1" conaffinity="0" group="0" friction="0.9 0.01 0.001" rgba="0.15 0.15 0.15 1"/>
     </default>

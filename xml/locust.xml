@@ -17,6 +17,12 @@
     <joint type="hinge" axis="0 -1 0" solreflimit="0.002 1"/>
     <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
     <default class="visual"><geom group="1"/></default>
+    <!-- every link collides with the floor, the obstacle and platforms (contype 2, which their
+         conaffinity 3 takes), never with the robot itself; frictionless (condim 1): a link on
+         an obstacle is a hit, so its contact only has to stop the link passing through, and 1
+         solver row per contact instead of 4 keeps MJX's solver small. The feet are their
+         contact spheres (class foot); the hind tarsus capsule is the foot's, visual only -->
+    <default class="link"><geom group="1" contype="2" conaffinity="0" condim="1"/></default>
     <default class="foot">
       <geom contype="1" conaffinity="0" group="0" friction="0.9 0.01 0.001" rgba="0.15 0.15 0.15 1"/>
     </default>
@@ -42,57 +48,58 @@
       <site name="imu" pos="0 0 0" size="0.005"/>
       <body name="fore0_l1" pos="0.045 0.03 -0.005">
       <joint name="fore0_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore0_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore0_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore0_foot" class="foot" type="sphere" pos="-0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_0" pos="-0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore1_l1" pos="0.045 -0.03 -0.005">
       <joint name="fore1_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore1_l2" pos="0.0172073 0 -0.0245746">
         <joint name="fore1_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore1_foot" class="foot" type="sphere" pos="-0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_1" pos="-0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore2_l1" pos="0.005 0.03 -0.005">
       <joint name="fore2_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore2_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore2_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore2_foot" class="foot" type="sphere" pos="0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_2" pos="0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
     <body name="fore3_l1" pos="0.005 -0.03 -0.005">
       <joint name="fore3_l1" class="fore_l1"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0172073 0 -0.0245746" size="0.004" mass="0.003" rgba="0.85 0.6 0.25 1"/>
       <body name="fore3_l2" pos="-0.0172073 0 -0.0245746">
         <joint name="fore3_l2" class="fore_l2"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 0.0241256 0 -0.0319054" size="0.004" mass="0.0024" rgba="0.85 0.6 0.25 1"/>
         <geom name="fore3_foot" class="foot" type="sphere" pos="0.0241256 0 -0.0319054" size="0.005" mass="0.0006"/>
         <site name="fore_foot_3" pos="0.0241256 0 -0.0319054" size="0.004"/>
       </body>
     </body>
       <body name="femur" pos="-0.02 0 -0.013">
         <joint name="femur" class="femur"/>
-        <geom class="visual" type="capsule" fromto="0 -0.035 0 0 0.035 0" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
-        <geom class="visual" type="capsule" fromto="0 0.035 0 -0.0262389 0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
-        <geom class="visual" type="capsule" fromto="0 -0.035 0 -0.0262389 -0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
+        <geom class="link" type="capsule" fromto="0 -0.035 0 0 0.035 0" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
+        <geom class="link" type="capsule" fromto="0 0.035 0 -0.0262389 0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
+        <geom class="link" type="capsule" fromto="0 -0.035 0 -0.0262389 -0.035 -0.0102896" size="0.0045" mass="0.002" rgba="0.8 0.2 0.2 1"/>
         <body name="extensor_l" pos="-0.0262389 0.035 -0.0102896">
         <joint name="extensor_l" class="passive"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
-        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
         <body name="tibia_l" pos="-0.0570629 0 0.0241186">
           <joint name="tibia_l" class="passive"/>
           <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
+          <geom class="link" group="3" type="capsule" fromto="0 0 0 0.0651089 0 -0.0602525" size="0.0045" mass="0"/>
           <body name="tarsus_l" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_l" class="tarsus"/>
             <geom class="visual" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.0008" rgba="0.15 0.15 0.15 1"/>
@@ -103,12 +110,13 @@
       </body>
       <body name="extensor_r" pos="-0.0262389 -0.035 -0.0102896">
         <joint name="extensor_r" class="passive"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
-        <geom class="visual" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
-        <geom class="visual" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0183416 0 0.0212959" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="0 0 0 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
+        <geom class="link" type="capsule" fromto="-0.0183416 0 0.0212959 -0.0570629 0 0.0241186" size="0.0045" mass="0.00133333" rgba="0.2 0.4 0.8 1"/>
         <body name="tibia_r" pos="-0.0570629 0 0.0241186">
           <joint name="tibia_r" class="passive"/>
           <geom class="visual" type="capsule" fromto="0 0 0 0.0684117 0 -0.0633089" size="0.0045" mass="0.004" rgba="0.55 0.3 0.7 1"/>
+          <geom class="link" group="3" type="capsule" fromto="0 0 0 0.0651089 0 -0.0602525" size="0.0045" mass="0"/>
           <body name="tarsus_r" pos="0.0684117 0 -0.0633089">
             <joint name="tarsus_r" class="tarsus"/>
             <geom class="visual" type="capsule" fromto="-0.004 0 0 0.012 0 0" size="0.003" mass="0.0008" rgba="0.15 0.15 0.15 1"/>
@@ -120,19 +128,19 @@
       </body>
       <body name="flexor_l" pos="-0.019327 0.035 0.0107352">
       <joint name="flexor_l" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
     </body>
     <body name="coxa_l" pos="-0.0150825 0.035 -0.0197969">
       <joint name="coxa_l" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
     </body>
     <body name="flexor_r" pos="-0.019327 -0.035 0.0107352">
       <joint name="flexor_r" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0452535 0 -0.0127289" size="0.0036" mass="0.002" rgba="0.3 0.75 0.8 1"/>
     </body>
     <body name="coxa_r" pos="-0.0150825 -0.035 -0.0197969">
       <joint name="coxa_r" class="passive"/>
-      <geom class="visual" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
+      <geom class="link" type="capsule" fromto="0 0 0 -0.0790222 0 0.00524563" size="0.0036" mass="0.002" rgba="0.85 0.75 0.2 1"/>
     </body>
     </body>
   </worldbody>

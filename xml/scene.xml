@@ -17,11 +17,13 @@
   </asset>
   <worldbody>
     <light pos="0.3 -0.6 1.2" dir="-0.2 0.5 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="0" conaffinity="1"
+    <!-- conaffinity 3: the feet and torso (contype 1) and the links (contype 2) -->
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="0" conaffinity="3"
           friction="0.9 0.01 0.001"/>
     <body name="obstacle" mocap="true" pos="0 0 -1">
+      <!-- conaffinity 3, as the floor's -->
       <geom name="obstacle_box" type="box" size="0.5 0.3 0.1" material="obstacle" contype="0"
-            conaffinity="1" friction="0.9 0.01 0.001"/>
+            conaffinity="3" friction="0.9 0.01 0.001"/>
     </body>
     <body name="target" mocap="true" pos="0.5 0 0">
       <geom name="target_disc" type="cylinder" size="0.02 0.0005" material="target" contype="0"
