@@ -81,8 +81,10 @@ def test_every_link_collides_with_the_world_but_not_with_the_robot(model):
                                                       mujoco.mjtGeom.mjGEOM_CAPSULE,
                                                       mujoco.mjtGeom.mjGEOM_BOX)
     # MuJoCo's filter: a pair collides if either's contype meets the other's conaffinity
-    pair = (lambda a, b: bool(model.geom_contype[a] & model.geom_conaffinity[b]
-                              or model.geom_contype[b] & model.geom_conaffinity[a]))
+    def pair(a, b):
+        return bool(model.geom_contype[a] & model.geom_conaffinity[b]
+                    or model.geom_contype[b] & model.geom_conaffinity[a])
+
     assert not any(pair(a, b) for a in robot_geoms for b in robot_geoms)
     for world in (C.FLOOR_GEOM, C.OBSTACLE_GEOM):
         assert all(pair(g, model.geom(world).id) for g in colliders)
