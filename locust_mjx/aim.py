@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from locust_mjx import features as F
-from locust_mjx.tasks import FixedTask
+from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask
 
 FORMAT = "locust-mjx-aim/2"
 FORMATS = ("locust-mjx-aim/1", FORMAT)  # /1: along x only, before the sideways shift existed
@@ -281,12 +281,15 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
         raise ValueError(f"aim: across_gain = {across_gain} must be in (0, 1]: the share of a "
                          "sideways shift of the shown target that the landing follows")
     ds = sorted(set(distances))
-    tasks = [FixedTask(k, d) for k in kinds for d in ds]
+    tasks = [FixedTask(k, d, obstacle_x=GRID_OBSTACLE_X[k]) for k in kinds for d in ds]
     if simulator == "mjx":
         import jax
 
         measure = mjx_miss(policy, tasks, seeds, jax.random.PRNGKey(seed))
     else:
+        from locust_mjx import evaluation  # noqa: PLC0415  (evaluation imports this module)
+
+        evaluation.refuse_reporting_seeds(seed, seeds * rounds, "aim")
         measure = cpu_miss(policy, tasks, seeds, seed)
     if across_gain is None:
         shift, misses, picked = fixed_point(measure, np.zeros(len(tasks)), rounds, pick=pick)

@@ -176,29 +176,45 @@ def _task_field(row: dict, key: str):
     return row.get(key, 0.0 if key == "lateral_m" else None)
 
 
+# columns of summary fields that eval files from before link contacts lack: a table of such a
+# file leaves them out, so that it reads as it did when it was written
+NEWER_COLUMNS = (("mean_error_ci95_cm", "95% interval"), ("mean_touchdown_error_cm", "touch-down error"),
+                 ("leg_hits", "leg hits"), ("diverged", "diverged"))
+
+
 def accuracy_table_markdown(summary: list[dict]) -> str:
     """The evaluation summary as the markdown table of the README and docs/results.md. An
     obstacle's depth and position get columns where they vary; fields that older eval files
-    lack (height, overshoot) show as "-"."""
+    lack (height, overshoot) show as "-", and the columns of :data:`NEWER_COLUMNS` appear
+    where the file has them."""
     extra = [(key, name) for key, name in TASK_COLUMNS[1:]  # height always has its column
              if len({_task_field(r, key) for r in summary}) > 1]
+    newer = {key for key, _ in NEWER_COLUMNS if any(key in r for r in summary)}
     head = (["type", "distance", "height"] + [name for _, name in extra]
-            + ["episodes", "mean error", "95% interval", "max error", "mean error / distance",
-               "mean overshoot", "touch-down error", "successful episodes", "flips", "torso hits",
-               "leg hits", "diverged", "at target"])
+            + ["episodes", "mean error"] + (["95% interval"] if "mean_error_ci95_cm" in newer else [])
+            + ["max error", "mean error / distance", "mean overshoot"]
+            + (["touch-down error"] if "mean_touchdown_error_cm" in newer else [])
+            + ["successful episodes", "flips", "torso hits"]
+            + (["leg hits"] if "leg_hits" in newer else [])
+            + (["diverged"] if "diverged" in newer else []) + ["at target"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in summary:
         over = r.get("mean_overshoot_cm")
         cells = ([r["type"], _cm(r["distance_m"]), _cm(r.get("height_m"))]
                  + [_cm(_task_field(r, key)) for key, _ in extra]
-                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm",
-                    _opt(r.get("mean_error_ci95_cm"), "+-{:.2f} cm"), f"{r['max_error_cm']:.2f} cm",
-                    f"{r['mean_error_pct']:.1f}%", "-" if over is None else f"{over:+.2f} cm",
-                    _opt(r.get("mean_touchdown_error_cm"), "{:.2f} cm"),
-                    f"{round(100 * r['success_rate'])}%", str(r["flips"]),
+                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm"]
+                 + ([_opt(r.get("mean_error_ci95_cm"), "+-{:.2f} cm")]
+                    if "mean_error_ci95_cm" in newer else [])
+                 + [f"{r['max_error_cm']:.2f} cm", f"{r['mean_error_pct']:.1f}%",
+                    "-" if over is None else f"{over:+.2f} cm"]
+                 + ([_opt(r.get("mean_touchdown_error_cm"), "{:.2f} cm")]
+                    if "mean_touchdown_error_cm" in newer else [])
+                 + [f"{round(100 * r['success_rate'])}%", str(r["flips"]),
                     # files from before link contacts counted the torso's hits alone
-                    str(r.get("torso_hits", r["hits"])), _opt(r.get("leg_hits"), "{}"),
-                    _opt(r.get("diverged"), "{}"), "yes" if meets_target(r) else "no"])
+                    str(r.get("torso_hits", r["hits"]))]
+                 + ([_opt(r.get("leg_hits"), "{}")] if "leg_hits" in newer else [])
+                 + ([_opt(r.get("diverged"), "{}")] if "diverged" in newer else [])
+                 + ["yes" if meets_target(r) else "no"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

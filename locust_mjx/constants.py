@@ -69,3 +69,8 @@ TARGET_BODY = "target"  # mocap, visual only
 
 # a run directory's files (read by analysis and the notebooks without importing the training code)
 CONFIG_NAME, METRICS_NAME = "config.json", "metrics.jsonl"
+
+# the CPU twin's episode seeds kept for the reported tables alone: eval.py --first-seed 10000
+# --seeds 30 measures on them; aim fits and pick refuse them, and training never draws a start
+# from a raw seed (its keys are split from the run's seed)
+REPORT_SEEDS = range(10_000, 11_000)

@@ -10,6 +10,7 @@ import jax
 import numpy as np
 from scipy import stats
 
+from locust_mjx import constants as C
 from locust_mjx import features as F
 from locust_mjx import scene
 from locust_mjx.aim import Aim, shift_target
@@ -109,6 +110,15 @@ def check_seeds(seeds: int, first_seed: int) -> None:
     if seeds < 1 or first_seed < 0:
         raise ValueError(f"--seeds {seeds} --first-seed {first_seed}: give at least one seed, the "
                          "first one 0 or more")
+
+
+def refuse_reporting_seeds(first_seed: int, count: int, who: str) -> None:
+    """Stop a fit or a selection that would use the reporting seeds (``C.REPORT_SEEDS``)."""
+    mine = range(first_seed, first_seed + count)
+    if mine.start < C.REPORT_SEEDS.stop and C.REPORT_SEEDS.start < mine.stop:
+        raise ValueError(f"{who}: seeds {mine.start}-{mine.stop - 1} overlap the reporting seeds "
+                         f"{C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1}, which only eval.py's "
+                         "reported tables use: choose seeds outside them")
 
 
 def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,

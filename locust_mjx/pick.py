@@ -25,7 +25,7 @@ import numpy as np
 import tyro
 
 from locust_mjx.analysis import meets_target
-from locust_mjx.evaluation import check_seeds, grid_tasks, run_grid, summarize
+from locust_mjx.evaluation import check_seeds, grid_tasks, refuse_reporting_seeds, run_grid, summarize
 from locust_mjx.policy import JSON_NAME, PARAMS_NAME, Policy, PolicyError
 from locust_mjx.run import BEST_DIR, TOP_DIR, top_dirs
 
@@ -126,6 +126,7 @@ def run(cfg: PickConfig) -> int:
         return 2
     try:
         check_seeds(cfg.seeds, cfg.first_seed)
+        refuse_reporting_seeds(cfg.first_seed, cfg.seeds, "pick")
         paths = [p for path in cfg.paths for p in candidates(path)]
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, (0.06,))
         # every candidate loads (and a broken one is named) before the first replay

@@ -370,3 +370,15 @@ def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
         policy = ROOT / "results" / "gpu_all_150m" / "policy"
         assert run(EvalConfig(policy, **{**grid, "hold_steps": bad})) == 2
         assert f"hold_steps = {bad}" in capsys.readouterr().err
+
+
+def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
+    from locust_mjx import aim, pick
+    from locust_mjx.constants import REPORT_SEEDS
+
+    with pytest.raises(ValueError, match="reporting seeds"):
+        aim.fit(None, ["over"], [0.5], seeds=4, rounds=2, seed=REPORT_SEEDS.start - 4,
+                simulator="cpu")
+    code = pick.run(pick.PickConfig(paths=(smoke_policy,), seeds=2,
+                                    first_seed=REPORT_SEEDS.stop - 1))
+    assert code == 2

@@ -1,15 +1,12 @@
 """The shipped GPU policy (results/gpu_hold20_300m/policy-best): eval.py on a fresh clone
-reproduces its evaluation, and the README and docs/results.md show that evaluation's table.
+reproduces its reported evaluation, and the README and docs/results.md show that table.
 
-The accuracy target of issue 6 (mean under 3% of the distance, max under 3 cm, no flips, no
-torso hits) is asserted, on fresh episodes, for the rows where the shipped table meets it: 10
-of its 12 alone, 11 with the aim along x and across (see docs/results.md). The whole grid does
-not reach it yet. The fresh episodes are the table's own seeds: on a CPU whose float rounding
-differs from the one that wrote the table, they may move by more than some rows' margins (down
-40 cm: 2.97% against 3%), which would then say that those rows are not robustly at the target.
-The earlier policies (results/gpu_hold20_218m, results/gpu_all_150m, results/gpu_all_120m,
-results/gpu_all) stay documented in docs/results.md; their tables are checked against their
-files.
+The reported evaluation is `eval/report_contacts.json`: the current model (every link collides,
+hits read at every substep, the up platform's edge at 30 cm), 30 starts per row from the
+reporting seeds 10000-10029 (docs/eval.md). The policy was trained before link contacts and
+meets the accuracy target on one row of twelve there (up 70 cm); that row is asserted afresh.
+Its tables under the earlier model (`eval/eval.json`, `eval/eval_aim_cpu_xy.json`, seeds 0-9)
+and the earlier policies' stay in docs/results.md as history, checked against their files.
 """
 
 import json
@@ -21,17 +18,21 @@ from pathlib import Path
 import pytest
 
 from locust_mjx import analysis
+from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.tasks import FixedTask
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_hold20_300m"
 POLICY = SHIPPED / "policy-best"  # the run's best-evaluated policy (docs/results.md)
+REPORT = "report_contacts.json"
 EARLIER = tuple(ROOT / "results" / run for run in ("gpu_hold20_218m", "gpu_all_150m",
                                                    "gpu_all_120m", "gpu_all"))
-SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2"]
-# per-episode landing error may move a little where the CPU's float rounding differs from the
-# machine that wrote eval.json (the jump amplifies tiny differences through the contacts); on
-# the machine that wrote it, every episode repeats to the last digit
+FIRST = str(REPORT_SEEDS.start)
+SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2",
+          "--first-seed", FIRST]
+# per-episode landing error may move where the CPU's float rounding differs from the machine
+# that wrote the file (the jump amplifies tiny differences through the contacts: docs/results.md,
+# "Between machines"); on the machine that wrote it, every episode repeats to the last digit
 ERROR_TOLERANCE_CM = 0.5
 
 
@@ -52,64 +53,44 @@ def episode_key(ep: dict) -> tuple:
     return ep["task"]["kind"], round(ep["task"]["distance"], 3), ep["seed"]
 
 
-AIMS = {"policy": ([], "eval.json"),
-        "with-cpu-aim-across": (["--aim-file", str(SHIPPED / "aim_cpu_xy.json")],
-                                "eval_aim_cpu_xy.json")}
+def run_eval(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "eval.py", str(POLICY), *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600, env=user_env())
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("aim", AIMS)
-def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path, aim):
-    """The policy alone, and with its aim along x and across fitted in CPU MuJoCo (aim_cpu_xy.json)."""
-    args, name = AIMS[aim]
+def test_eval_of_the_shipped_policy_reproduces_its_table(tmp_path):
     out = tmp_path / "eval.json"
-    proc = subprocess.run([sys.executable, "eval.py", str(POLICY), *SUBSET,
-                           "--json", str(out), *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600, env=user_env())
+    proc = run_eval(*SUBSET, "--json", str(out))
     assert proc.returncode == 0, proc.stderr[-3000:]
-    reference = shipped_eval(name)
-    assert (reference["aim"] is not None) is bool(args)
-    shipped = {episode_key(e): e for e in reference["episodes"]}
+    shipped = {episode_key(e): e for e in shipped_eval(REPORT)["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 18
     for ep in fresh:
         ref = shipped[episode_key(ep)]
-        # as tasks: a field added since the file was written takes its default
         assert FixedTask(**ep["task"]) == FixedTask(**ref["task"])
-        assert ep["aim_dx_m"] == pytest.approx(ref["aim_dx_m"])
-        assert ep["aim_dy_m"] == pytest.approx(ref.get("aim_dy_m", 0.0))
         assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
-        assert (ep["flipped"], ep["obstacle_hit"]) == (ref["flipped"], ref["obstacle_hit"])
-
-
-# (aim arguments, shipped eval file, rows at the target when this was written)
-AT_TARGET = {"policy": ([], "eval.json", 10),  # all but down 70 cm and over 40 cm
-             # all but down 70 cm (one 3.14 cm landing)
-             "with-cpu-aim-across": (AIMS["with-cpu-aim-across"][0], "eval_aim_cpu_xy.json", 11)}
+        for flag in ("flipped", "torso_hit", "leg_hit", "diverged"):
+            assert ep[flag] == ref[flag], (episode_key(ep), flag)
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("aim", AT_TARGET)
-def test_the_rows_at_the_target_reach_it_afresh(tmp_path, aim):
-    """Issue 6's accuracy (mean under 3% of the distance, every landing under 3 cm, no flips, no
-    torso hits) on the part of the grid where the shipped table claims it, for the policy alone
-    and with the aim along x and across: each such row is evaluated again over its 10 seeds, and
-    the fresh summary is judged, not the shipped one."""
-    args, name, count = AT_TARGET[aim]
-    rows = [r for r in shipped_eval(name)["summary"] if analysis.meets_target(r)]
-    assert len(rows) >= count
+def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
+    """The accuracy target (mean under 3% of the nominal distance, every landing under 3 cm, no
+    flip, no hit, none diverged) on the rows where the reported table claims it, each evaluated
+    again over its 30 reporting seeds; the fresh summary is judged, not the shipped one."""
+    rows = [r for r in shipped_eval(REPORT)["summary"] if analysis.meets_target(r)]
+    assert rows
     for kind in sorted({r["type"] for r in rows}):
         distances = [str(r["distance_m"]) for r in rows if r["type"] == kind]
         out = tmp_path / f"{kind}.json"
-        proc = subprocess.run([sys.executable, "eval.py", str(POLICY), "--types", kind,
-                               "--distances", *distances, "--seeds", "10", "--json", str(out),
-                               *args],
-                              cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
+        proc = run_eval("--types", kind, "--distances", *distances, "--seeds", "30",
+                        "--first-seed", FIRST, "--json", str(out))
         assert proc.returncode == 0, proc.stderr[-3000:]
         fresh = json.loads(out.read_text())["summary"]
         assert len(fresh) == len(distances)
         for row in fresh:
-            assert row["episodes"] == 10
+            assert row["episodes"] == 30
             assert analysis.meets_target(row), (kind, row["distance_m"], row["mean_error_pct"],
                                                 row["max_error_cm"], row["flips"], row["hits"])
 
@@ -130,17 +111,18 @@ def grid_tables(run: Path) -> tuple[str, str]:
 
 
 def test_the_docs_show_the_shipped_table():
-    table, split = grid_tables(SHIPPED)
-    across = analysis.accuracy_table_markdown(shipped_eval("eval_aim_cpu_xy.json")["summary"])
+    report = shipped_eval(REPORT)
+    assert {e["seed"] for e in report["episodes"]} == set(range(REPORT_SEEDS.start,
+                                                               REPORT_SEEDS.start + 30))
+    table = analysis.accuracy_table_markdown(report["summary"])
     for doc in ("README.md", "docs/results.md"):
-        text = (ROOT / doc).read_text()
-        assert table in text, f"{doc} does not hold the shipped eval table"
-        assert across in text, f"{doc} does not hold the table with the aim along x and across"
-    assert split in (ROOT / "docs" / "results.md").read_text(), "docs/results.md: the miss split"
+        assert table in (ROOT / doc).read_text(), f"{doc} does not hold the reported table"
 
 
-@pytest.mark.parametrize("run", EARLIER, ids=lambda run: run.name)
-def test_the_earlier_policies_keep_their_tables(run):
+@pytest.mark.parametrize("run", (SHIPPED, *EARLIER), ids=lambda run: run.name)
+def test_the_earlier_tables_are_kept_in_the_history(run):
+    """Under the model before link contacts: the shipped policy's seeds 0-9 tables and the
+    earlier policies'."""
     results = (ROOT / "docs" / "results.md").read_text()
     for table in grid_tables(run):
         assert table in results, f"docs/results.md: a table of results/{run.name}"
@@ -154,25 +136,26 @@ def test_meets_target_by_hand():
 
 
 @pytest.mark.timeout(600)
-def test_pick_ranks_the_shipped_policy_above_the_runs_last_one(tmp_path):
-    """python -m locust_mjx.pick on the shipped run's two policies, on two rows where the stored
-    tables part them (the last policy lands 6.29 cm off at over 70 cm, seed 1, and hits the
-    platform at up 70 cm, seed 0): each row's mean error is the stored episodes' mean, and the
-    best-evaluated policy comes first."""
+def test_pick_ranks_the_shipped_runs_policies_by_what_eval_measures(tmp_path):
+    """python -m locust_mjx.pick on the shipped run's two policies (the last one given first):
+    each row's mean error is what eval.py measures on the same starts, and the ranking is by
+    rows at the target, then mean error."""
     out = tmp_path / "pick.json"
-    # the worse one first: the ranking, not the order given, puts the best-evaluated one first
+    args = ["--types", "over", "up", "--distances", "0.7", "--seeds", "2", "--first-seed", "0"]
     proc = subprocess.run([sys.executable, "-m", "locust_mjx.pick", str(SHIPPED / "policy"),
-                           str(POLICY), "--types", "over", "up", "--distances", "0.7", "--seeds",
-                           "2", "--first-seed", "0", "--json", str(out)], cwd=ROOT,
+                           str(POLICY), *args, "--json", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     ranking = json.loads(out.read_text())["ranking"]
-    assert [Path(c["path"]).name for c in ranking] == ["policy-best", "policy"]
-    for cand, stored in zip(ranking, ("eval.json", "eval_latest.json"), strict=True):
-        episodes = shipped_eval(stored)["episodes"]
+    assert {Path(c["path"]).name for c in ranking} == {"policy-best", "policy"}
+    for cand in ranking:
+        ref = tmp_path / f"{Path(cand['path']).name}.json"
+        proc = subprocess.run([sys.executable, "eval.py", cand["path"], *args, "--json", str(ref)],
+                              cwd=ROOT, capture_output=True, text=True, timeout=600,
+                              env=user_env())
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        measured = {r["type"]: r["mean_error_cm"] for r in json.loads(ref.read_text())["summary"]}
         for row in cand["rows"]:
-            errors = [e["error_cm"] for e in episodes if e["seed"] < 2
-                      and (e["task"]["kind"], e["task"]["distance"]) == (row["type"], 0.7)]
-            assert row["mean_error_cm"] == pytest.approx(sum(errors) / 2, abs=ERROR_TOLERANCE_CM)
-    assert ranking[0]["rows_at_target"] > ranking[1]["rows_at_target"] == 0
-    assert sum(r["hits"] for r in ranking[1]["rows"]) >= 1
+            assert row["mean_error_cm"] == pytest.approx(measured[row["type"]], abs=1e-9)
+    keys = [(c["rows_at_target"], -c["mean_error_cm"]) for c in ranking]
+    assert keys == sorted(keys, reverse=True)
