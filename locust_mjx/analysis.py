@@ -250,3 +250,27 @@ def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:
                        f"{r['lateral_sd_cm']:.2f} cm"])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def episode_shift(a: dict, b: dict) -> dict:
+    """How two evaluations of the same grid and seeds (eval.py --json files, loaded) differ: the
+    per-episode change of the landing error (median, 90th percentile, largest, how many
+    episodes are identical), the episodes whose success or flip verdict changes, the largest
+    change of a row's mean error, and the rows whose at-target verdict changes."""
+    def key(e):
+        return e["task"]["kind"], e["task"]["distance"], e["seed"]
+
+    eps_a, eps_b = ({key(e): e for e in x["episodes"]} for x in (a, b))
+    if eps_a.keys() != eps_b.keys():
+        raise ValueError("the two evaluations hold different episodes (grid or seeds)")
+    diff = np.array([abs(eps_a[k]["error_cm"] - eps_b[k]["error_cm"]) for k in eps_a])
+    rows_a, rows_b = ({(r["type"], r["distance_m"]): r for r in x["summary"]} for x in (a, b))
+    return {"episodes": len(diff), "identical": int(np.sum(diff == 0)),
+            "median_cm": float(np.median(diff)), "p90_cm": float(np.percentile(diff, 90)),
+            "max_cm": float(diff.max()),
+            "success_changed": sum(eps_a[k]["success"] != eps_b[k]["success"] for k in eps_a),
+            "flip_changed": sum(eps_a[k]["flipped"] != eps_b[k]["flipped"] for k in eps_a),
+            "row_mean_max_cm": max(abs(rows_a[k]["mean_error_cm"] - rows_b[k]["mean_error_cm"])
+                                   for k in rows_a),
+            "rows_at_target_changed": sum(meets_target(rows_a[k]) != meets_target(rows_b[k])
+                                          for k in rows_a)}

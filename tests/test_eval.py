@@ -382,3 +382,23 @@ def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
     code = pick.run(pick.PickConfig(paths=(smoke_policy,), seeds=2,
                                     first_seed=REPORT_SEEDS.stop - 1))
     assert code == 2
+
+
+def test_episode_shift_by_hand():
+    def ev(errors, success):
+        pairs = enumerate(zip(errors, success, strict=True))
+        eps = [{"task": {"kind": "over", "distance": 0.5}, "seed": s, "error_cm": e,
+                "success": ok, "flipped": False} for s, (e, ok) in pairs]
+        row = {"type": "over", "distance_m": 0.5, "mean_error_cm": float(np.mean(errors)),
+               "max_error_cm": max(errors), "mean_error_pct": float(np.mean(errors)) / 0.5,
+               "flips": 0, "hits": 0}
+        return {"episodes": eps, "summary": [row]}
+
+    # the second evaluation moves two landings, one past 3 cm: its row leaves the target
+    shift = analysis.episode_shift(ev([0.5, 0.5, 0.9], [True] * 3),
+                                   ev([0.5, 1.0, 3.1], [True] * 2 + [False]))
+    assert shift["identical"] == 1 and shift["max_cm"] == pytest.approx(2.2)
+    assert shift["success_changed"] == 1 and shift["rows_at_target_changed"] == 1
+    assert shift["row_mean_max_cm"] == pytest.approx(2.7 / 3)
+    with pytest.raises(ValueError, match="different episodes"):
+        analysis.episode_shift(ev([1.0], [True]), ev([1.0, 1.0], [True, True]))

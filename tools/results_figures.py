@@ -79,6 +79,11 @@ def eval_table(args) -> None:
           "over the rows")
 
 
+def episode_shift(args) -> None:
+    shift = analysis.episode_shift(analysis.load_eval(args.a), analysis.load_eval(args.b))
+    print(json.dumps(shift, indent=1))
+
+
 def miss_table(args) -> None:
     summaries = {}
     for item in args.evals:
@@ -109,6 +114,10 @@ def main() -> None:
     m = sub.add_parser("miss-table", help="the landing miss split along x and across it")
     m.add_argument("evals", nargs="+", metavar="LABEL=EVAL_JSON")
     m.set_defaults(func=miss_table)
+    s = sub.add_parser("episode-shift", help="how two evaluations of the same episodes differ")
+    s.add_argument("a", type=Path, metavar="EVAL_JSON")
+    s.add_argument("b", type=Path, metavar="OTHER_EVAL_JSON")
+    s.set_defaults(func=episode_shift)
     p = sub.add_parser("roll-energy", help="JCA vs JCA* roll, walking vs jumping energy")
     p.set_defaults(func=roll_energy)
     p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))
