@@ -28,7 +28,7 @@ class DDPGConfig:
     """Hyper-parameters of the update and of exploration."""
 
     discount: float = 0.99
-    """gamma"""
+    """gamma (0: a myopic learner, which the Chain probe's test shows failing)"""
     tau: float = 0.005
     """Polyak rate of the target actor and target Q"""
     actor_lr: float = 3e-4
@@ -48,7 +48,7 @@ class DDPGConfig:
     """running mean/variance normalisation of observations (saved with the policy)"""
 
     def __post_init__(self):
-        check_fields(self, unit=("discount", "tau"), positive=(
+        check_fields(self, unit=("tau",), closed_unit=("discount",), positive=(
             "actor_lr", "critic_lr", "batch_size", "max_grad_norm"),
             nonnegative=("exploration_noise",))
 
@@ -96,8 +96,10 @@ class DDPG:
     def q_loss(self, q_params, params: DDPGParams, batch: Transition):
         next_action = self.policy(params.actor_target, batch.next_obs)
         q_next = self.q.apply(params.q_target, batch.next_obs, next_action)
+        # an n-step batch (LoopConfig.n_step > 1) brings its own discount ** steps
+        discount = self.cfg.discount if batch.discount is None else batch.discount
         target = jax.lax.stop_gradient(self.cfg.reward_scale * batch.reward
-                                       + self.cfg.discount * (1.0 - batch.terminated) * q_next)
+                                       + discount * (1.0 - batch.terminated) * q_next)
         return 0.5 * jnp.mean((self.q.apply(q_params, batch.obs, batch.action) - target) ** 2)
 
     def actor_loss(self, actor_params, params: DDPGParams, batch: Transition):

@@ -26,9 +26,10 @@ class SACConfig:
     """Hyper-parameters of the update."""
 
     discount: float = 0.99
-    """gamma"""
+    """gamma (0: a myopic learner, which the Chain probe's test shows failing)"""
     tau: float = 0.005
-    """Polyak rate of the target V network (used when hard_update_every is 0)"""
+    """Polyak rate of the target V network (used when hard_update_every is 0; 0 freezes the
+    target at its initialisation, which the Chain probe's test shows failing)"""
     hard_update_every: int = 0
     """copy V into the target V every this many gradient steps instead of Polyak (0: off)"""
     actor_lr: float = 3e-4
@@ -45,10 +46,22 @@ class SACConfig:
     max_grad_norm: float = 10.0
     normalize_obs: bool = True
     """running mean/variance normalisation of observations (saved with the policy)"""
+    critic_layer_norm: bool = False
+    """a LayerNorm after each hidden layer of the Q and V networks (:class:`networks.MLP`);
+    the actor, and so the exported policy's format, is unchanged. A learner snapshot made with
+    the other setting cannot be warm-started from"""
+    ema_decay: float = 0.0
+    """keep an exponential moving average of the actor's parameters, ``ema <- ema_decay * ema +
+    (1 - ema_decay) * actor`` after every actor step (from the initial actor), and evaluate and
+    export it instead of the actor itself; the actor that explores and learns is unchanged.
+    0: off (no average is kept); must be < 1. A learner snapshot warm-starts only a run with
+    the average kept as its own was (on or off)"""
 
     def __post_init__(self):
-        check_fields(self, unit=("discount", "tau"), positive=(
+        check_fields(self, closed_unit=("discount", "tau"), positive=(
             "actor_lr", "critic_lr", "alpha_lr", "init_alpha", "batch_size", "max_grad_norm"))
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"SACConfig.ema_decay = {self.ema_decay} must lie in [0, 1)")
 
 
 @struct.dataclass
@@ -58,6 +71,15 @@ class SACParams:
     v: dict
     v_target: dict
     log_alpha: jax.Array
+
+
+@struct.dataclass
+class SACParamsEMA(SACParams):
+    """SACParams with the moving average of the actor (SACConfig.ema_decay > 0). A subclass,
+    not an optional field, so that without it states, checkpoints and learner snapshots keep
+    exactly their earlier layout."""
+
+    actor_ema: dict
 
 
 @struct.dataclass
@@ -74,8 +96,8 @@ class SAC:
     def __init__(self, net: NetworkConfig, cfg: SACConfig, axis_name: str | None = None):
         self.net, self.cfg, self.axis_name = net, cfg, axis_name
         self.actor = Actor(net.actor_hidden, net.action_size)
-        self.q = TwinQ(net.critic_hidden)
-        self.v = VNet(net.critic_hidden)
+        self.q = TwinQ(net.critic_hidden, cfg.critic_layer_norm)
+        self.v = VNet(net.critic_hidden, cfg.critic_layer_norm)
         self.tx = {"actor": clipped_adam(cfg.actor_lr, cfg.max_grad_norm),
                    "q": clipped_adam(cfg.critic_lr, cfg.max_grad_norm),
                    "v": clipped_adam(cfg.critic_lr, cfg.max_grad_norm),
@@ -87,9 +109,11 @@ class SAC:
         obs = jnp.zeros((1, self.net.obs_size))
         act = jnp.zeros((1, self.net.action_size))
         k_a, k_q, k_v = jax.random.split(key, 3)
-        v = self.v.init(k_v, obs)
-        params = SACParams(actor=self.actor.init(k_a, obs), q=self.q.init(k_q, obs, act), v=v,
-                           v_target=v, log_alpha=jnp.log(jnp.float32(self.cfg.init_alpha)))
+        v, actor = self.v.init(k_v, obs), self.actor.init(k_a, obs)
+        nets = {"actor": actor, "q": self.q.init(k_q, obs, act), "v": v, "v_target": v,
+                "log_alpha": jnp.log(jnp.float32(self.cfg.init_alpha))}
+        params = (SACParamsEMA(**nets, actor_ema=actor) if self.cfg.ema_decay > 0
+                  else SACParams(**nets))
         opt = {"actor": self.tx["actor"].init(params.actor), "q": self.tx["q"].init(params.q),
                "v": self.tx["v"].init(params.v), "alpha": self.tx["alpha"].init(params.log_alpha)}
         return SACState(params, opt, Normalizer.create(self.net.obs_size), jnp.int32(0))
@@ -103,9 +127,12 @@ class SAC:
         return 0.5 * jnp.mean((self.v.apply(v_params, batch.obs) - target) ** 2)
 
     def q_loss(self, q_params, params: SACParams, batch: Transition):
+        """Twin Q regress on ``r + discount (1 - terminated) V_target(s')``; an n-step batch
+        (LoopConfig.n_step > 1) brings its discounted reward sum and its own ``discount**m``."""
         v_next = self.v.apply(params.v_target, batch.next_obs)
+        discount = self.cfg.discount if batch.discount is None else batch.discount
         target = jax.lax.stop_gradient(self.cfg.reward_scale * batch.reward
-                                       + self.cfg.discount * (1.0 - batch.terminated) * v_next)
+                                       + discount * (1.0 - batch.terminated) * v_next)
         q = self.q.apply(q_params, batch.obs, batch.action)
         return 0.5 * jnp.mean(jnp.sum((q - target[:, None]) ** 2, axis=-1))
 
@@ -142,11 +169,17 @@ class SAC:
                                                         self.axis_name)
         steps = state.grad_steps + 1
         v_target = self.next_target(p.v_target, v, steps)
-        params = SACParams(actor=actor, q=q, v=v, v_target=v_target, log_alpha=log_alpha)
+        params = p.replace(actor=actor, q=q, v=v, v_target=v_target, log_alpha=log_alpha)
+        if self.cfg.ema_decay > 0:
+            params = params.replace(actor_ema=self.next_ema(p.actor_ema, actor))
         metrics = {"loss/q": q_loss, "loss/v": v_loss, "loss/actor": a_loss,
                    "loss/alpha": alpha_loss, "alpha": jnp.exp(log_alpha),
                    "entropy": -jnp.mean(logp)}
         return state.replace(params=params, opt=opt, grad_steps=steps), pmean(metrics, self.axis_name)
+
+    def next_ema(self, ema, actor):
+        """One step of the actor's moving average: ``ema_decay * ema + (1 - ema_decay) * actor``."""
+        return optax.incremental_update(actor, ema, self.cfg.ema_decay)
 
     def next_target(self, target, v, steps):
         if self.cfg.hard_update_every > 0:
