@@ -63,6 +63,49 @@ class InitNoise:
 
 
 @dataclass(frozen=True)
+class PhysicsRanges:
+    """Per-episode domain randomisation of the robot's physics: each factor is drawn uniformly
+    from its (low, high) range when an episode starts, on device in MJX and the same way in the
+    CPU twin (:mod:`locust_mjx.physics`). Equal ends fix the factor; every field at its default
+    is the model as compiled (docs/robustness.md)."""
+
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    """factor on the mass and rotational inertia of every robot body"""
+    friction: tuple[float, float] = (0.9, 0.9)
+    """sliding friction of the feet, torso, floor, obstacles and platforms (the model's is 0.9;
+    a contact takes the larger of its two geoms', so all are set alike)"""
+    motor_scale: tuple[float, float] = (1.0, 1.0)
+    """factor on every motor's torque per unit action (its gear)"""
+    damping_scale: tuple[float, float] = (1.0, 1.0)
+    """factor on the damping of the 9 motor joints (the passive joints' tiny damping and
+    armature keep the light links stable and stay as compiled)"""
+    armature_scale: tuple[float, float] = (1.0, 1.0)
+    """factor on the armature (reflected rotor inertia) of the 9 motor joints"""
+    latency_steps: tuple[int, int] = (0, 0)
+    """control steps between the policy's action and the motors, drawn from low..high (1 step
+    is ``control_dt``, 10 ms); the motors get 0 until the first delayed action arrives"""
+
+    def __post_init__(self):
+        for name in ("mass_scale", "friction", "motor_scale", "damping_scale", "armature_scale"):
+            lo, hi = getattr(self, name)
+            if not 0 < lo <= hi or not math.isfinite(hi):
+                raise ValueError(f"PhysicsRanges.{name} = {(lo, hi)} must satisfy 0 < low <= high")
+        lo, hi = self.latency_steps
+        if not 0 <= lo <= hi <= 1:
+            raise ValueError(f"PhysicsRanges.latency_steps = {(lo, hi)} must satisfy "
+                             "0 <= low <= high <= 1 (control steps)")
+
+    def is_nominal(self) -> bool:
+        return self == PhysicsRanges()
+
+
+# the training presets' randomisation: what a real build may differ by (docs/robustness.md)
+TRAIN_PHYSICS = PhysicsRanges(mass_scale=(0.85, 1.15), friction=(0.5, 1.4),
+                              motor_scale=(0.9, 1.1), damping_scale=(0.8, 1.2),
+                              armature_scale=(0.8, 1.2), latency_steps=(0, 1))
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """The jumping (or walking) environment."""
 
@@ -80,6 +123,9 @@ class EnvConfig:
     """when set, every episode uses this task (evaluation)"""
     noise: InitNoise = field(default_factory=InitNoise)
     """initial-state noise"""
+    physics: PhysicsRanges = field(default_factory=PhysicsRanges)
+    """per-episode randomisation of mass, friction, motor strength, damping, armature and
+    latency (default: none, the model as compiled; the training presets use TRAIN_PHYSICS)"""
     weights: RewardWeights = field(default_factory=RewardWeights)
     """reward weights"""
     track_scale: float = 0.2
@@ -122,6 +168,10 @@ class EnvConfig:
                              f"{TARGET_FRAMES}")
         if self.impl not in MJX_IMPLS:
             raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {MJX_IMPLS}")
+        if self.impl == "warp" and not self.physics.is_nominal():
+            raise ValueError("EnvConfig.physics: randomised physics runs on impl='jax' only "
+                             "(Warp's batched model does not take per-env masses and gears "
+                             "here yet); pass --env.impl jax, or fixed nominal physics")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):

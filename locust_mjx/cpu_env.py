@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from locust_mjx import constants as C
-from locust_mjx import episode, scene
+from locust_mjx import episode, physics, scene
 from locust_mjx import features as F
 from locust_mjx.config import EnvConfig
 from locust_mjx.env import substeps
@@ -34,6 +34,7 @@ class CpuLocustEnv:
         self.n_substeps = substeps(self.cfg, self.model)
         self._box_limit = scene.max_box_half(self.model)
         self._home_qpos = scene.home_qpos(self.model)
+        self._nominal = physics.Nominal.of(self.model)
         self._reset_sampled = jax.jit(self._initial)
         self._reset_given = jax.jit(self._initial_with_task)
         self.info: dict = {}
@@ -48,7 +49,8 @@ class CpuLocustEnv:
         k_init, k_next = jax.random.split(key)
         qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
                                                 self._home_qpos, self.model.nv)
-        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
+        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps,
+                                                     self.cfg.physics)
 
     def reset(self, key, task=None) -> np.ndarray:
         """Start an episode: a sampled task (as the MJX env's ``reset``), or a given ``Task``
@@ -57,6 +59,8 @@ class CpuLocustEnv:
         qpos, qvel, lay, info = _to_numpy(out)
         mujoco.mj_resetData(self.model, self.data)
         scene.apply_layout_cpu(self.model, self.data, lay, self._box_limit)
+        if "physics" in info:
+            physics.apply_cpu(self.model, self._nominal, info["physics"])
         self.data.qpos[:], self.data.qvel[:] = qpos, qvel
         mujoco.mj_forward(self.model, self.data)
         self.info, self.steps = info, 0
@@ -74,8 +78,10 @@ class CpuLocustEnv:
 
     def step(self, action):
         """Returns (obs, reward, terminated, truncated, metrics)."""
-        action = episode.applied_action(np.asarray(action, dtype=np.float64), self.data.qpos,
-                                        self.data.qvel, self.info, self.frame, np)
+        policy_action = np.asarray(action, dtype=np.float64)
+        action = episode.applied_action(policy_action, self.data.qpos, self.data.qvel, self.info,
+                                        self.frame, np)
+        self.info = episode.remember_action(self.info, policy_action, np)
         self.applied = action  # what the motors get this step (kept: a divergence zeroes ctrl)
         self.data.ctrl[:] = action
         energy, hit = 0.0, np.zeros(2, np.float32)

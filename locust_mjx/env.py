@@ -23,7 +23,7 @@ from mujoco import mjx
 
 from locust_mjx import batch as B
 from locust_mjx import constants as C
-from locust_mjx import episode, scene
+from locust_mjx import episode, physics, scene
 from locust_mjx import features as F
 from locust_mjx.config import EnvConfig
 
@@ -59,6 +59,7 @@ class LocustEnv(Env):
         self.frame = F.Frame.from_model(self.mj_model)
         self.n_substeps = substeps(self.cfg, self.mj_model)
         self._box_geom = scene.obstacle_geom_id(self.mj_model)
+        self._nominal = physics.Nominal.of(self.mj_model)
         self._mocap = scene.mocap_ids(self.mj_model)
         self._home_qpos = scene.home_qpos(self.mj_model)
         scene.check_box_fits(scene.layout(scene.UP, 1.0, self.cfg.tasks.height[1], 0.0, 0.0).box_half,
@@ -118,13 +119,13 @@ class LocustEnv(Env):
         action = jax.vmap(self._applied_action)(state, action)
         top_ok = episode.platform_top_allowed(state.info["task"].kind)
 
-        def physics(data, _):
-            data = B.vmap_over(lambda d, half: mjx.step(self._model_for(half), d), data,
-                               state.info["box_half"])
+        def substep(data, _):
+            data = B.vmap_over(lambda d, half: mjx.step(self._model_for({"box_half": half}), d),
+                               data, state.info["box_half"])
             return data, (jax.vmap(self._power)(data.qvel, data.actuator_force),
                           B.warp_hits(data, top_ok, self.frame))
 
-        data, (energy, hit) = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
+        data, (energy, hit) = jax.lax.scan(substep, state.data.replace(ctrl=action), None,
                                            length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos), axis=1) & jnp.all(jnp.isfinite(data.qvel), axis=1)
         data = B.select(finite, data, state.data)
@@ -147,7 +148,8 @@ class LocustEnv(Env):
                                                 self._home_qpos, self.mj_model.nv)
         fields = {"qpos": qpos, "qvel": qvel,
                   "mocap_pos": scene.place_mocap(mocap_pos, self._mocap, lay)}
-        info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps)
+        info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps,
+                                    self.cfg.physics)
         snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
         obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)
         _, _, metrics, _ = episode.transition(snap, info, jnp.zeros(9), jnp.float32(0), self.frame,
@@ -161,18 +163,23 @@ class LocustEnv(Env):
         return episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
                                       self.frame, jnp)
 
-    def _model_for(self, box_half):
-        return scene.with_box_size(self.mjx_model, self._box_geom, box_half)
+    def _model_for(self, info: dict):
+        """This env's model: its obstacle's size, and its episode's physics where randomised."""
+        model = scene.with_box_size(self.mjx_model, self._box_geom, info["box_half"])
+        if "physics" in info:
+            model = physics.apply_mjx(model, self._nominal, info["physics"])
+        return model
 
     def _power(self, qvel, actuator_force):
         return jnp.sum(F.actuator_power(qvel, actuator_force, self.frame, jnp)) * self.frame.timestep
 
     def _advance(self, state: State, action: jax.Array) -> State:
-        action = self._applied_action(state, action)
-        model = self._model_for(state.info["box_half"])
+        applied = self._applied_action(state, action)
+        state = state.replace(info=episode.remember_action(state.info, action, jnp))
+        action, model = applied, self._model_for(state.info)
         top_ok = episode.platform_top_allowed(state.info["task"].kind)
 
-        def physics(data, _):
+        def substep(data, _):
             data = mjx.step(model, data)
             c = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
             return data, (self._power(data.qvel, data.actuator_force),
@@ -180,7 +187,7 @@ class LocustEnv(Env):
 
         # hits are read after every physics substep, so that a graze between two control steps
         # counts; the feet and stage only need the step's end
-        data, (energy, hit) = jax.lax.scan(physics, state.data.replace(ctrl=action), None,
+        data, (energy, hit) = jax.lax.scan(substep, state.data.replace(ctrl=action), None,
                                            length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         # a diverged state is replaced by the last good one, so nothing non-finite leaves here

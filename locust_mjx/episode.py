@@ -7,9 +7,11 @@ import jax
 import jax.numpy as jnp
 
 from locust_mjx import features as F
-from locust_mjx import rewards, scene, scripted
-from locust_mjx.config import EnvConfig
+from locust_mjx import physics, rewards, scene, scripted
+from locust_mjx.config import EnvConfig, PhysicsRanges
 from locust_mjx.tasks import Task, sample_task
+
+PHYSICS_FOLD = 0x5EED
 
 
 def choose_task(key, cfg: EnvConfig) -> Task:
@@ -50,10 +52,18 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
     return qpos, qvel, lay
 
 
-def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0) -> dict:
+def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
+                 ranges: PhysicsRanges | None = None) -> dict:
     """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` is there only
-    with a hold, so that a run without one keeps the state (and checkpoints) it had before."""
+    with a hold, and ``physics`` (the episode's draw, :func:`locust_mjx.physics.draw`) with
+    ``pending`` (the action a latency holds back) only with randomised ``ranges``, so that a run
+    without them keeps the state (and checkpoints) it had before."""
     hold = {"hold_left": jnp.int32(hold_steps)} if hold_steps > 0 else {}
+    if ranges is not None and not ranges.is_nominal():
+        # a key of its own (a large fold-in, apart from the split keys of this episode), so
+        # that the other draws stay as they are without randomisation
+        hold.update(physics=physics.draw(jax.random.fold_in(key, PHYSICS_FOLD), ranges),
+                    pending=jnp.zeros(9, jnp.float32))
     return {
         **hold,
         "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
@@ -82,12 +92,20 @@ def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str 
 
 
 def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
-    """The policy's (clipped) action, or the hold PD's while the episode's hold lasts."""
-    action = xp.clip(action, -1.0, 1.0)
+    """The policy's (clipped) action as the episode's latency delays it, or the hold PD's while
+    the episode's hold lasts."""
+    action = physics.delayed(xp.clip(action, -1.0, 1.0), info, xp)
     if "hold_left" not in info:
         return action
     hold = scripted.hold_action(qpos[frame.act_qadr], qvel[frame.act_dadr], frame.q_home, xp)
     return xp.where(info["hold_left"] > 0, hold, action)
+
+
+def remember_action(info: dict, action, xp) -> dict:
+    """``info`` with the policy's (clipped) action kept for a latency's next step."""
+    if "pending" not in info:
+        return info
+    return {**info, "pending": xp.asarray(xp.clip(action, -1.0, 1.0), dtype=xp.float32)}
 
 
 def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame, cfg: EnvConfig,

@@ -15,6 +15,7 @@ import tyro
 from locust_mjx import plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
 from locust_mjx.analysis import accuracy_table_markdown
+from locust_mjx.config import PhysicsRanges
 from locust_mjx.evaluation import check_seeds, env_config_of, grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
 from locust_mjx.tasks import FixedTask
@@ -51,6 +52,19 @@ class EvalConfig:
     python -m locust_mjx.aim; landings are measured from the real targets"""
     aim_file: Path | None = None
     """another aim file to use instead of the policy directory's aim.json (implies --aim)"""
+    mass_scale: float = 1.0
+    """physics to evaluate under (docs/robustness.md): factor on every robot body's mass and
+    inertia"""
+    friction: float = 0.9
+    """sliding friction of the feet, floor, obstacles and platforms (the model's: 0.9)"""
+    motor_scale: float = 1.0
+    """factor on every motor's torque per unit action"""
+    damping_scale: float = 1.0
+    """factor on every joint's damping"""
+    armature_scale: float = 1.0
+    """factor on every joint's armature"""
+    latency_steps: int = 0
+    """control steps between the policy's action and the motors (0 or 1)"""
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
@@ -63,6 +77,17 @@ class EvalConfig:
     """write each episode's trajectory and torques as CSV files here"""
     viewer: bool = False
     """replay the first episode in the interactive MuJoCo viewer (needs a display)"""
+
+    def physics(self) -> PhysicsRanges:
+        """The fixed physics of the options (each range's ends equal)."""
+        def fixed(x):
+            return (x, x)
+
+        return PhysicsRanges(mass_scale=fixed(self.mass_scale), friction=fixed(self.friction),
+                             motor_scale=fixed(self.motor_scale),
+                             damping_scale=fixed(self.damping_scale),
+                             armature_scale=fixed(self.armature_scale),
+                             latency_steps=fixed(self.latency_steps))
 
     @property
     def seed_range(self) -> range:
@@ -95,7 +120,7 @@ def run(cfg: EvalConfig) -> int:
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')}, "
                   f"{axes})")
             warn_seed_overlap(aim, cfg.seed_range)
-        env_cfg = env_config_of(policy)
+        env_cfg = env_config_of(policy, cfg.physics())
         if cfg.hold_steps is not None:
             if aim is not None and cfg.hold_steps != env_cfg.hold_steps:
                 print(f"eval.py: warning: the aim was fitted with the policy's own hold of "
@@ -112,6 +137,7 @@ def run(cfg: EvalConfig) -> int:
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
+                                        "physics": dataclasses.asdict(env_cfg.physics),
                                         "summary": summary,
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))

@@ -14,7 +14,7 @@ from locust_mjx import constants as C
 from locust_mjx import features as F
 from locust_mjx import scene
 from locust_mjx.aim import Aim, shift_target
-from locust_mjx.config import EnvConfig
+from locust_mjx.config import EnvConfig, PhysicsRanges
 from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.metrics import JumpMetrics, jump_metrics
 from locust_mjx.serialize import from_json
@@ -37,8 +37,11 @@ class Episode:
                 "aim_dx_m": self.aim_dx, "aim_dy_m": self.aim_dy, **self.metrics.to_dict()}
 
 
-def env_config_of(policy) -> EnvConfig:
-    return from_json(EnvConfig, policy.env_config)
+def env_config_of(policy, physics: PhysicsRanges | None = None) -> EnvConfig:
+    """The env config a policy was trained with, at the given fixed ``physics`` (default: the
+    model as compiled): a policy trained with randomised physics is measured on a known one."""
+    cfg = from_json(EnvConfig, policy.env_config)
+    return dataclasses.replace(cfg, physics=physics or PhysicsRanges())
 
 
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,

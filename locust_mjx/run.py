@@ -17,8 +17,10 @@ from jax.experimental import multihost_utils
 from tensorboardX import SummaryWriter
 from tqdm import tqdm
 
+from locust_mjx.agents.common import policy_state
 from locust_mjx.agents.sac import SAC
 from locust_mjx.checkpoint import Checkpointer
+from locust_mjx.config import PhysicsRanges
 from locust_mjx.constants import CONFIG_NAME, METRICS_NAME
 from locust_mjx.env import LocustEnv
 from locust_mjx.metrics import tasks_at_target
@@ -166,8 +168,12 @@ class Run:
         self.checkpoints = Checkpointer(self.run_dir / "checkpoints")
         self.eval_tasks = jax.tree.map(lambda *x: jnp.stack(x), *[
             t.to_task() for t in cfg.eval_tasks for _ in range(cfg.eval_seeds)])
+        # evaluated on the model as compiled, as eval.py measures by default, whatever the
+        # training randomises
+        eval_env = (self.env if cfg.env.physics.is_nominal()
+                    else LocustEnv(dataclasses.replace(cfg.env, physics=PhysicsRanges())))
         self._evaluate = jax.jit(lambda state, key: evaluate(
-            self.env, self.sac, state, self.eval_tasks, key, cfg.env.episode_steps()))
+            eval_env, self.sac, state, self.eval_tasks, key, cfg.env.episode_steps()))
 
     def make_agent(self):
         """The learner (subclasses swap in another; Run reads it as ``self.sac``)."""
@@ -309,7 +315,10 @@ class Run:
         return float(kept[-1]["wall_s"]) if kept else 0.0
 
     def export(self, carry, directory: str = "policy", selected: dict | None = None) -> Path:
-        return export_policy(self.run_dir / directory, carry.sac.params.actor, carry.sac.normalizer,
+        """The deterministic policy (of the actor's moving average where the learner keeps one,
+        as evaluation uses: :func:`agents.common.policy_state`)."""
+        state = policy_state(carry.sac)
+        return export_policy(self.run_dir / directory, state.params.actor, state.normalizer,
                              self.net, to_json(self.cfg.env), selected)
 
     def _export_swapped(self, carry, directory: Path, metrics: dict) -> None:

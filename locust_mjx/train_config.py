@@ -11,7 +11,7 @@ from locust_mjx.agents.a2c import A2CConfig
 from locust_mjx.agents.ddpg import DDPGConfig
 from locust_mjx.agents.ppo import PPOConfig
 from locust_mjx.agents.sac import SACConfig
-from locust_mjx.config import EnvConfig, walk_config
+from locust_mjx.config import TRAIN_PHYSICS, EnvConfig, walk_config
 from locust_mjx.onpolicy import OnPolicyConfig
 from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
 from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
@@ -133,19 +133,23 @@ class TrainConfig:
         return max(int(at_least_one), left)
 
 
+# the training presets randomise the robot's physics (docs/robustness.md)
+JUMP = EnvConfig(physics=TRAIN_PHYSICS)
+
+
 def _jump(types_: tuple[str, ...]) -> EnvConfig:
-    return EnvConfig(tasks=TaskRanges(types=types_))
+    return EnvConfig(tasks=TaskRanges(types=types_), physics=TRAIN_PHYSICS)
 
 
 SMOKE = TrainConfig(
-    total_env_steps=4000, eval_every=0, eval_seeds=1, checkpoint_every=5,
+    total_env_steps=4000, env=JUMP, eval_every=0, eval_seeds=1, checkpoint_every=5,
     actor_hidden=(32, 32), critic_hidden=(32, 32), eval_tasks=DEFAULT_EVAL_TASKS[:1],
     loop=LoopConfig(num_envs=8, steps_per_epoch=50, updates_per_step=1, prefill_steps=50,
                     replay_capacity=10_000), sac=SACConfig(batch_size=64),
     ddpg=DDPGConfig(batch_size=64),
     ppo=PPOConfig(unroll_length=8, batch_size=8, num_minibatches=4, num_evals=4))
 CPU = TrainConfig(
-    total_env_steps=400_000, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
+    total_env_steps=400_000, env=JUMP, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
     critic_hidden=(128, 128),
     loop=LoopConfig(num_envs=32, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
                     replay_capacity=300_000), sac=SACConfig(batch_size=256),
@@ -153,24 +157,50 @@ CPU = TrainConfig(
     onpolicy=OnPolicyConfig(num_envs=32), ppo=PPOConfig(num_envs=32, batch_size=32))
 GPU = TrainConfig(
     # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
-    total_env_steps=50_000_000, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
+    total_env_steps=50_000_000, env=JUMP, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
     eval_seeds=8, keep_top=5,
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
                                                                critic_lr=1e-3),
     onpolicy=OnPolicyConfig(num_envs=4096),
     ppo=PPOConfig(num_envs=4096, batch_size=1024, num_minibatches=32, num_updates_per_batch=4))
+# The fast from-scratch recipe (FastTD3 / Parallel Q-Learning style): the gpu preset with
+# LayerNorm critics, 3-step returns, an EMA of the actor for evaluation and export, and 4x the
+# batch and 2x the updates per vectorised step. A starting point to be measured on a GPU, not a
+# tuned recipe; the reasons for each value:
+# - batch 16384, 16 updates per step: replay ratio 16 * 16384 / 4096 = 64 samples per collected
+#   transition (the gpu preset's 8), FastTD3's MuJoCo Playground ratio (1024 envs, batch 32768, 2
+#   updates). At the gpu preset the env step dominates an epoch: halving the batch gained only
+#   4% (docs/performance.md), so the batch-proportional network work is about 8% of it, and 8x
+#   that work should make an epoch some 1.5-2x as long (an estimate, to be measured);
+# - LayerNorm critics: what keeps Q stable at such replay ratios and learning rates (RLPD, BRO,
+#   SimBa); the gpu preset's 1e-3 learning rates are kept;
+# - 3-step returns: FastTD3's setting for its IsaacLab humanoid locomotion tasks; the landing's
+#   terminal reward terms travel back 3 control steps per backup instead of 1, for the bias of
+#   replaying 3 steps of an older policy's actions;
+# - EMA 0.999: an average over about 1000 actor steps, under one epoch (1600 of them) and
+#   about an eighth of the 8000 between evaluations, so the evaluated policy lags the learner
+#   by under an epoch while the step-to-step jitter of the greedy policy is averaged out;
+# - a time limit of 8 minutes, so that compiles, the final evaluation and the export fit in
+#   one 10-minute GPU call (``--time-limit-min`` overrides it).
+FAST = dataclasses.replace(
+    GPU, time_limit_min=8.0,
+    loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
+    sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))
 
 PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
-        SMOKE, env=walk_config(), eval_tasks=(FixedTask("flat", 0.5),))),
+        SMOKE, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
     "cpu": ("32 envs, a laptop-sized run", CPU),
     "cpu-over": ("cpu, jump-over tasks only", dataclasses.replace(
         CPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "cpu-walk": ("cpu, the walking task", dataclasses.replace(
-        CPU, env=walk_config(), eval_tasks=(FixedTask("flat", 0.5),))),
+        CPU, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
+    "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
+             "actor for evaluation and export, batch 16384 and 16 updates per step, 8 minutes; "
+             "a starting point to measure on a GPU", FAST),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
         GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "down": ("gpu, jump-down tasks only", dataclasses.replace(
@@ -179,6 +209,6 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
         GPU, env=_jump(("up",)), eval_tasks=DEFAULT_EVAL_TASKS[2:3])),
     "all": ("gpu, every type including flat", dataclasses.replace(GPU, env=_jump(
         ("over", "down", "up", "flat")))),
-    "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(),
+    "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(physics=TRAIN_PHYSICS),
                                                           eval_tasks=(FixedTask("flat", 0.5),))),
 }
