@@ -36,13 +36,21 @@ class NetworkConfig:
 
 
 class MLP(nn.Module):
+    """Dense layers with swish between them; ``layer_norm`` puts a LayerNorm (flax's: learned
+    scale and bias, epsilon 1e-6) after each hidden Dense, before its swish. Off, the
+    parameters are exactly ``Dense_0 .. Dense_k``, as every earlier checkpoint holds them."""
+
     hidden: Sequence[int]
     out: int
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, x):
         for width in self.hidden:
-            x = nn.swish(nn.Dense(width)(x))
+            x = nn.Dense(width)(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.swish(x)
         return nn.Dense(self.out)(x)
 
 
@@ -63,11 +71,14 @@ class TwinQ(nn.Module):
     """Two independent Q networks; returns shape (..., 2)."""
 
     hidden: Sequence[int]
+    layer_norm: bool = False
+    """a LayerNorm after each hidden layer (:class:`MLP`)"""
 
     @nn.compact
     def __call__(self, obs, action):
         x = jnp.concatenate([obs, action], axis=-1)
-        return jnp.concatenate([MLP(self.hidden, 1)(x), MLP(self.hidden, 1)(x)], axis=-1)
+        return jnp.concatenate([MLP(self.hidden, 1, self.layer_norm)(x),
+                                MLP(self.hidden, 1, self.layer_norm)(x)], axis=-1)
 
 
 class QNet(nn.Module):
@@ -82,10 +93,12 @@ class QNet(nn.Module):
 
 class VNet(nn.Module):
     hidden: Sequence[int]
+    layer_norm: bool = False
+    """a LayerNorm after each hidden layer (:class:`MLP`)"""
 
     @nn.compact
     def __call__(self, obs):
-        return MLP(self.hidden, 1)(obs)[..., 0]
+        return MLP(self.hidden, 1, self.layer_norm)(obs)[..., 0]
 
 
 def shard_normal(key, shape, axis_name: str | None):

@@ -19,7 +19,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from locust_mjx.replay import ReplayBuffer
+from locust_mjx.replay import NStepWindow, ReplayBuffer
 
 AXIS = "devices"
 
@@ -48,9 +48,12 @@ def check_divisible(n_devices: int, **sizes: int) -> None:
 
 
 def carry_specs(carry):
-    """PartitionSpecs for a training carry: envs and replay rows split, everything else whole."""
+    """PartitionSpecs for a training carry: envs and replay rows split, everything else whole
+    (an n-step window, ``(n, envs, ...)``, split along its envs)."""
     buffer = ReplayBuffer(data=P(AXIS), insert_at=P(), size=P())
-    return carry.replace(sac=P(), buffer=buffer, env_state=P(AXIS), key=P(), env_steps=P())
+    nstep = None if carry.nstep is None else NStepWindow(steps=P(None, AXIS), filled=P())
+    return carry.replace(sac=P(), buffer=buffer, env_state=P(AXIS), key=P(), env_steps=P(),
+                         nstep=nstep)
 
 
 def carry_shardings(mesh: Mesh, carry):

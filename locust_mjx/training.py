@@ -18,8 +18,9 @@ import jax.numpy as jnp
 from flax import struct
 
 from locust_mjx import parallel
+from locust_mjx.agents.common import policy_state
 from locust_mjx.agents.sac import SAC, SACState
-from locust_mjx.replay import ReplayBuffer, Transition
+from locust_mjx.replay import NStepWindow, ReplayBuffer, Transition
 from locust_mjx.wrappers import wrap_for_training
 
 
@@ -38,13 +39,24 @@ class LoopConfig:
     actions in a run warm-started from a learner snapshot)"""
     replay_capacity: int = 100_000
     """transitions the ring buffer holds"""
+    n_step: int = 1
+    """n of the n-step returns of the Q target: each replay row sums the discounted rewards of
+    up to n steps of one env and bootstraps from the observation n steps ahead, the window cut
+    at an episode's end (a termination stops the bootstrap, a time limit bootstraps from the
+    last true observation; no window crosses an auto-reset). The last n steps of every env wait
+    in the training carry (:class:`replay.NStepWindow`), so a row is written n - 1 steps after
+    its first step. 1: one-step transitions, as before n-step existed"""
 
     def __post_init__(self):
-        for name in ("num_envs", "steps_per_epoch", "updates_per_step", "replay_capacity"):
+        for name in ("num_envs", "steps_per_epoch", "updates_per_step", "replay_capacity",
+                     "n_step"):
             if getattr(self, name) < 1:
                 raise ValueError(f"LoopConfig.{name} = {getattr(self, name)} must be >= 1")
         if self.prefill_steps < 0:
             raise ValueError(f"LoopConfig.prefill_steps = {self.prefill_steps} must be >= 0")
+        if self.prefill_steps < self.n_step - 1:  # else the first updates sample an empty replay
+            raise ValueError(f"LoopConfig.prefill_steps = {self.prefill_steps} must be >= n_step "
+                             f"- 1 = {self.n_step - 1}: the first n - 1 steps write no n-step row")
         if self.num_envs > self.replay_capacity:
             raise ValueError(f"LoopConfig.replay_capacity = {self.replay_capacity} is smaller "
                              f"than one step of num_envs = {self.num_envs}")
@@ -59,6 +71,7 @@ class Carry:
     env_state: Any
     key: jax.Array
     env_steps: jax.Array  # transitions collected so far
+    nstep: NStepWindow | None = None  # the last n steps of every env (LoopConfig.n_step > 1)
 
 
 class LoopBase:
@@ -137,8 +150,14 @@ class Trainer(LoopBase):
         example = Transition(obs=env_state.obs[0], action=jnp.zeros(self.sac.net.action_size),
                              reward=jnp.float32(0), next_obs=env_state.obs[0],
                              terminated=jnp.float32(0), truncated=jnp.float32(0))
+        window = None
+        if self.loop.n_step > 1:
+            envs = jax.tree.map(lambda x: jnp.zeros((self.loop.num_envs, *jnp.shape(x)),
+                                                    jnp.asarray(x).dtype), example)
+            window = NStepWindow.create(self.loop.n_step, envs)
+            example = example.replace(discount=jnp.float32(0))
         return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
-                     env_state, k_run, jnp.int32(0))
+                     env_state, k_run, jnp.int32(0), window)
 
     def _collect(self, carry: Carry, explore_uniform: bool, axis_name: str | None = None):
         key, k_act = jax.random.split(carry.key)
@@ -163,14 +182,17 @@ class Trainer(LoopBase):
         for name in ("distance", "flipped", "settled"):
             if name in nstate.metrics:
                 stats[name] = nstate.metrics[name]
+        window, valid = carry.nstep, None
+        if window is not None:  # the n-step transitions that start n - 1 steps back
+            window, tr, valid = window.push(tr, self.sac.cfg.discount)
         buffer = carry.buffer
         if axis_name is None:
-            buffer = buffer.insert(tr)
+            buffer = buffer.insert(tr, valid)
         else:
-            local = parallel.local_buffer(buffer, self.n_devices).insert(tr)
+            local = parallel.local_buffer(buffer, self.n_devices).insert(tr, valid)
             buffer = parallel.global_buffer(local, self.n_devices)
         carry = carry.replace(sac=sac, buffer=buffer, env_state=nstate, key=key,
-                              env_steps=carry.env_steps + self.loop.num_envs)
+                              env_steps=carry.env_steps + self.loop.num_envs, nstep=window)
         return carry, stats
 
     def _prefill(self, carry: Carry, axis_name: str | None = None, uniform: bool = True) -> Carry:
@@ -234,7 +256,9 @@ def summarize(stats: dict, losses: dict) -> dict:
 
 
 def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) -> dict:
-    """:func:`episode_ends` of the learner's deterministic policy."""
+    """:func:`episode_ends` of the learner's deterministic policy (of its actor's moving average
+    where it keeps one: :func:`agents.common.policy_state`)."""
+    state = policy_state(state)
     return episode_ends(env, lambda obs: sac.act(state, obs, None, deterministic=True), tasks, key,
                         episode_length)
 

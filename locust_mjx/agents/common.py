@@ -1,17 +1,27 @@
 """What every agent shares: the one optimiser step, and the data-parallel hooks.
 
 An agent (SAC, DDPG, ...) plugs into :class:`locust_mjx.training.Trainer` through
-``init(key) -> state`` (a pytree with ``.normalizer`` and ``.params.actor``),
-``act(state, obs, key, deterministic=False)``, ``update(state, batch, key) -> (state, metrics)``
-and ``cfg.batch_size`` / ``cfg.normalize_obs``. Built with ``axis_name``, an agent runs inside
-``shard_map`` on one shard of the global batch: gradients and metrics are averaged over the
-devices, so every device applies the same step to the same parameters.
+``init(key) -> state`` (a pytree with ``.normalizer`` and ``.params.actor``, and
+``.params.actor_ema`` where the agent keeps a moving average of its actor to evaluate and
+export: :func:`policy_state`), ``act(state, obs, key, deterministic=False)``,
+``update(state, batch, key) -> (state, metrics)`` and ``cfg.batch_size`` / ``cfg.normalize_obs``.
+Built with ``axis_name``, an agent runs inside ``shard_map`` on one shard of the global batch:
+gradients and metrics are averaged over the devices, so every device applies the same step to
+the same parameters.
 """
 
 from __future__ import annotations
 
 import jax
 import optax
+
+
+def policy_state(state):
+    """``state`` with the actor that evaluation and export use as ``params.actor``: the moving
+    average where the agent keeps one (``params.actor_ema``: SAC's ``ema_decay``), else
+    ``state`` itself."""
+    ema = getattr(state.params, "actor_ema", None)
+    return state if ema is None else state.replace(params=state.params.replace(actor=ema))
 
 
 def pmean(tree, axis_name: str | None):

@@ -179,7 +179,7 @@ class SAC:
 
     def next_ema(self, ema, actor):
         """One step of the actor's moving average: ``ema_decay * ema + (1 - ema_decay) * actor``."""
-        return optax.incremental_update(actor, ema, self.cfg.ema_decay)
+        return optax.incremental_update(actor, ema, 1.0 - self.cfg.ema_decay)
 
     def next_target(self, target, v, steps):
         if self.cfg.hard_update_every > 0:
