@@ -30,9 +30,11 @@ eulerdamp off, pyramidal cones. Measured on this model (mujoco 4.0.1, mujoco-mjx
   13 mm of body position apart at touch-down, the hinge angles within 0.008 rad. (Adding the
   term to MJX, an experiment not kept here, cuts the flight gap to 0.12 mm and 0.0007 rad of
   pitch, the landing's to 0.6 mm and 0.002 rad, in float32 as in float64.)
-* after touch-down the two land 2 ms apart with different attitudes, the contacts resolve
-  differently, and the gap grows to 26 mm and 0.15 rad, then stays (friction holds the rest
-  pose).
+* after touch-down the two land 2 ms apart with different attitudes and the contacts resolve
+  differently: within 50 ms the gap grows to 13 mm and 0.19 rad of hinge angle; after that the
+  links (which collide with the floor, frictionless) reach the ground in different places, and
+  the settling robot's pose drifts apart to 93 mm and 0.73 rad. The rest phase's tolerance only
+  catches gross errors (a body through the floor, an exploded state).
 
 So: tight before the push (float rounding, a 20-50x margin), and from the push on about twice
 what the Jdot*v gap gives (the gap is deterministic: the margin guards against anything new,
@@ -60,8 +62,10 @@ TOLERANCES = {
     "settle": (2e-6, 2e-5, 2e-5),  # measured 1.0e-7 m, 5.4e-7 rad, 3.9e-7 rad
     "push": (4e-4, 8e-3, 6e-3),  # measured 0.17 mm, 0.0036 rad, 0.0023 rad
     "flight": (25e-3, 0.016, 0.30),  # measured 12.7 mm, 0.0080 rad, 0.151 rad
-    "landing": (55e-3, 0.30, 0.35),  # measured 26.5 mm, 0.146 rad, 0.172 rad
+    "landing": (30e-3, 0.40, 0.30),  # first 50 ms on the ground: 13.3 mm, 0.185, 0.150 rad
+    "rest": (0.20, 1.5, 1.1),  # after them: 92.7 mm, 0.727 rad, 0.545 rad (links on the floor)
 }
+LANDING_STEPS = 50  # physics steps of the landing phase (50 ms); the rest follows
 APEX_TOL = 5e-3  # m; measured +2.0 mm (MJX higher)
 LANDING_X_TOL = 3e-3  # m; measured +0.7 mm (MJX further)
 EVENT_TOL_STEPS = 5  # take-off and touch-down steps; measured 0 and +2 (MJX later)
@@ -199,13 +203,15 @@ def mjx_run(model, recording):
 
 @pytest.fixture(scope="module")
 def phases(model, recording, cpu):
-    """Step ranges of the CPU replay: settle, push (to take-off), flight, landing (to the end)."""
+    """Step ranges of the CPU replay: settle, push (to take-off), flight, landing (50 ms from
+    touch-down) and rest (to the end)."""
     _, jump = recording
     push = jump["settle_steps"]
     takeoff, touchdown = jump_events(clearance(model, floor_geoms(model), cpu["geom_xpos"],
                                                cpu["geom_xmat"]), push)
     return {"settle": (0, push), "push": (push, takeoff), "flight": (takeoff, touchdown),
-            "landing": (touchdown, len(cpu["qpos"]))}
+            "landing": (touchdown, touchdown + LANDING_STEPS), "rest": (touchdown + LANDING_STEPS,
+                                                                        len(cpu["qpos"]))}
 
 
 def attitude_error(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:

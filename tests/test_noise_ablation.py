@@ -2,7 +2,6 @@
 
 import dataclasses
 import importlib.util
-import json
 from pathlib import Path
 
 import numpy as np
@@ -43,18 +42,17 @@ def test_markdown_orders_by_task_and_signs_the_means():
 
 
 def test_the_full_noise_row_is_eval_pys_and_the_noiseless_row_one_episode():
-    """On the shipped policy: the 'all' row repeats eval.json's episodes (the same seeds, the
-    trained noise); 'none' has a single episode and no spread; every component has a row."""
+    """On a shipped policy: the 'all' row repeats eval.py's episodes (the same seeds, the
+    trained noise, measured afresh on the current model); 'none' has a single episode and no
+    spread; every component has a row."""
     run = Path(__file__).resolve().parents[1] / "results" / "gpu_all_150m"
     policy = Policy(run / "policy")
     rows = na.ablation(policy, [FixedTask("over", 0.7)], seeds=2)
     by = {r["noise"]: r for r in rows}
     assert list(by) == list(na.settings(evaluation.env_config_of(policy).noise))
-    shipped = [e["error_cm"] for e in json.loads((run / "eval" / "eval.json").read_text())["episodes"]
-               if e["task"]["kind"] == "over" and round(e["task"]["distance"], 3) == 0.7
-               and e["seed"] in (0, 1)]
+    fresh = [e.metrics.error_cm for e in evaluation.run_grid(policy, [FixedTask("over", 0.7)], 2)]
     assert by["all"]["episodes"] == 2
-    assert by["all"]["mean_error_cm"] == pytest.approx(np.mean(shipped), abs=0.5)
+    assert by["all"]["mean_error_cm"] == pytest.approx(np.mean(fresh), abs=1e-9)
     assert by["none"]["episodes"] == 1 and by["none"]["lateral_sd_cm"] == 0.0
 
 
