@@ -50,8 +50,18 @@ def main() -> None:
     if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
         args = [default_preset(), *args]
     preset = args[0] if args and args[0] in PRESETS else "custom"
-    cfg = tyro.extras.overridable_config_cli(PRESETS, args=args)
-    run_dir = make_run(cfg, preset).train()
+    cfg = tyro.extras.overridable_config_cli(
+        PRESETS, args=args, prog="train.py",
+        description="Train the jumping policy from a preset. Every option of a preset, with its "
+                    "documentation: python train.py PRESET --help (e.g. python train.py smoke "
+                    "--help).")
+    try:
+        run_dir = make_run(cfg, preset).train()
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        # a user's mistake (a run directory that exists, a resume without a run, a bad value):
+        # the message names it and the fix; a traceback would bury it
+        print(f"train.py: {err}", file=sys.stderr)
+        sys.exit(2)
     print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
 
 

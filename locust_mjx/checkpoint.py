@@ -6,11 +6,24 @@ killed mid-save leaves the previous checkpoint as the latest one.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+
+
+class _NoMissingMetadataWarning(logging.Filter):
+    """orbax warns on every restore that a checkpoint written without its optional metadata file
+    lacks it ("Metadata file does not exist"); nothing is wrong, and the line reads like an
+    error on every resume. Other warnings pass."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "Metadata file does not exist" not in record.getMessage()
+
+
+logging.getLogger("absl").addFilter(_NoMissingMetadataWarning())
 
 
 def _nonempty_leaves(tree) -> dict:

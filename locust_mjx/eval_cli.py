@@ -134,7 +134,13 @@ def run(cfg: EvalConfig) -> int:
     summary = summarize(episodes)
     print(accuracy_table_markdown(summary))
     write_outputs(cfg, episodes)
+    for what, where in (("plots (x-z path, torques, roll and pitch of each task's first episode)",
+                         cfg.plots), ("CSV of every episode", cfg.csv), ("GIF of the first episode",
+                                                                           cfg.video)):
+        if where is not None:
+            print(f"wrote the {what}: {where}")
     if cfg.json is not None:
+        print(f"wrote every episode and the summary: {cfg.json}")
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
                                         "physics": dataclasses.asdict(env_cfg.physics),

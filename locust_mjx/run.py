@@ -32,6 +32,8 @@ from locust_mjx.snapshot import AGENT_OF_ALGO, SNAPSHOT_DIR, load_snapshot, read
 from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
+COMPILING = ("compiling the training programs: the first epoch includes it (about 1-3 minutes on "
+             "a 2-core CPU with an empty compilation cache, seconds once cached)")
 # the policy of the best in-training evaluation so far, beside the latest one in policy/
 BEST_DIR = "policy-best"
 # the policies of the run's keep_top best evaluations, one directory each, named by env steps
@@ -246,10 +248,20 @@ class Run:
         # read before any training, so that a damaged policy-best/ stops a resume at once
         self._best = best_so_far(self.run_dir) if self.main_process else None
         self._top = read_top(self.run_dir) if self.main_process else {}
+        if self.main_process:
+            print(f"run directory: {self.run_dir}", flush=True)
+            if cfg.resume is None:
+                print(COMPILING, flush=True)
         carry, epoch, wall_before, restored = self._start()
         # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
         # or not) trains at least one epoch
         epochs = epoch + cfg.epochs_left(int(carry.env_steps), at_least_one=not restored)
+        if epoch >= epochs and self.main_process:
+            print(f"{self.run_dir} has already trained {int(carry.env_steps)} env steps, its "
+                  f"total of {cfg.total_env_steps}: nothing to do (raise --total-env-steps to "
+                  "go on)", flush=True)
+        elif restored and self.main_process:
+            print(COMPILING, flush=True)
         log_here = self.main_process
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
         log = (self.run_dir / METRICS_NAME).open("a") if log_here else None

@@ -135,6 +135,8 @@ def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
                     "--csv", out / "csv")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "| type | distance |" in proc.stdout and "at target" in proc.stdout
+    for path in ("eval.json", "jump.gif", "plots", "csv"):  # it says where each output went
+        assert str(out / path) in proc.stdout, path
     report = json.loads((out / "eval.json").read_text())
     assert {r["type"] for r in report["summary"]} == {"over", "up"}
     assert len(report["episodes"]) == 2

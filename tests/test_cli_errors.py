@@ -1,0 +1,43 @@
+"""A newcomer's mistakes with train.py end in one clear line and exit 2, never a traceback; a
+finished run resumed says so; a normal resume prints no spurious warning."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def train(*args):
+    return subprocess.run([sys.executable, "train.py", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+
+
+def assert_one_line_error(proc, *words):
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("train.py: "), lines
+    assert all(w in lines[0] for w in words), lines[0]
+
+
+def test_an_existing_run_dir_and_a_missing_resume_are_one_line_each(tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "notes.txt").write_text("mine")
+    assert_one_line_error(train("smoke", "--run-dir", tmp_path / "run"), "--overwrite", "--resume")
+    assert (tmp_path / "run" / "notes.txt").read_text() == "mine"  # nothing of it touched
+    assert_one_line_error(train("smoke", "--resume", tmp_path / "none"), "config.json")
+
+
+def test_help_names_the_presets_and_the_way_to_every_option():
+    proc = train("--help")
+    assert proc.returncode == 0
+    assert "smoke" in proc.stdout and "fast" in proc.stdout
+    assert "python train.py PRESET --help" in proc.stdout.replace("\n", " ")
+
+
+def test_a_finished_run_resumed_says_so_without_warnings(smoke_run):
+    proc = train("smoke", "--resume", smoke_run, "--no-progress")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "nothing to do" in proc.stdout and "--total-env-steps" in proc.stdout
+    assert "Metadata file does not exist" not in proc.stderr + proc.stdout
