@@ -56,12 +56,14 @@ def main() -> None:
                     "documentation: python train.py PRESET --help (e.g. python train.py smoke "
                     "--help).")
     try:
-        run_dir = make_run(cfg, preset).train()
+        run = make_run(cfg, preset)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
-        # a user's mistake (a run directory that exists, a resume without a run, a bad value):
-        # the message names it and the fix; a traceback would bury it
+        # a user's mistake (a run directory that exists, a resume without a run, a bad value),
+        # found before anything trains: the message names it and the fix; a traceback would
+        # bury it (errors while training keep theirs)
         print(f"train.py: {err}", file=sys.stderr)
         sys.exit(2)
+    run_dir = run.train()
     print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
 
 
