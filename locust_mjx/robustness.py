@@ -92,20 +92,21 @@ def measure(policy, cfg: RobustnessConfig) -> dict[str, list[dict]]:
 
 
 def table_markdown(results: dict[str, list[dict]]) -> str:
-    """Rows at the target and mean error per condition, then every row that misses."""
+    """Per condition: rows at the target (and which), mean error, the worst row, flips and hits;
+    then how many cells of the grid miss."""
     n = len(next(iter(results.values())))
-    lines = ["| physics | rows at target | mean error | worst row | flips | hits |",
-             "|---|---|---|---|---|---|"]
-    misses = []
+    lines = ["| physics | rows at target | which | mean error | worst row | flips | hits |",
+             "|---|---|---|---|---|---|---|"]
     for name, rows in results.items():
         worst = max(rows, key=lambda r: r["mean_error_cm"])
-        lines.append(f"| {name} | {sum(r['at_target'] for r in rows)} / {n} | "
+        met = [f"{r['type']} {100 * r['distance_m']:.0f}" for r in rows if r["at_target"]]
+        lines.append(f"| {name} | {len(met)} / {n} | {', '.join(met) or '-'} | "
                      f"{np.mean([r['mean_error_cm'] for r in rows]):.2f} cm | {worst['type']} "
                      f"{100 * worst['distance_m']:.0f} cm, {worst['mean_error_cm']:.2f} cm | "
                      f"{sum(r['flips'] for r in rows)} | {sum(r['hits'] for r in rows)} |")
-        misses += [f"{name}: {r['type']} {100 * r['distance_m']:.0f} cm" for r in rows
-                   if not r["at_target"]]
-    return "\n".join(lines) + "\n\nCells that miss the target: " + (", ".join(misses) or "none")
+    cells = sum(len(rows) for rows in results.values())
+    missed = sum(not r["at_target"] for rows in results.values() for r in rows)
+    return "\n".join(lines) + f"\n\n{missed} of {cells} cells miss the target."
 
 
 def plot(results: dict[str, list[dict]]):

@@ -33,7 +33,7 @@ def test_the_grid_writes_its_table_plot_and_json(tmp_path):
     names = [c.name for c in robustness.conditions()]
     assert list(report["conditions"]) == names
     table = (out / "robustness.md").read_text()
-    assert all(f"| {name} |" in table for name in names) and "Cells that miss" in table
+    assert all(f"| {name} |" in table for name in names) and "cells miss the target" in table
     assert (out / "robustness.png").stat().st_size > 10_000
     # the nominal cell is eval.py's own episode
     again = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
