@@ -7,6 +7,7 @@ killed mid-save leaves the previous checkpoint as the latest one.
 from __future__ import annotations
 
 import logging
+import sys
 from pathlib import Path
 
 import jax
@@ -70,6 +71,36 @@ class Checkpointer:
                  for k, x in saved.items()}
         leaves, treedef = jax.tree.flatten(like)
         return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
+
+    def restore_newest_complete(self, like) -> tuple[int, object]:
+        """(step, carry) of the newest checkpoint that restores. A damaged one (a truncated data
+        or metadata file, a killed copy) is named, and the one before it is tried, saying so; a
+        checkpoint that does not fit this run (:class:`CheckpointError`) stops at once, since
+        the older ones would not fit either."""
+        steps = sorted(self.manager.all_steps(), reverse=True)
+        if not steps:
+            raise FileNotFoundError(f"no checkpoint in {self.manager.directory}")
+        damaged = []
+        for step in steps:
+            try:
+                carry = self.restore(like, step)
+            except CheckpointError:
+                raise
+            except Exception as err:  # orbax, tensorstore and msgpack errors of a damaged file
+                reason = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+                damaged.append(f"step {step} ({type(err).__name__}: {reason})")
+                print(f"checkpoint at step {step} in {self.manager.directory} is damaged or "
+                      f"incomplete ({type(err).__name__}: {reason})"
+                      + ("; trying the one before it" if step != steps[-1] else ""),
+                      file=sys.stderr, flush=True)
+                continue
+            if damaged:
+                print(f"resuming from the checkpoint at step {step} instead", file=sys.stderr,
+                      flush=True)
+            return step, carry
+        raise CheckpointError(f"no checkpoint in {self.manager.directory} restores: "
+                              + "; ".join(damaged) + ". Start a new run, or (SAC, DDPG) one "
+                              "from the learner snapshot with train.py --warm-start")
 
     def _check_fits(self, step: int, abstract: dict) -> None:
         """Refuse, naming the first difference, a checkpoint whose leaves (keyed by position)

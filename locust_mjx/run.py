@@ -194,7 +194,8 @@ class Run:
         if latest is not None:
             if self.cfg.resume is None:
                 raise FileExistsError(f"{self.run_dir} already holds checkpoints: use --resume")
-            carry = self.trainer.from_saved(self.checkpoints.restore(carry, latest))
+            latest, saved = self.checkpoints.restore_newest_complete(carry)
+            carry = self.trainer.from_saved(saved)
             return Start(carry, latest, self._trim_log(latest) if self.main_process else 0.0,
                          restored=True)
         carry, epoch, wall = (self._warm_start(carry) if self.cfg.warm_start is not None
