@@ -32,6 +32,8 @@ from locust_mjx.snapshot import AGENT_OF_ALGO, SNAPSHOT_DIR, load_snapshot, read
 from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer, evaluate
 
+# policies exported every snapshot_every_s of wall clock, named <wall s>-<env steps>
+TIME_DIR = "policy-time"
 COMPILING = ("compiling the training programs: the first epoch includes it (about 1-3 minutes on "
              "a 2-core CPU with an empty compilation cache, seconds once cached)")
 # the policy of the best in-training evaluation so far, beside the latest one in policy/
@@ -254,6 +256,7 @@ class Run:
             if cfg.resume is None:
                 print(COMPILING, flush=True)
         carry, epoch, wall_before, restored = self._start()
+        self._next_snapshot_s = cfg.snapshot_every_s  # a resumed run's next one may be due now
         # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
         # or not) trains at least one epoch
         epochs = epoch + cfg.epochs_left(int(carry.env_steps), at_least_one=not restored)
@@ -296,6 +299,11 @@ class Run:
                     if self.main_process:
                         self.export(carry)
                         self.save_snapshot(carry, metrics)
+                if (self.main_process and cfg.snapshot_every_s > 0
+                        and metrics["wall_s"] >= self._next_snapshot_s):
+                    self.export(carry, f"{TIME_DIR}/{metrics['wall_s']:08.1f}-{metrics['env_steps']}")
+                    self._next_snapshot_s = (metrics["wall_s"] // cfg.snapshot_every_s + 1) \
+                        * cfg.snapshot_every_s
                 self._log(writer, log, metrics)
                 bar.set_postfix(steps=metrics["env_steps"], sps=f"{metrics['env_steps_per_s']:.0f}",
                                 ret=f"{metrics.get('episode/return', float('nan')):.1f}",

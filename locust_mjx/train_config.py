@@ -60,6 +60,10 @@ class TrainConfig:
     """also keep the policies of this many best in-training evaluations, each in
     ``policy-top/<env steps>/`` (0: none): the evaluation's few noisy MJX starts rank them
     roughly, so ``python -m locust_mjx.pick`` can choose among them in CPU MuJoCo on more starts"""
+    snapshot_every_s: float = 0.0
+    """also export the policy every this many seconds of wall clock, each in
+    ``policy-time/<wall seconds>-<env steps>/`` (0: never), for the time-to-target curve of
+    ``python -m locust_mjx.curve``"""
     actor_hidden: tuple[int, ...] = (256, 256)
     critic_hidden: tuple[int, ...] = (256, 256)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -108,7 +112,7 @@ class TrainConfig:
         if self.devices is not None and self.devices < 1:
             raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
         if (self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0
-                or self.keep_top < 0):
+                or self.keep_top < 0 or not self.snapshot_every_s >= 0):
             raise ValueError("TrainConfig: eval_seeds and checkpoint_every must be >= 1, "
                              "eval_every and keep_top >= 0 (got "
                              f"{self.eval_seeds}, {self.checkpoint_every}, {self.eval_every}, "
@@ -158,7 +162,7 @@ CPU = TrainConfig(
 GPU = TrainConfig(
     # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
     total_env_steps=50_000_000, env=JUMP, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
-    eval_seeds=8, keep_top=5,
+    eval_seeds=8, keep_top=5, snapshot_every_s=60.0,
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
                                                                critic_lr=1e-3),

@@ -49,8 +49,14 @@ def test_smoke_preset_end_to_end(smoke_run):
 
 @pytest.mark.timeout(900)
 def test_resume_continues_exactly(tmp_path):
-    straight = Run(tiny(tmp_path / "a", 3))
+    straight = Run(tiny(tmp_path / "a", 3, snapshot_every_s=1e-3))
     straight.train()
+    # a policy every snapshot_every_s of wall clock: here after every epoch, named by wall
+    # seconds and env steps, each loadable
+    timed = sorted((tmp_path / "a" / "policy-time").iterdir())
+    rows_a = [json.loads(line) for line in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert [int(d.name.split("-")[1]) for d in timed] == [r["env_steps"] for r in rows_a]
+    assert all(Policy(d).net.obs_size == 62 for d in timed)
     resumed = Run(tiny(tmp_path / "b", 2, keep_top=2))
     resumed.train()
     # as if killed after logging epoch 3 but before its checkpoint: that row is set aside
