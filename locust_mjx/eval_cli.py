@@ -210,8 +210,10 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
         for ep in episodes:
             if ep.task not in seen:
                 seen.add(ep.task)
-                plots.save_episode_plots(cfg.plots, episode_name(ep.task, ep.seed), ep.trajectory, ep.layout,
-                                         ep.layout.target_pos)
+                plots.save_episode_plots(cfg.plots, episode_name(ep.task, ep.seed), ep.trajectory,
+                                         ep.layout, ep.layout.target_pos, ep.metrics,
+                                         f"{ep.task.kind} {100 * ep.task.distance:.0f} cm, "
+                                         f"seed {ep.seed}")
     if cfg.csv is not None:
         for ep in episodes:
             plots.save_csv(cfg.csv / f"{episode_name(ep.task, ep.seed)}.csv", ep.trajectory)
