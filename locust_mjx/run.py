@@ -144,6 +144,15 @@ def check_warm_start(cfg: TrainConfig) -> None:
                          "counts the snapshot's steps too)")
 
 
+def eta_text(steady_dts: list[float], epochs_left: int) -> str:
+    """The time left from the median of the steady epochs (those after the first, which
+    compiles), as h:mm:ss; '?' until there is one."""
+    if not steady_dts:
+        return "?"
+    left = int(round(float(np.median(steady_dts)) * epochs_left))
+    return f"{left // 3600}:{left // 60 % 60:02d}:{left % 60:02d}"
+
+
 class Start(NamedTuple):
     """Where a run's training begins."""
 
@@ -269,8 +278,12 @@ class Run:
         log_here = self.main_process
         writer = SummaryWriter(str(self.run_dir / "tb")) if log_here else None
         log = (self.run_dir / METRICS_NAME).open("a") if log_here else None
+        # tqdm's own estimate would count the first epoch's compile: the ETA is ours, from the
+        # epochs after it
         bar = tqdm(total=epochs, initial=epoch, disable=not (cfg.progress and log_here), unit="epoch",
-                   dynamic_ncols=True)
+                   dynamic_ncols=True, bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
+        steady: list[float] = []
+        start_epoch = epoch
         try:
             while epoch < epochs:
                 t0 = time.perf_counter()
@@ -305,7 +318,9 @@ class Run:
                     self._next_snapshot_s = (metrics["wall_s"] // cfg.snapshot_every_s + 1) \
                         * cfg.snapshot_every_s
                 self._log(writer, log, metrics)
-                bar.set_postfix(steps=metrics["env_steps"], sps=f"{metrics['env_steps_per_s']:.0f}",
+                steady = steady + [dt] if epoch > start_epoch + 1 else steady
+                bar.set_postfix(eta=eta_text(steady, epochs - epoch), steps=metrics["env_steps"],
+                                sps=f"{metrics['env_steps_per_s']:.0f}",
                                 ret=f"{metrics.get('episode/return', float('nan')):.1f}",
                                 err_cm=f"{100 * metrics.get('episode/distance', float('nan')):.1f}")
                 bar.update(1)

@@ -306,3 +306,10 @@ def test_eval_score_ranks_tasks_at_target_before_the_worst_error():
     # a diverged episode, or a non-finite error, ranks below any real evaluation
     assert eval_score({**m(12, 0.1), "eval/nonfinite": 1.0}) < eval_score(m(0, 1e6))
     assert eval_score(m(0, float("nan"))) < eval_score(m(0, 1e6))
+
+
+def test_eta_counts_only_the_steady_epochs():
+    from locust_mjx.run import eta_text
+
+    assert eta_text([], 10) == "?"  # the first epoch compiles: no estimate from it
+    assert eta_text([2.0, 3.0, 100.0], 1800) == "1:30:00"  # the median, 3 s, x 1800 epochs
