@@ -17,8 +17,10 @@ def main() -> None:
     configure_cpu_runtime()
     import tyro
 
+    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
     from locust_mjx.eval_cli import EvalConfig, run
 
+    readable_help()
     sys.exit(run(tyro.cli(EvalConfig)))
 
 

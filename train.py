@@ -45,11 +45,13 @@ def main() -> None:
     import tyro
 
     from locust_mjx.algos import make_run
+    from locust_mjx.cli_help import readable_help
     from locust_mjx.train_config import PRESETS
 
     if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
         args = [default_preset(), *args]
     preset = args[0] if args and args[0] in PRESETS else "custom"
+    readable_help()
     cfg = tyro.extras.overridable_config_cli(
         PRESETS, args=args, prog="train.py",
         description="Train the jumping policy from a preset. Every option of a preset, with its "

@@ -111,6 +111,9 @@ def run(cfg: ExportConfig) -> int:
 
 
 def main() -> None:
+    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
+
+    readable_help()
     sys.exit(run(tyro.cli(ExportConfig)))
 
 

@@ -150,6 +150,9 @@ def main(argv=None) -> int:
     from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
 
     configure_cpu_runtime()
+    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
+
+    readable_help()
     return run(tyro.cli(PickConfig, args=argv))
 
 

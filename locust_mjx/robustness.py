@@ -161,6 +161,9 @@ def main() -> None:
     from locust_mjx.runtime import configure_cpu_runtime
 
     configure_cpu_runtime()
+    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
+
+    readable_help()
     sys.exit(run(tyro.cli(RobustnessConfig)))
 
 

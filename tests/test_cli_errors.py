@@ -41,3 +41,15 @@ def test_a_finished_run_resumed_says_so_without_warnings(smoke_run):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "nothing to do" in proc.stdout and "--total-env-steps" in proc.stdout
     assert "Metadata file does not exist" not in proc.stderr + proc.stdout
+
+
+def test_option_help_reads_as_prose():
+    from locust_mjx.cli_help import prose
+
+    assert prose("a run directory, whose ``agent/`` every\n    checkpoint writes\n\nSecond.") == (
+        "a run directory, whose 'agent/' every checkpoint writes\n\nSecond.")
+    text = train("smoke", "--help").stdout
+    assert "``" not in text
+    # the --warm-start help, once broken after 'every', now runs on into 'checkpoint writes'
+    flat = " ".join(line.strip(" │") for line in text.splitlines())
+    assert "'agent/' every checkpoint writes" in " ".join(flat.split())
