@@ -35,4 +35,6 @@ def smoke_run(tmp_path_factory):
     proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(run_dir),
                            "--no-progress"], cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # what a newcomer saw, for tests/test_newcomer.py
+    (run_dir.parent / "train_output.txt").write_text(proc.stdout + "\n--- stderr ---\n" + proc.stderr)
     return run_dir
