@@ -236,7 +236,11 @@ class Run:
     def evaluate(self, carry) -> dict:
         # evaluation is small: one local device runs it, whatever the training layout
         sac = jax.device_put(carry.sac, jax.local_devices()[0])
-        out = jax.device_get(self._evaluate(sac, jax.random.PRNGKey(self.cfg.seed + 1)))
+        # fresh starts at every evaluation (keyed by the env steps done), so that policy-best is
+        # not the policy that happens to suit one fixed set of starts
+        steps = int(getattr(carry, "env_steps", 0))
+        key = jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed + 1), steps % (2**31 - 1))
+        out = jax.device_get(self._evaluate(sac, key))
         dist, bad = np.asarray(out["distance"]), np.asarray(out["nonfinite"]) > 0
         shape = (len(self.cfg.eval_tasks), self.cfg.eval_seeds)  # episodes are task-major
         # a diverged episode is no landing, and a hit misses the target as the reported tables
