@@ -14,14 +14,11 @@ from locust_mjx.runtime import configure_cpu_runtime
 
 
 def main() -> None:
-    configure_cpu_runtime()
-    import tyro
-
-    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
+    configure_cpu_runtime()  # before the package imports JAX (run_command repeats it harmlessly)
+    from locust_mjx.cli_help import run_command
     from locust_mjx.eval_cli import EvalConfig, run
 
-    readable_help()
-    sys.exit(run(tyro.cli(EvalConfig)))
+    sys.exit(run_command(EvalConfig, run))
 
 
 if __name__ == "__main__":

@@ -38,3 +38,15 @@ def readable_help() -> None:
 
     get_field_docstring._locust_prose = True
     _docstrings.get_field_docstring = get_field_docstring
+
+
+def run_command(config_cls, run, args=None) -> int:
+    """A module command's main: the XLA:CPU flag and compilation cache, readable option help,
+    then ``run`` on the options parsed into ``config_cls``; returns its exit code."""
+    from locust_mjx.runtime import configure_cpu_runtime
+
+    configure_cpu_runtime()
+    import tyro
+
+    readable_help()
+    return run(tyro.cli(config_cls, args=args))

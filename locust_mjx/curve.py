@@ -21,6 +21,7 @@ import numpy as np
 import tyro
 
 from locust_mjx.analysis import meets_target
+from locust_mjx.cli_help import run_command
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.evaluation import check_seeds, grid_tasks, run_grid, summarize
 from locust_mjx.policy import Policy, PolicyError
@@ -111,13 +112,7 @@ def run(cfg: CurveConfig) -> int:
 
 
 def main() -> None:
-    from locust_mjx.runtime import configure_cpu_runtime
-
-    configure_cpu_runtime()
-    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
-
-    readable_help()
-    sys.exit(run(tyro.cli(CurveConfig)))
+    sys.exit(run_command(CurveConfig, run))
 
 
 if __name__ == "__main__":

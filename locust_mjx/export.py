@@ -20,6 +20,7 @@ from typing import Annotated
 import numpy as np
 import tyro
 
+from locust_mjx.cli_help import run_command
 from locust_mjx.policy import Policy, PolicyError
 
 OPSET = 17
@@ -111,10 +112,7 @@ def run(cfg: ExportConfig) -> int:
 
 
 def main() -> None:
-    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
-
-    readable_help()
-    sys.exit(run(tyro.cli(ExportConfig)))
+    sys.exit(run_command(ExportConfig, run))
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import numpy as np
 import tyro
 
 from locust_mjx.analysis import meets_target
+from locust_mjx.cli_help import run_command
 from locust_mjx.evaluation import check_seeds, grid_tasks, refuse_reporting_seeds, run_grid, summarize
 from locust_mjx.policy import JSON_NAME, PARAMS_NAME, Policy, PolicyError
 from locust_mjx.run import BEST_DIR, TOP_DIR, top_dirs
@@ -147,13 +148,7 @@ def run(cfg: PickConfig) -> int:
 
 
 def main(argv=None) -> int:
-    from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
-
-    configure_cpu_runtime()
-    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
-
-    readable_help()
-    return run(tyro.cli(PickConfig, args=argv))
+    return run_command(PickConfig, run, argv)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ landing error against each factor, one line per task type).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ import numpy as np
 import tyro
 
 from locust_mjx.analysis import meets_target
+from locust_mjx.cli_help import run_command
 from locust_mjx.config import PhysicsRanges
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.evaluation import check_seeds, env_config_of, grid_tasks, run_grid, summarize
@@ -50,7 +50,7 @@ class Condition:
     def physics(self) -> PhysicsRanges:
         if self.factor is None:
             return PhysicsRanges()
-        return dataclasses.replace(PhysicsRanges(), **{self.factor: (self.value, self.value)})
+        return PhysicsRanges.fixed(**{self.factor: self.value})
 
 
 def conditions() -> list[Condition]:
@@ -158,13 +158,7 @@ def run(cfg: RobustnessConfig) -> int:
 
 
 def main() -> None:
-    from locust_mjx.runtime import configure_cpu_runtime
-
-    configure_cpu_runtime()
-    from locust_mjx.cli_help import readable_help  # noqa: PLC0415
-
-    readable_help()
-    sys.exit(run(tyro.cli(RobustnessConfig)))
+    sys.exit(run_command(RobustnessConfig, run))
 
 
 if __name__ == "__main__":
