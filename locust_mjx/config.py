@@ -98,6 +98,11 @@ class PhysicsRanges:
     def is_nominal(self) -> bool:
         return self == PhysicsRanges()
 
+    @classmethod
+    def fixed(cls, **values) -> PhysicsRanges:
+        """Each named factor fixed at its value (both ends equal), the others as compiled."""
+        return cls(**{name: (v, v) for name, v in values.items()})
+
 
 # the training presets' randomisation: what a real build may differ by (docs/robustness.md)
 TRAIN_PHYSICS = PhysicsRanges(mass_scale=(0.85, 1.15), friction=(0.5, 1.4),

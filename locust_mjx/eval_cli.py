@@ -60,9 +60,9 @@ class EvalConfig:
     motor_scale: float = 1.0
     """factor on every motor's torque per unit action"""
     damping_scale: float = 1.0
-    """factor on every joint's damping"""
+    """factor on the damping of the 9 motor joints"""
     armature_scale: float = 1.0
-    """factor on every joint's armature"""
+    """factor on the armature of the 9 motor joints"""
     latency_steps: int = 0
     """control steps between the policy's action and the motors (0 or 1)"""
     json: Path | None = None
@@ -79,15 +79,11 @@ class EvalConfig:
     """replay the first episode in the interactive MuJoCo viewer (needs a display)"""
 
     def physics(self) -> PhysicsRanges:
-        """The fixed physics of the options (each range's ends equal)."""
-        def fixed(x):
-            return (x, x)
-
-        return PhysicsRanges(mass_scale=fixed(self.mass_scale), friction=fixed(self.friction),
-                             motor_scale=fixed(self.motor_scale),
-                             damping_scale=fixed(self.damping_scale),
-                             armature_scale=fixed(self.armature_scale),
-                             latency_steps=fixed(self.latency_steps))
+        """The fixed physics of the options."""
+        return PhysicsRanges.fixed(mass_scale=self.mass_scale, friction=self.friction,
+                                   motor_scale=self.motor_scale, damping_scale=self.damping_scale,
+                                   armature_scale=self.armature_scale,
+                                   latency_steps=self.latency_steps)
 
     @property
     def seed_range(self) -> range:

@@ -13,9 +13,7 @@ from locust_mjx.cpu_env import CpuLocustEnv
 from locust_mjx.env import LocustEnv
 from locust_mjx.tasks import FixedTask
 
-
-def fixed(**factors) -> PhysicsRanges:
-    return PhysicsRanges(**{k: (v, v) for k, v in factors.items()})
+fixed = PhysicsRanges.fixed
 
 
 # every factor at an end of the training range
