@@ -160,13 +160,9 @@ def warp_touching(data, n: int, frame: F.Frame):
 
 def flat_touching(geom, dist, world, n_used, n: int, frame: F.Frame):
     """(n, flags) from one flat contact buffer for the batch (Warp's layout): of its contacts
-    the first ``n_used`` are in use, contact i belongs to env ``world[i]``. A contact sets a flag
-    of its own env only: a segment max over the world tags, linear in the contacts."""
-    in_use = jnp.arange(dist.shape[0]) < n_used
-    hits = F.pair_hits(geom, dist, frame, jnp) & in_use[:, None]
-    world = jnp.where(in_use, world, n)  # unused slots go to a segment dropped below
-    touched = jax.ops.segment_max(hits.astype(jnp.float32), world, num_segments=n + 1)
-    return jnp.maximum(touched[:n], 0.0)  # segment_max gives -inf to a world without contacts
+    the first ``n_used`` are in use, contact i belongs to env ``world[i]``."""
+    in_use, world = _in_use(dist, world, n_used, n)
+    return _per_env_any(F.pair_hits(geom, dist, frame, jnp) & in_use[:, None], world, n)
 
 
 def warp_hits(data, top_allowed, frame: F.Frame):
@@ -174,11 +170,23 @@ def warp_hits(data, top_allowed, frame: F.Frame):
     one flag per env), from the flat contact buffer as :func:`flat_touching` reads it."""
     im = data._impl  # noqa: SLF001  (Warp's contact buffer is only on the impl)
     n = top_allowed.shape[0]
-    world, dist = im.contact__worldid, im.contact__dist
-    in_use = jnp.arange(dist.shape[0]) < jnp.reshape(im.nacon, (-1,))[0]
-    world = jnp.where(in_use, world, n)
+    in_use, world = _in_use(im.contact__dist, im.contact__worldid,
+                            jnp.reshape(im.nacon, (-1,))[0], n)
     per_contact = jnp.append(top_allowed, True)[world]
-    hit = F.contact_hits(im.contact__geom, dist, im.contact__frame[:, 0, 2], per_contact, frame,
-                         jnp) & in_use[:, None]
-    return jnp.maximum(jax.ops.segment_max(hit.astype(jnp.float32), world,
-                                           num_segments=n + 1)[:n], 0.0)
+    hit = F.contact_hits(im.contact__geom, im.contact__dist, im.contact__frame[:, 0, 2],
+                         per_contact, frame, jnp) & in_use[:, None]
+    return _per_env_any(hit, world, n)
+
+
+def _in_use(dist, world, n_used, n: int):
+    """Which slots of a flat contact buffer hold contacts, and each slot's env (unused slots
+    get env ``n``, a segment that :func:`_per_env_any` drops)."""
+    in_use = jnp.arange(dist.shape[0]) < n_used
+    return in_use, jnp.where(in_use, world, n)
+
+
+def _per_env_any(flags, world, n: int):
+    """(n, columns) 1.0 where any contact of env i sets a column: a segment max over the world
+    tags, linear in the contacts, so that a contact sets a flag of its own env only."""
+    touched = jax.ops.segment_max(flags.astype(jnp.float32), world, num_segments=n + 1)
+    return jnp.maximum(touched[:n], 0.0)  # segment_max gives -inf to a world without contacts

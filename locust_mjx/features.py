@@ -109,9 +109,7 @@ def contact_hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
     other = xp.where(g0 == box, g1, g0)
     counts = (((g0 == box) | (g1 == box)) & (dist < CONTACT_DIST)
               & (xp.logical_not(top_allowed) | (xp.abs(normal_z) < SIDE_NORMAL_Z)))
-    legs = xp.zeros_like(counts)
-    for g in frame.leg_geoms:
-        legs = legs | (other == int(g))
+    legs = xp.isin(other, frame.leg_geoms)
     return xp.stack([counts & (other == frame.torso_geom), counts & legs], axis=1)
 
 

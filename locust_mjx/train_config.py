@@ -114,9 +114,9 @@ class TrainConfig:
         if (self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0
                 or self.keep_top < 0 or not self.snapshot_every_s >= 0):
             raise ValueError("TrainConfig: eval_seeds and checkpoint_every must be >= 1, "
-                             "eval_every and keep_top >= 0 (got "
+                             "eval_every, keep_top and snapshot_every_s >= 0 (got "
                              f"{self.eval_seeds}, {self.checkpoint_every}, {self.eval_every}, "
-                             f"{self.keep_top})")
+                             f"{self.keep_top}, {self.snapshot_every_s})")
 
     def env_steps_per_epoch(self) -> int:
         if self.algo == "a2c":
