@@ -1,7 +1,7 @@
-"""eval.py on the smoke-run policy, and the metric computations on hand-made trajectories."""
+"""eval.py on the smoke-run policy: its outputs, errors, grids, holds and seed ranges (the
+metric computations on hand-made trajectories are tests/test_metrics.py)."""
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -10,111 +10,8 @@ import numpy as np
 import pytest
 
 from locust_mjx import analysis
-from locust_mjx import metrics as M
-from locust_mjx.evaluation import mean_interval
-from locust_mjx.features import LANDING, SOARING, TAKEOFF
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def hand_trajectory(final_x=0.52, flip=False, hit=False, final_y=0.0):
-    """A 1 s jump sampled at 10 ms: take-off at 0.10 s, flight to 0.50 s, then still."""
-    t = np.arange(1, 101) * 0.01
-    x = np.clip((t - 0.1) / 0.4, 0, 1) * final_x
-    z = 0.065 + np.where((t > 0.1) & (t < 0.5), 1.6 * (t - 0.1) * (0.5 - t), 0.0)
-    pos = np.stack([x, x / final_x * final_y, z], axis=1)
-    rpy = np.zeros((t.size, 3))
-    if flip:
-        rpy[60:, 1] = np.deg2rad(120)
-    i = np.arange(t.size)  # sample i is at t = (i + 1) * 10 ms
-    stage = np.where(i < 9, TAKEOFF, np.where(i < 49, SOARING, LANDING))
-    energy = np.where(i < 10, 0.05, 0.0)  # 0.5 J in the push
-    obstacle = np.zeros_like(t)
-    if hit:
-        obstacle[30] = 1.0
-    return t, pos, rpy, stage, energy, obstacle
-
-
-def metrics_of(**kw):
-    t, pos, rpy, stage, energy, obstacle = hand_trajectory(**kw)
-    return M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
-                          start=[0, 0, 0], start_z=0.0)
-
-
-def test_known_landing_point():
-    m = metrics_of()
-    assert m.landing_x == pytest.approx(0.52)
-    assert m.error_cm == pytest.approx(2.0) and m.error_pct == pytest.approx(4.0)
-    assert not m.success  # 4% > 3%
-    assert metrics_of(final_x=0.51).success  # 2% < 3%
-
-
-def test_known_stage_timings_and_height():
-    m = metrics_of()
-    assert m.takeoff_s == pytest.approx(0.10) and m.touchdown_s == pytest.approx(0.50)
-    assert m.flight_s == pytest.approx(0.40)
-    assert m.peak_height == pytest.approx(0.065 + 1.6 * 0.2 * 0.2, abs=1e-3)
-
-
-def test_known_flip_and_hit():
-    flipped = metrics_of(flip=True, final_x=0.5)
-    assert flipped.flipped and flipped.max_pitch_deg == pytest.approx(120) and not flipped.success
-    hit = metrics_of(hit=True, final_x=0.5)
-    assert hit.obstacle_hit and not hit.success
-    assert not metrics_of().flipped
-
-
-def test_the_environments_flip_termination_counts_as_a_flip():
-    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.5)
-    rpy[-1, 0] = np.deg2rad(80)  # ended by the env at 80 deg of roll, never past 90
-    env_flipped = np.zeros_like(t)
-    env_flipped[-1] = 1.0
-    m = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0], start=[0, 0, 0],
-                       start_z=0.0, env_flipped=env_flipped)
-    assert m.flipped and not m.success and m.max_roll_deg == pytest.approx(80)
-    assert not M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
-                              start=[0, 0, 0], start_z=0.0, env_flipped=0 * env_flipped).flipped
-
-
-def test_error_pct_is_of_the_nominal_distance():
-    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.51)
-    # a noisy start 1 cm behind: 1 cm off over the nominal 50 cm is 2%, not 1/51
-    m = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, target=[0.5, 0, 0],
-                       start=[-0.01, 0, 0], start_z=0.0, distance=0.5)
-    assert m.error_pct == pytest.approx(2.0)
-
-
-def test_touchdown_point_is_the_first_landing_sample():
-    m = metrics_of()
-    first = int(np.flatnonzero(hand_trajectory()[3] >= LANDING)[0])
-    assert m.touchdown_x == pytest.approx(hand_trajectory()[1][first, 0])
-    assert m.touchdown_error_cm == pytest.approx(100 * abs(m.touchdown_x - 0.5))
-
-
-def test_a_diverged_episode_or_a_leg_hit_is_a_failure():
-    t, pos, rpy, stage, energy, obstacle = hand_trajectory(final_x=0.5)
-    bad = np.zeros_like(t)
-    bad[-1] = 1.0
-    kw = dict(target=[0.5, 0, 0], start=[0, 0, 0], start_z=0.0)
-    assert M.jump_metrics(t, pos, rpy, stage, energy, obstacle, **kw).success
-    diverged = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, nonfinite=bad, **kw)
-    assert diverged.diverged and not diverged.success
-    leg = M.jump_metrics(t, pos, rpy, stage, energy, obstacle, leg_hit=bad, **kw)
-    assert leg.leg_hit and leg.obstacle_hit and not leg.torso_hit and not leg.success
-
-
-def test_mean_interval_is_students_t():
-    # 4 values, sd 1.2910 (ddof 1), t(0.975, 3) = 3.1824: half-width 3.1824 * 1.2910 / 2
-    assert mean_interval([1.0, 2.0, 3.0, 4.0]) == pytest.approx(3.18245 * 1.290994 / 2, rel=1e-4)
-    assert math.isnan(mean_interval([1.0]))
-
-
-def test_known_energy():
-    m = metrics_of()
-    assert m.energy_j == pytest.approx(0.5)
-    assert m.travelled_m == pytest.approx(0.52)
-    assert m.energy_per_10cm_j == pytest.approx(0.5 / 5.2)
-    assert math.isnan(M.energy_per_10cm(1.0, 0.0))
 
 
 @pytest.fixture(scope="module")
@@ -184,7 +81,6 @@ def test_eval_path_loads_no_training_code():
 
 
 def test_energy_saving_and_posture_tables_by_hand():
-    from locust_mjx import analysis
 
     def ep(energy, travelled, roll, flipped):
         return {"energy_j": energy, "travelled_m": travelled, "energy_per_10cm_j":
@@ -203,67 +99,6 @@ def test_energy_saving_and_posture_tables_by_hand():
     (posture,) = analysis.posture_table({"jump": jump})
     assert posture["flips"] == 1 and posture["max_roll_deg_mean"] == 102.0
     assert posture["max_roll_deg_max"] == 200.0
-
-
-def test_summary_keeps_tasks_of_other_heights_apart():
-    from locust_mjx.evaluation import Episode, summarize
-    from locust_mjx.tasks import FixedTask
-
-    def episode(height, error_cm, flipped=False):
-        m = metrics_of(final_x=0.5 + error_cm / 100, flip=flipped)
-        return Episode(FixedTask("up", 0.5, height, 0.06, 0.2), 0, m, {}, None)
-
-    rows = summarize([episode(0.10, 2.0), episode(0.03, -1.0), episode(0.10, 4.0, flipped=True)])
-    assert [(r["height_m"], r["episodes"]) for r in rows] == [(0.03, 1), (0.10, 2)]
-    low, high = rows
-    assert low["mean_error_cm"] == pytest.approx(1.0, abs=1e-6)
-    assert low["mean_overshoot_cm"] == pytest.approx(-1.0, abs=1e-5)  # 1 cm short
-    assert high["mean_error_cm"] == pytest.approx(3.0, abs=1e-6)
-    assert high["max_error_cm"] == pytest.approx(4.0, abs=1e-6)
-    assert (low["flips"], high["flips"]) == (0, 1)
-    assert high["mean_error_pct"] == pytest.approx(6.0, abs=1e-5)  # 3 cm of 50 cm
-    assert high["mean_overshoot_cm"] == pytest.approx(3.0, abs=1e-5)  # both land beyond
-
-
-def test_summary_splits_the_miss_along_and_across():
-    from locust_mjx.evaluation import Episode, summarize
-    from locust_mjx.tasks import FixedTask
-
-    def episode(seed, x, y):  # a target 1 cm to the left: (0.5, 0.01)
-        traj = hand_trajectory(final_x=x, final_y=y)
-        m = M.jump_metrics(*traj, target=[0.5, 0.01, 0], start=[0, 0, 0], start_z=0.0)
-        return Episode(FixedTask("over", 0.5, lateral=0.01), seed, m, {}, None)
-
-    # rests at (0.53, +0.05) and (0.49, -0.01): off by (+3, +4) and (-1, -2) cm
-    eps = [episode(0, 0.53, 0.05), episode(1, 0.49, -0.01)]
-    (row,) = summarize(eps)
-    assert eps[0].metrics.target_y == pytest.approx(0.01) and row["lateral_m"] == 0.01
-    assert row["mean_error_cm"] == pytest.approx((5.0 + math.sqrt(5.0)) / 2, abs=1e-5)
-    assert row["mean_overshoot_cm"] == pytest.approx(1.0, abs=1e-5)  # (+3 - 1) / 2
-    assert row["along_sd_cm"] == pytest.approx(2.0, abs=1e-5)  # +3 and -1 around +1
-    assert row["lateral_mean_cm"] == pytest.approx(1.0, abs=1e-5)  # (+4 - 2) / 2
-    assert row["lateral_sd_cm"] == pytest.approx(3.0, abs=1e-5)  # +4 and -2 around +1
-    other = {**row, "distance_m": 0.6, "mean_error_cm": 1.0}
-    table = analysis.miss_components_markdown({"a": [row, other], "b": [row]}).splitlines()
-    assert len(table) == 4 and table[0].count("along x: sd") == 2
-    assert table[2] == ("| over | 50 cm | 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm "
-                        "| 3.62 cm | +1.00 cm | 2.00 cm | +1.00 cm | 3.00 cm |")
-    assert table[3].startswith("| over | 60 cm | 1.00 cm |") and table[3].endswith("| - | - |")
-    del row["lateral_sd_cm"]  # an eval file from before the split
-    with pytest.raises(ValueError, match="predates the split"):
-        analysis.miss_components_markdown({"a": [row]})
-
-
-def test_tasks_at_target_by_hand():
-    # rows: tasks of 40 and 50 cm, two episodes each (m); 3% is 1.2 and 1.5 cm
-    error = [[0.010, 0.012], [0.010, 0.031]]
-    mean, ok = M.tasks_at_target(error, [[0, 0], [0, 0]], [0.4, 0.5])
-    np.testing.assert_allclose(mean, [0.011, 0.0205])
-    assert list(ok) == [True, False]  # the second has a landing past 3 cm (and a mean past 3%)
-    _, ok = M.tasks_at_target([[0.010, 0.012]], [[0, 1]], [0.4])
-    assert list(ok) == [False]  # a flip
-    _, ok = M.tasks_at_target([[0.012, 0.013]], [[0, 0]], [0.4])
-    assert list(ok) == [False]  # mean 1.25 cm is over 3% of 40 cm
 
 
 def test_episode_names_keep_every_grid_task_apart():
@@ -386,21 +221,3 @@ def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
     assert code == 2
 
 
-def test_episode_shift_by_hand():
-    def ev(errors, success):
-        pairs = enumerate(zip(errors, success, strict=True))
-        eps = [{"task": {"kind": "over", "distance": 0.5}, "seed": s, "error_cm": e,
-                "success": ok, "flipped": False} for s, (e, ok) in pairs]
-        row = {"type": "over", "distance_m": 0.5, "mean_error_cm": float(np.mean(errors)),
-               "max_error_cm": max(errors), "mean_error_pct": float(np.mean(errors)) / 0.5,
-               "flips": 0, "hits": 0}
-        return {"episodes": eps, "summary": [row]}
-
-    # the second evaluation moves two landings, one past 3 cm: its row leaves the target
-    shift = analysis.episode_shift(ev([0.5, 0.5, 0.9], [True] * 3),
-                                   ev([0.5, 1.0, 3.1], [True] * 2 + [False]))
-    assert shift["identical"] == 1 and shift["max_cm"] == pytest.approx(2.2)
-    assert shift["success_changed"] == 1 and shift["rows_at_target_changed"] == 1
-    assert shift["row_mean_max_cm"] == pytest.approx(2.7 / 3)
-    with pytest.raises(ValueError, match="different episodes"):
-        analysis.episode_shift(ev([1.0], [True]), ev([1.0, 1.0], [True, True]))
