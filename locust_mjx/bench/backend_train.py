@@ -15,15 +15,13 @@ import dataclasses
 from locust_mjx.bench.common import impl_rows
 from locust_mjx.bench.env_rates import mjx_row
 from locust_mjx.bench.sac_rates import sac_section
-from locust_mjx.config import PhysicsRanges
 from locust_mjx.env import LocustEnv
 from locust_mjx.train_config import TrainConfig
 
 
 def impl_row(train: TrainConfig, impl: str, env_steps: int, repeats: int, sac_repeats: int) -> dict:
-    # both back ends on the model as compiled: Warp's batch takes no per-env physics here
-    train = dataclasses.replace(train, env=dataclasses.replace(train.env, impl=impl,
-                                                               physics=PhysicsRanges()))
+    # the model as compiled (sac_rates.resolve): Warp's batch takes no per-env physics
+    train = dataclasses.replace(train, env=dataclasses.replace(train.env, impl=impl))
     env = mjx_row(LocustEnv(train.env), train.loop.num_envs, env_steps, repeats)
     sac = sac_section(train, sac_repeats)
     return {"impl": impl, "envs": train.loop.num_envs,

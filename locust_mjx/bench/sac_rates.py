@@ -14,6 +14,7 @@ import jax
 from locust_mjx.agents.sac import SAC
 from locust_mjx.bench.common import aot_compile, best_seconds, cache_hits
 from locust_mjx.bench.config import SacBench
+from locust_mjx.config import PhysicsRanges
 from locust_mjx.env import LocustEnv
 from locust_mjx.networks import NetworkConfig
 from locust_mjx.train_config import PRESETS, TrainConfig
@@ -31,7 +32,10 @@ def resolve(cfg: SacBench) -> TrainConfig:
                                              if getattr(cfg, k) is not None})
     sac = base.sac if cfg.batch_size is None else dataclasses.replace(base.sac, batch_size=cfg.batch_size)
     hidden = {} if cfg.hidden is None else {"actor_hidden": cfg.hidden, "critic_hidden": cfg.hidden}
-    return dataclasses.replace(base, loop=loop, sac=sac, **hidden)
+    # the model as compiled: like for like with the benchmark's earlier rows and across back
+    # ends (Warp takes no per-env physics), whatever the preset randomises in training
+    env = dataclasses.replace(base.env, physics=PhysicsRanges())
+    return dataclasses.replace(base, env=env, loop=loop, sac=sac, **hidden)
 
 
 def make_trainer(train: TrainConfig) -> Trainer:
