@@ -23,8 +23,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-XML_DIR = PACKAGE_DIR.parent / "xml"
+
+def _xml_dir() -> Path:
+    """The robot's MJCF and design data: the package data that setup.py installs as
+    ``locust_mjx/_xml`` in a regular install, else (the source tree, an editable install) the
+    top-level ``xml/`` they are installed from. Not importlib.resources, which would need an
+    ``__init__.py`` in ``xml/``: one there shadows the standard library's ``xml`` wherever the
+    repository's root is on ``sys.path`` (``python train.py``, ``python -m pytest``)."""
+    package = Path(__file__).resolve().parent
+    installed = package / "_xml"
+    return installed if installed.is_dir() else package.parent / "xml"
+
+
+XML_DIR = _xml_dir()
 ROBOT_XML = XML_DIR / "locust.xml"
 SCENE_XML = XML_DIR / "scene.xml"
 MJX_IMPLS = ("jax", "warp")  # MJX's physics back ends (EnvConfig.impl; Warp needs warp-lang)

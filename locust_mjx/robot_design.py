@@ -1,13 +1,13 @@
-"""The hind-leg design the MJCF was built from (``tools/hindleg_design.json``)."""
+"""The hind-leg design the MJCF was built from (``xml/hindleg_design.json``, installed as package data)."""
 
 from __future__ import annotations
 
 import json
 
-from locust_mjx.constants import PACKAGE_DIR
+from locust_mjx.constants import XML_DIR
 from locust_mjx.linkage import SixBar
 
-DESIGN_JSON = PACKAGE_DIR.parent / "tools" / "hindleg_design.json"
+DESIGN_JSON = XML_DIR / "hindleg_design.json"
 DESIGN = json.loads(DESIGN_JSON.read_text())
 
 

@@ -1,7 +1,7 @@
 """Search Stephenson III six-bar geometries whose foot path is close to a straight line.
 
 Run: ``python tools/design_hindleg.py`` (about 6 minutes on 2 cores). Prints the best geometry and
-its straightness and saves it to ``tools/hindleg_design.json``; ``tools/build_robot_xml.py`` turns
+its straightness and saves it to ``xml/hindleg_design.json``; ``tools/build_robot_xml.py`` turns
 that into ``xml/locust.xml``; ``docs/robot.md`` documents the result.
 
 Requirements encoded as penalties: the foot chord points backward and down at about 60 degrees
@@ -21,7 +21,7 @@ from scipy.optimize import differential_evolution
 
 from locust_mjx.linkage import SixBar, solve, straightness
 
-DESIGN_JSON = Path(__file__).with_name("hindleg_design.json")
+DESIGN_JSON = Path(__file__).resolve().parents[1] / "xml" / "hindleg_design.json"
 CHORD_ANGLE = np.deg2rad(-120.0)  # backward and down, 60 deg below horizontal
 MIN_STROKE = 0.075
 BOUNDS = [
