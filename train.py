@@ -9,6 +9,8 @@
     python train.py gpu --devices 2      # data-parallel on two of this host's GPUs
     python train.py gpu --distributed --run-dir /shared/run   # on every host (docs/scaling.md)
     python train.py smoke --algo ppo     # another learner: sac, jca-star, ddpg, a2c, ppo
+    python train.py fast --sweep seed=0,1,2 --run-dir runs/seeds
+                                         # three runs side by side in one program
     python train.py --help               # every option, with its documentation
 """
 
@@ -46,6 +48,7 @@ def main() -> None:
 
     from locust_mjx.algos import make_run
     from locust_mjx.cli_help import readable_help
+    from locust_mjx.sweep import Sweep, is_sweep
     from locust_mjx.train_config import PRESETS
 
     if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
@@ -58,7 +61,7 @@ def main() -> None:
                     "documentation: python train.py PRESET --help (e.g. python train.py smoke "
                     "--help).")
     try:
-        run = make_run(cfg, preset)
+        run = Sweep(cfg, preset) if is_sweep(cfg) else make_run(cfg, preset)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         # a user's mistake (a run directory that exists, a resume without a run, a bad value),
         # found before anything trains: the message names it and the fix; a traceback would
@@ -66,7 +69,10 @@ def main() -> None:
         print(f"train.py: {err}", file=sys.stderr)
         sys.exit(2)
     run_dir = run.train()
-    print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
+    if isinstance(run, Sweep):
+        print(f"sweep directory: {run_dir}  (each variant's exported policy in its policy/)")
+    else:
+        print(f"run directory: {run_dir}  (exported policy: {run_dir / 'policy'})")
 
 
 if __name__ == "__main__":

@@ -164,6 +164,27 @@ class Start(NamedTuple):
     """from a checkpoint (a resume), not a fresh start or a warm start"""
 
 
+@dataclasses.dataclass
+class Progress:
+    """A run between two epochs: its carry and counts, and the logs it writes."""
+
+    carry: Any
+    epoch: int
+    epochs: int
+    """the epoch at which it ends"""
+    start_epoch: int
+    wall_before: float
+    """wall-clock seconds spent on it before this process"""
+    t_start: float
+    writer: Any
+    log: Any
+    bar: Any
+    steady: list = dataclasses.field(default_factory=list)
+    """the durations of the epochs after the first (which compiles), for the ETA"""
+    stopped: bool = False
+    """ended early, by the time limit"""
+
+
 class Run:
     def __init__(self, cfg: TrainConfig, preset: str = "custom"):
         if cfg.warm_start is not None and cfg.resume is None:
@@ -260,6 +281,21 @@ class Run:
                 "eval/settled": float(np.mean(out["settled"]))}
 
     def train(self) -> Path:
+        p = self.open()
+        try:
+            while p.epoch < p.epochs:
+                t0 = time.perf_counter()
+                p.carry, metrics = self.trainer.epoch(p.carry)
+                metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+                self.end_epoch(p, metrics, time.perf_counter() - t0, self.out_of_time(p))
+                if p.stopped:
+                    break
+        finally:
+            self.close(p)
+        return self.run_dir
+
+    def open(self) -> Progress:
+        """Start or restore the carry, and open the logs: what :meth:`end_epoch` continues."""
         cfg, t_start = self.cfg, time.perf_counter()
         # read before any training, so that a damaged policy-best/ stops a resume at once
         self._best = best_so_far(self.run_dir) if self.main_process else None
@@ -286,57 +322,60 @@ class Run:
         # epochs after it
         bar = tqdm(total=epochs, initial=epoch, disable=not (cfg.progress and log_here), unit="epoch",
                    dynamic_ncols=True, bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]")
-        steady: list[float] = []
-        start_epoch = epoch
-        try:
-            while epoch < epochs:
-                t0 = time.perf_counter()
-                carry, metrics = self.trainer.epoch(carry)
-                metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
-                epoch += 1
-                dt = time.perf_counter() - t0
-                per_epoch = cfg.env_steps_per_epoch()
-                metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
-                                "env_steps_per_s": per_epoch / dt,
-                                "grad_steps_per_s": cfg.grad_steps_per_epoch() / dt,
-                                "wall_s": wall_before + time.perf_counter() - t_start,
-                                "devices": self.trainer.n_devices})
-                out_of_time = (cfg.time_limit_min is not None
-                               and time.perf_counter() - t_start > 60 * cfg.time_limit_min)
-                if jax.process_count() > 1:  # the hosts must stop at the same epoch
-                    out_of_time = bool(multihost_utils.broadcast_one_to_all(out_of_time))
-                last = epoch == epochs or out_of_time
-                if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
-                    metrics.update(self.evaluate(carry))
-                    if self.main_process:
-                        self.keep_if_best(carry, metrics)
-                        self.keep_if_top(carry, metrics)
-                if epoch % cfg.checkpoint_every == 0 or last:
-                    self.checkpoints.save(epoch, self.trainer.to_saved(carry))
-                    if self.main_process:
-                        self.export(carry)
-                        self.save_snapshot(carry, metrics)
-                if (self.main_process and cfg.snapshot_every_s > 0
-                        and metrics["wall_s"] >= self._next_snapshot_s):
-                    self.export(carry, f"{TIME_DIR}/{metrics['wall_s']:08.1f}-{metrics['env_steps']}")
-                    self._next_snapshot_s = (metrics["wall_s"] // cfg.snapshot_every_s + 1) \
-                        * cfg.snapshot_every_s
-                self._log(writer, log, metrics)
-                steady = steady + [dt] if epoch > start_epoch + 1 else steady
-                bar.set_postfix(eta=eta_text(steady, epochs - epoch), steps=metrics["env_steps"],
-                                sps=f"{metrics['env_steps_per_s']:.0f}",
-                                ret=f"{metrics.get('episode/return', float('nan')):.1f}",
-                                err_cm=f"{100 * metrics.get('episode/distance', float('nan')):.1f}")
-                bar.update(1)
-                if out_of_time:
-                    break
-        finally:
-            bar.close()
-            if log_here:
-                log.close()
-                writer.close()
-            self.checkpoints.close()
-        return self.run_dir
+        return Progress(carry, epoch, epochs, epoch, wall_before, t_start, writer, log, bar)
+
+    def out_of_time(self, p: Progress) -> bool:
+        """Past ``time_limit_min`` (every host agreeing, so that all stop at the same epoch)."""
+        limit = self.cfg.time_limit_min
+        out = limit is not None and time.perf_counter() - p.t_start > 60 * limit
+        if jax.process_count() > 1:
+            out = bool(multihost_utils.broadcast_one_to_all(out))
+        return out
+
+    def end_epoch(self, p: Progress, metrics: dict, dt: float, stop: bool) -> dict:
+        """The bookkeeping after one epoch of ``dt`` seconds that left ``p.carry``: its metrics,
+        the evaluation, checkpoint and exports that are due, the logs. ``stop``: the last epoch
+        (out of time), evaluated, checkpointed and exported as the run's end is."""
+        cfg, carry = self.cfg, p.carry
+        p.epoch += 1
+        epoch = p.epoch
+        metrics.update({"env_steps": int(carry.env_steps), "epoch": epoch,
+                        "env_steps_per_s": cfg.env_steps_per_epoch() / dt,
+                        "grad_steps_per_s": cfg.grad_steps_per_epoch() / dt,
+                        "wall_s": p.wall_before + time.perf_counter() - p.t_start,
+                        "devices": self.trainer.n_devices})
+        last = epoch == p.epochs or stop
+        if (cfg.eval_every and epoch % cfg.eval_every == 0) or last:
+            metrics.update(self.evaluate(carry))
+            if self.main_process:
+                self.keep_if_best(carry, metrics)
+                self.keep_if_top(carry, metrics)
+        if epoch % cfg.checkpoint_every == 0 or last:
+            self.checkpoints.save(epoch, self.trainer.to_saved(carry))
+            if self.main_process:
+                self.export(carry)
+                self.save_snapshot(carry, metrics)
+        if (self.main_process and cfg.snapshot_every_s > 0
+                and metrics["wall_s"] >= self._next_snapshot_s):
+            self.export(carry, f"{TIME_DIR}/{metrics['wall_s']:08.1f}-{metrics['env_steps']}")
+            self._next_snapshot_s = (metrics["wall_s"] // cfg.snapshot_every_s + 1) \
+                * cfg.snapshot_every_s
+        self._log(p.writer, p.log, metrics)
+        p.steady = p.steady + [dt] if epoch > p.start_epoch + 1 else p.steady
+        p.bar.set_postfix(eta=eta_text(p.steady, p.epochs - epoch), steps=metrics["env_steps"],
+                          sps=f"{metrics['env_steps_per_s']:.0f}",
+                          ret=f"{metrics.get('episode/return', float('nan')):.1f}",
+                          err_cm=f"{100 * metrics.get('episode/distance', float('nan')):.1f}")
+        p.bar.update(1)
+        p.stopped = stop
+        return metrics
+
+    def close(self, p: Progress) -> None:
+        p.bar.close()
+        if p.log is not None:
+            p.log.close()
+            p.writer.close()
+        self.checkpoints.close()
 
     def _trim_log(self, epoch: int) -> float:
         """Make the metrics log end at the checkpoint that training restarts from, and return

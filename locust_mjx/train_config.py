@@ -93,6 +93,12 @@ class TrainConfig:
     """stop after this many minutes of wall time (then evaluate, checkpoint and export as at
     the end); resume later with --resume"""
 
+    sweep: tuple[str, ...] = ()
+    """train several variants side by side in one compiled program on one device, each a run
+    directory of its own under --run-dir (docs/training.md): each item ``setting=value,...``
+    (every combination of the items' values is a variant) or a JSON file listing ``{setting:
+    value}`` objects, e.g. ``--sweep seed=0,1,2 sac.ema-decay=0.99,0.999``"""
+
     def __post_init__(self):
         if self.algo == "jca-star" and self.env.sim:
             # JCA* is defined by the env, so the saved config must say sim=False; setting it here
