@@ -5,8 +5,8 @@ The reported evaluation is `eval/report_contacts.json`: the current model (every
 hits read at every substep, the up platform's edge at 30 cm), 30 starts per row from the
 reporting seeds 10000-10029 (docs/eval.md). The policy was trained before link contacts and
 meets the accuracy target on one row of twelve there (up 70 cm); that row is asserted afresh.
-Its tables under the earlier model (`eval/eval.json`, `eval/eval_aim_cpu_xy.json`, seeds 0-9)
-and the earlier policies' stay in docs/results.md as history, checked against their files.
+Its table under the earlier model (`eval/eval.json`, seeds 0-9) and the earlier policies' stay
+in each run's results/<run>/README.md as history, checked against their files.
 """
 
 import json
@@ -95,19 +95,13 @@ def test_the_rows_at_the_target_reach_it_afresh(tmp_path):
                                                 row["max_error_cm"], row["flips"], row["hits"])
 
 
-def grid_tables(run: Path) -> tuple[str, str]:
-    """(accuracy table, miss split policy alone / CPU-fitted aim) of a run's 12-task grid: the
-    aim along x and across where the run has one, else the aim along x."""
+def grid_table(run: Path) -> str:
+    """The accuracy table of a run's 12-task grid (seeds 0-9, the policy alone)."""
     summary = shipped_eval(run=run)["summary"]
     assert {(r["type"], r["distance_m"]) for r in summary} == {
         (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
     assert all(r["episodes"] >= 10 for r in summary)
-    if (run / "eval" / "eval_aim_cpu.json").exists():
-        aimed = {"CPU-fitted aim": shipped_eval("eval_aim_cpu.json", run)["summary"]}
-    else:
-        aimed = {"aim along x and across": shipped_eval("eval_aim_cpu_xy.json", run)["summary"]}
-    split = analysis.miss_components_markdown({"policy alone": summary, **aimed})
-    return analysis.accuracy_table_markdown(summary), split
+    return analysis.accuracy_table_markdown(summary)
 
 
 def test_the_docs_show_the_shipped_table():
@@ -121,11 +115,10 @@ def test_the_docs_show_the_shipped_table():
 
 @pytest.mark.parametrize("run", (SHIPPED, *EARLIER), ids=lambda run: run.name)
 def test_the_earlier_tables_are_kept_in_the_history(run):
-    """Under the model before link contacts: the shipped policy's seeds 0-9 tables and the
-    earlier policies'."""
-    results = (ROOT / "docs" / "results.md").read_text()
-    for table in grid_tables(run):
-        assert table in results, f"docs/results.md: a table of results/{run.name}"
+    """Under the model before link contacts: the shipped policy's seeds 0-9 table and the
+    earlier policies', each in its run's README."""
+    readme = run / "README.md"
+    assert grid_table(run) in readme.read_text(), f"{readme}: the table of {run.name}/eval/eval.json"
 
 
 def test_meets_target_by_hand():
