@@ -1,9 +1,9 @@
 """Join benchmark JSON files that ran on one machine into one result, with the ratios recomputed.
 
-A full run on a GPU can outlast a time-limited job (the device tool stops a command after 10
-minutes), so its sections can run as separate ``python -m locust_mjx.bench --sections ...``
-processes, one after another on the same machine. This joins their files; it refuses files from
-different machines, where a ratio would compare two cards.
+A full run on a GPU can outlast a time-limited job, so its sections can run as separate
+``python -m locust_mjx.bench --sections ...`` processes, one after another on the same machine.
+This joins their files; it refuses files from different machines, where a ratio would compare
+two cards.
 
     python -m locust_mjx.bench.merge sac.json brax.json --json bench.json
 """
