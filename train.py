@@ -47,7 +47,7 @@ def main() -> None:
     import tyro
 
     from locust_mjx.algos import make_run
-    from locust_mjx.cli_help import readable_help
+    from locust_mjx.cli_help import readable_help, refusals_as_errors
     from locust_mjx.sweep import Sweep, is_sweep
     from locust_mjx.train_config import PRESETS
 
@@ -55,12 +55,13 @@ def main() -> None:
         args = [default_preset(), *args]
     preset = args[0] if args and args[0] in PRESETS else "custom"
     readable_help()
-    cfg = tyro.extras.overridable_config_cli(
-        PRESETS, args=args, prog="train.py",
-        description="Train the jumping policy from a preset. Every option of a preset, with its "
-                    "documentation: python train.py PRESET --help (e.g. python train.py smoke "
-                    "--help).")
     try:
+        with refusals_as_errors():
+            cfg = tyro.extras.overridable_config_cli(
+                PRESETS, args=args, prog="train.py",
+                description="Train the jumping policy from a preset. Every option of a preset, "
+                            "with its documentation: python train.py PRESET --help (e.g. python "
+                            "train.py smoke --help).")
         run = Sweep(cfg, preset) if is_sweep(cfg) else make_run(cfg, preset)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         # a user's mistake (a run directory that exists, a resume without a run, a bad value),

@@ -10,8 +10,10 @@ is not found.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import re
+import sys
 
 
 def prose(text: str | None) -> str | None:
@@ -40,6 +42,34 @@ def readable_help() -> None:
     _docstrings.get_field_docstring = get_field_docstring
 
 
+class OptionError(ValueError):
+    """A value that the options' own checks refused (a dataclass's ``__post_init__``)."""
+
+
+@contextlib.contextmanager
+def refusals_as_errors():
+    """Inside: a config that tyro parsed but that refused to be built raises
+    :class:`OptionError` with its own message, for the caller to print as one line. tyro's box
+    would name the option by an internal path (``__tyro-dummy-inner__.env.tasks``). Uses tyro
+    1.x's parse-error hook; where it is absent, tyro reports the error itself."""
+    try:
+        from tyro import _errors
+    except ImportError:
+        _errors = None
+    hook = getattr(_errors, "on_parse_error", None)
+    failure = getattr(_errors, "InstantiationFailure", None)
+    if hook is None or failure is None:
+        yield
+        return
+
+    def raise_refusal(event):
+        if isinstance(event, failure):
+            raise OptionError(event.message)
+
+    with hook(raise_refusal):
+        yield
+
+
 def run_command(config_cls, run, args=None) -> int:
     """A module command's main: the XLA:CPU flag and compilation cache, readable option help,
     then ``run`` on the options parsed into ``config_cls``; returns its exit code."""
@@ -49,4 +79,11 @@ def run_command(config_cls, run, args=None) -> int:
     import tyro
 
     readable_help()
-    return run(tyro.cli(config_cls, args=args))
+    try:
+        with refusals_as_errors():
+            cfg = tyro.cli(config_cls, args=args)
+    except OptionError as err:
+        prog = sys.argv[0].rsplit("/", 1)[-1] or "locust_mjx"
+        print(f"{prog}: {err}", file=sys.stderr)
+        return 2
+    return run(cfg)

@@ -57,7 +57,8 @@ class TaskRanges:
     def __post_init__(self):
         bad = [t for t in self.types if t not in TASK_TYPES]
         if bad or not self.types:
-            raise ValueError(f"unknown task type(s) {bad or list(self.types)}; choose from {TASK_TYPES}")
+            raise ValueError(f"TaskRanges.types: unknown task type(s) {bad or list(self.types)}; "
+                             f"choose from {TASK_TYPES}")
         for name, limits in (("distance", (0.1, 1.5)), ("height", (0.0, 0.2)),
                              ("depth", (0.01, 1.0)), ("obstacle_x", (0.1, 1.0)),
                              ("lateral", (-MAX_LATERAL, MAX_LATERAL))):

@@ -53,3 +53,28 @@ def test_option_help_reads_as_prose():
     # the --warm-start help, once broken after 'every', now runs on into 'checkpoint writes'
     flat = " ".join(line.strip(" │") for line in text.splitlines())
     assert "'agent/' every checkpoint writes" in " ".join(flat.split())
+
+
+def test_a_value_a_config_refuses_is_one_line_without_internal_names(tmp_path):
+    proc = train("smoke", "--run-dir", tmp_path / "r", "--env.tasks.types", "bogus")
+    assert_one_line_error(proc, "TaskRanges.types", "'bogus'", "choose from")
+    assert "tyro" not in proc.stderr and not (tmp_path / "r").exists()
+
+
+def test_module_commands_print_a_refused_value_as_one_line(capsys):
+    import dataclasses
+
+    from locust_mjx.cli_help import run_command
+
+    @dataclasses.dataclass
+    class Options:
+        rate: float = 1.0
+        """a rate"""
+
+        def __post_init__(self):
+            if self.rate <= 0:
+                raise ValueError(f"Options.rate = {self.rate} must be > 0")
+
+    assert run_command(Options, lambda cfg: 0, args=["--rate", "-1"]) == 2
+    assert capsys.readouterr().err.strip().endswith(": Options.rate = -1.0 must be > 0")
+    assert run_command(Options, lambda cfg: 7 if cfg.rate == 2 else 0, args=["--rate", "2"]) == 7
