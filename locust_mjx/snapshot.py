@@ -4,7 +4,7 @@ observation normaliser, update count), without the replay buffer or the envs.
 A checkpoint holds everything for an exact resume, but at the ``gpu`` preset its replay buffer is
 about 2 GB: too large to bring back from a time-limited GPU job. The snapshot is a few MB. Every
 checkpoint writes one to ``<run>/agent/``, and ``train.py --warm-start`` continues a run from it on
-another machine or in another session. Only the replay buffer starts again, refilled by the
+another machine or later. Only the replay buffer starts again, refilled by the
 snapshot's own policy.
 """
 

@@ -192,7 +192,7 @@ GPU = TrainConfig(
 #   about an eighth of the 8000 between evaluations, so the evaluated policy lags the learner
 #   by under an epoch while the step-to-step jitter of the greedy policy is averaged out;
 # - a time limit of 8 minutes, so that compiles, the final evaluation and the export fit in
-#   one 10-minute GPU call (``--time-limit-min`` overrides it).
+#   10 minutes of wall clock (``--time-limit-min`` overrides it).
 FAST = dataclasses.replace(
     GPU, time_limit_min=8.0,
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
