@@ -14,6 +14,7 @@ import contextlib
 import functools
 import re
 import sys
+from pathlib import Path
 
 
 def prose(text: str | None) -> str | None:
@@ -70,6 +71,15 @@ def refusals_as_errors():
         yield
 
 
+def command_name(argv0: str) -> str:
+    """How the user ran this command: ``python -m locust_mjx.curve`` for a module, else the
+    script's name (``eval.py``)."""
+    path = Path(argv0)
+    if path.parent.name == "locust_mjx" and path.suffix == ".py":
+        return f"python -m locust_mjx.{path.stem}"
+    return path.name or "locust_mjx"
+
+
 def run_command(config_cls, run, args=None) -> int:
     """A module command's main: the XLA:CPU flag and compilation cache, readable option help,
     then ``run`` on the options parsed into ``config_cls``; returns its exit code."""
@@ -79,11 +89,11 @@ def run_command(config_cls, run, args=None) -> int:
     import tyro
 
     readable_help()
+    prog = command_name(sys.argv[0])
     try:
         with refusals_as_errors():
-            cfg = tyro.cli(config_cls, args=args)
+            cfg = tyro.cli(config_cls, args=args, prog=prog)
     except OptionError as err:
-        prog = sys.argv[0].rsplit("/", 1)[-1] or "locust_mjx"
         print(f"{prog}: {err}", file=sys.stderr)
         return 2
     return run(cfg)

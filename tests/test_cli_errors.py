@@ -78,3 +78,10 @@ def test_module_commands_print_a_refused_value_as_one_line(capsys):
     assert run_command(Options, lambda cfg: 0, args=["--rate", "-1"]) == 2
     assert capsys.readouterr().err.strip().endswith(": Options.rate = -1.0 must be > 0")
     assert run_command(Options, lambda cfg: 7 if cfg.rate == 2 else 0, args=["--rate", "2"]) == 7
+
+
+def test_module_commands_are_named_as_the_user_ran_them():
+    from locust_mjx.cli_help import command_name
+
+    assert command_name("/site/locust_mjx/curve.py") == "python -m locust_mjx.curve"
+    assert command_name("/repo/eval.py") == "eval.py"
