@@ -2,6 +2,11 @@
 
 orbax writes each step into a temporary directory and renames it only when complete, so a run
 killed mid-save leaves the previous checkpoint as the latest one.
+
+Format versions (the ``format`` in each step's orbax metadata): 0, written with no format, held
+the env state's ``hold_left`` only in runs with a hold (``EnvConfig.hold_steps`` > 0), so a run
+without one saved no such leaf; 1 holds it in every run. A version-0 checkpoint restores into
+this version's state: without a hold, its ``hold_left`` leaves are the fresh state's (0).
 """
 
 from __future__ import annotations
@@ -13,6 +18,11 @@ from pathlib import Path
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+
+from locust_mjx.serialize import Format
+
+FORMAT = Format("locust-mjx-checkpoint", 1, legacy={None: 0})
+V0_WITHOUT = ("hold_left",)  # the dict keys whose leaves a version-0 run without a hold lacks
 
 
 class _NoMissingMetadataWarning(logging.Filter):
@@ -27,10 +37,15 @@ class _NoMissingMetadataWarning(logging.Filter):
 logging.getLogger("absl").addFilter(_NoMissingMetadataWarning())
 
 
-def _nonempty_leaves(tree) -> dict:
-    """The leaves of a pytree keyed by position, without zero-size arrays (orbax refuses them;
-    mjx.Data has several, such as ``act`` for a model without actuator state)."""
-    return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if jax.numpy.size(x) > 0}
+def _layout(like, without: tuple[str, ...] = ()) -> dict[str, int]:
+    """File key -> index among ``like``'s leaves, for a checkpoint of a state like ``like``
+    written without the leaves under the dict keys ``without`` (an older version's state). A
+    key is the leaf's position in the written state; zero-size leaves are not written (orbax
+    refuses them; mjx.Data has several, such as ``act`` for a model without actuator state)."""
+    leaves = jax.tree_util.tree_leaves_with_path(like)
+    written = [i for i, (path, _) in enumerate(leaves)
+               if not any(getattr(k, "key", None) in without for k in path)]
+    return {str(n): i for n, i in enumerate(written) if jax.numpy.size(leaves[i][1]) > 0}
 
 
 def _restore_target(leaf):
@@ -53,24 +68,33 @@ class Checkpointer:
         self.manager = ocp.CheckpointManager(Path(directory).resolve(), options=options)
 
     def save(self, step: int, carry) -> None:
-        self.manager.save(step, args=ocp.args.StandardSave(_nonempty_leaves(carry)))
+        leaves = jax.tree.leaves(carry)
+        items = {k: leaves[i] for k, i in _layout(carry).items()}
+        self.manager.save(step, args=ocp.args.StandardSave(items),
+                          custom_metadata={"format": FORMAT.tag})
         self.manager.wait_until_finished()
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
+
+    def version(self, step: int) -> int:
+        """The format version of the checkpoint at ``step``."""
+        custom = getattr(self.manager.metadata(step), "custom_metadata", None) or {}
+        return FORMAT.version_of(custom.get("format"), f"the checkpoint at step {step} in "
+                                 f"{self.manager.directory}", CheckpointError)
 
     def restore(self, like, step: int | None = None):
         """Restore into the structure (and shardings) of ``like``, a freshly built carry."""
         step = self.latest_step() if step is None else step
         if step is None:
             raise FileNotFoundError(f"no checkpoint in {self.manager.directory}")
-        abstract = {k: _restore_target(x) for k, x in _nonempty_leaves(like).items()}
-        self._check_fits(step, abstract)
-        saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
-        saved = {k: jax.numpy.asarray(x) if isinstance(abstract[k], np.ndarray) else x
-                 for k, x in saved.items()}
         leaves, treedef = jax.tree.flatten(like)
-        return jax.tree.unflatten(treedef, [saved.get(str(i), leaf) for i, leaf in enumerate(leaves)])
+        layout = self._layout_of(step, like)
+        abstract = {k: _restore_target(leaves[i]) for k, i in layout.items()}
+        saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
+        for k, i in layout.items():  # the others (zero-size, or an older version's missing) stay
+            leaves[i] = jax.numpy.asarray(saved[k]) if isinstance(abstract[k], np.ndarray) else saved[k]
+        return jax.tree.unflatten(treedef, leaves)
 
     def restore_newest_complete(self, like) -> tuple[int, object]:
         """(step, carry) of the newest checkpoint that restores. A damaged one (a truncated data
@@ -102,15 +126,19 @@ class Checkpointer:
                               + "; ".join(damaged) + ". Start a new run, or (SAC, DDPG) one "
                               "from the learner snapshot with train.py --warm-start")
 
-    def _check_fits(self, step: int, abstract: dict) -> None:
-        """Refuse, naming the first difference, a checkpoint whose leaves (keyed by position)
-        are not this run's: one written by another version of the training state (a new task
+    def _layout_of(self, step: int, like) -> dict[str, int]:
+        """The layout (:func:`_layout`) of the checkpoint at ``step``: this version's, or for
+        version 0 the one its saved shapes match. Refuse, naming the first difference, one whose
+        leaves are not this run's: written by another version of the training state (a new task
         field, say) or another configuration."""
         meta = ocp.StandardCheckpointer().metadata(Path(self.manager.directory) / str(step) / "default")
         saved = {k: tuple(v.shape) for k, v in getattr(meta, "item_metadata", meta).items()}
-        expected = {k: tuple(v.shape) for k, v in abstract.items()}
-        if saved == expected:
-            return
+        leaves = jax.tree.leaves(like)
+        layouts = [_layout(like)] + ([_layout(like, V0_WITHOUT)] if self.version(step) == 0 else [])
+        for layout in layouts:
+            if saved == {k: np.shape(leaves[i]) for k, i in layout.items()}:
+                return layout
+        expected = {k: np.shape(leaves[i]) for k, i in layouts[0].items()}
         diff = next(k for k in sorted(set(saved) | set(expected), key=int)
                      if saved.get(k) != expected.get(k))
         raise CheckpointError(

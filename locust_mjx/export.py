@@ -21,7 +21,7 @@ import numpy as np
 import tyro
 
 from locust_mjx.cli_help import run_command
-from locust_mjx.policy import Policy, PolicyError
+from locust_mjx.policy import FORMAT, Policy, PolicyError
 
 OPSET = 17
 
@@ -76,6 +76,8 @@ def to_onnx(policy: Policy):
                               producer_name="locust-mjx")
     model.doc_string = (f"locust-mjx policy {policy.directory}: obs [batch, {policy.net.obs_size}]"
                         f" -> action [batch, {policy.net.action_size}] in [-1, 1], at 100 Hz")
+    # the policy format it came from fixes the observation and action layouts a controller feeds
+    helper.set_model_props(model, {"locust_mjx_policy_format": f"{FORMAT.name}/{policy.version}"})
     onnx.checker.check_model(model)
     return model
 

@@ -3,6 +3,12 @@
 A policy directory holds ``policy.json`` (format, network shapes, the env config it was trained
 with) and ``policy.msgpack`` (actor parameters and normaliser). Loading needs only this module
 and :mod:`locust_mjx.networks`: no training code.
+
+Format versions (``policy.json``'s ``format``): 1, the only one so far, is every policy shipped
+in results/. Its env config holds the fields of the locust-mjx that wrote it: a field added
+later takes its default, the behaviour from before the field existed (no hold, the nominal
+physics, a target in the world frame). A change of the files, or of the observation or action
+layout (docs/env.md), is a new version, and version 1 is then read here, in one place.
 """
 
 from __future__ import annotations
@@ -16,9 +22,9 @@ import numpy as np
 from flax import serialization
 
 from locust_mjx.networks import Actor, NetworkConfig
-from locust_mjx.serialize import read_format_json
+from locust_mjx.serialize import Format, read_format_json
 
-FORMAT = "locust-mjx-policy/1"
+FORMAT = Format("locust-mjx-policy", 1)
 JSON_NAME, PARAMS_NAME = "policy.json", "policy.msgpack"
 
 
@@ -33,7 +39,7 @@ def export_policy(directory: Path, actor_params, normalizer, net: NetworkConfig,
     directory.mkdir(parents=True, exist_ok=True)
     payload = {"actor": actor_params, "obs_mean": normalizer.mean, "obs_var": normalizer.var}
     (directory / PARAMS_NAME).write_bytes(serialization.to_bytes(jax.device_get(payload)))
-    meta = {"format": FORMAT, "network": net.to_json(), "env": env_config}
+    meta = {"format": FORMAT.tag, "network": net.to_json(), "env": env_config}
     if selected is not None:
         meta["selected"] = selected
     (directory / JSON_NAME).write_text(json.dumps(meta, indent=2))
@@ -48,8 +54,9 @@ class Policy:
         if (directory / "policy").is_dir() and not (directory / JSON_NAME).exists():
             directory = directory / "policy"  # a run directory: use its exported policy
         meta_path, params_path = directory / JSON_NAME, directory / PARAMS_NAME
-        meta = read_format_json(meta_path, params_path, FORMAT, PolicyError,
-                                f"{directory} is not an exported policy or a run directory with one")
+        meta, self.version = read_format_json(
+            meta_path, params_path, FORMAT, PolicyError,
+            f"{directory} is not an exported policy or a run directory with one")
         self.directory = directory
         self.meta, self.net = meta, NetworkConfig.from_json(meta["network"])
         self.actor = Actor(self.net.actor_hidden, self.net.action_size)

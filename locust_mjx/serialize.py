@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from dataclasses import dataclass, field
 from pathlib import Path
 
 
@@ -46,11 +47,42 @@ def _value(tp, v):
     return v
 
 
-def read_format_json(meta_path: Path, params_path: Path, fmt: str, error: type[Exception],
-                     missing: str) -> dict:
-    """The JSON beside a params file (an exported policy, a learner snapshot), checked to exist,
-    to parse and to be of format ``fmt``; each failure is ``error`` naming the file (``missing``
-    ends the message of an absent one)."""
+@dataclass(frozen=True)
+class Format:
+    """A file format: its name and the newest version this code writes and reads. A file names
+    its format as ``"<name>/<version>"``; a reader accepts that version and every older one
+    (each reader says what an older version lacks), and refuses a newer one, naming the fix.
+    ``legacy`` maps other spellings that earlier writers used (or ``None``: no format written
+    at all) to the version they are."""
+
+    name: str
+    version: int
+    legacy: dict = field(default_factory=dict)
+
+    @property
+    def tag(self) -> str:
+        """What this code writes."""
+        return f"{self.name}/{self.version}"
+
+    def version_of(self, tag, where, error: type[Exception]) -> int:
+        """The version of a file whose format is ``tag``; ``error`` (naming ``where``) for a tag
+        of another format or of a version newer than this code reads."""
+        if tag in self.legacy:
+            return self.legacy[tag]
+        name, _, number = str(tag).rpartition("/")
+        if name != self.name or not number.isdigit():
+            raise error(f"{where}: format {tag!r}, expected {self.tag!r} or an older version")
+        if int(number) > self.version:
+            raise error(f"{where}: format {tag!r} is newer than this locust-mjx reads ({self.tag}):"
+                        " update locust-mjx (git pull, or pip install the newer release)")
+        return int(number)
+
+
+def read_format_json(meta_path: Path, params_path: Path, fmt: Format, error: type[Exception],
+                     missing: str) -> tuple[dict, int]:
+    """The JSON beside a params file (an exported policy, a learner snapshot) and its format
+    version, checked to exist, to parse and to be of ``fmt`` at a version this code reads; each
+    failure is ``error`` naming the file (``missing`` ends the message of an absent one)."""
     import json  # noqa: PLC0415  (this module is otherwise free of I/O)
 
     for path in (meta_path, params_path):
@@ -60,6 +92,6 @@ def read_format_json(meta_path: Path, params_path: Path, fmt: str, error: type[E
         meta = json.loads(meta_path.read_text())
     except json.JSONDecodeError as err:
         raise error(f"{meta_path} is not valid JSON: {err}") from err
-    if meta.get("format") != fmt:
-        raise error(f"{meta_path}: format {meta.get('format')!r}, expected {fmt!r}")
-    return meta
+    if not isinstance(meta, dict):
+        raise error(f"{meta_path} holds a JSON {type(meta).__name__}, not an object")
+    return meta, fmt.version_of(meta.get("format"), meta_path, error)

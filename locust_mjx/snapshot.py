@@ -6,6 +6,9 @@ about 2 GB: too large to bring back from a time-limited GPU job. The snapshot is
 checkpoint writes one to ``<run>/agent/``, and ``train.py --warm-start`` continues a run from it on
 another machine or later. Only the replay buffer starts again, refilled by the
 snapshot's own policy.
+
+Format versions (``agent.json``'s ``format``): 1, the only one so far (first written as
+``locust-mjx-agent-1``, read as version 1).
 """
 
 from __future__ import annotations
@@ -17,10 +20,10 @@ import jax
 import numpy as np
 from flax import serialization
 
-from locust_mjx.serialize import read_format_json
+from locust_mjx.serialize import Format, read_format_json
 
 SNAPSHOT_DIR, PARAMS_NAME, META_NAME = "agent", "agent.msgpack", "agent.json"
-FORMAT = "locust-mjx-agent-1"
+FORMAT = Format("locust-mjx-agent", 1, legacy={"locust-mjx-agent-1": 1})
 # learners whose states can continue one another (jca-star is SAC on an env without SIM)
 AGENT_OF_ALGO = {"sac": "sac", "jca-star": "sac", "ddpg": "ddpg"}
 
@@ -42,7 +45,7 @@ def save_snapshot(directory: Path, state, *, algo: str, network: dict, progress:
     directory.mkdir(parents=True, exist_ok=True)
     # the epoch travels in both files, so that a save stopped between the two is caught on load
     payload = {"epoch": np.int64(progress["epoch"]), "state": jax.device_get(state)}
-    meta = {"format": FORMAT, "algo": algo, "network": network, **progress}
+    meta = {"format": FORMAT.tag, "algo": algo, "network": network, **progress}
     for name, data in ((PARAMS_NAME, serialization.to_bytes(payload)),
                        (META_NAME, json.dumps(meta, indent=2).encode())):
         tmp = directory / (name + ".tmp")
@@ -56,9 +59,9 @@ def read_meta(path: Path, *, algo: str, network: dict) -> dict:
     (cheap: a run can be refused before it makes its directory)."""
     directory = snapshot_dir(path)
     meta_path = directory / META_NAME
-    meta = read_format_json(meta_path, directory / PARAMS_NAME, FORMAT, SnapshotError,
-                            f"--warm-start {path} is not a learner snapshot, nor a run directory "
-                            "with one")
+    meta, _ = read_format_json(meta_path, directory / PARAMS_NAME, FORMAT, SnapshotError,
+                               f"--warm-start {path} is not a learner snapshot, nor a run "
+                               "directory with one")
     if AGENT_OF_ALGO.get(meta.get("algo")) != AGENT_OF_ALGO.get(algo):
         raise SnapshotError(f"{meta_path} holds a {meta.get('algo')!r} learner; this run's algo "
                             f"{algo!r} cannot continue it")

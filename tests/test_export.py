@@ -46,6 +46,10 @@ def test_onnx_actions_match_the_jax_policy(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "locust_mjx.export", str(POLICY), "--onnx",
                            str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    import onnx
+
+    props = {p.key: p.value for p in onnx.load(out).metadata_props}
+    assert props == {"locust_mjx_policy_format": "locust-mjx-policy/1"}  # fixes the obs layout
     policy = Policy(POLICY)
     obs = recorded_observations(policy)
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
