@@ -12,7 +12,7 @@ from typing import Annotated
 import numpy as np
 import tyro
 
-from locust_mjx import plots, render, scene
+from locust_mjx import html_view, plots, render, scene
 from locust_mjx.aim import AIM_NAME, Aim
 from locust_mjx.analysis import accuracy_table_markdown
 from locust_mjx.config import PhysicsRanges
@@ -68,7 +68,8 @@ class EvalConfig:
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
-    """allow replacing existing output files (the JSON, the video, and this grid's plots and CSVs)"""
+    """allow replacing existing output files (the JSON, the video, the HTML replay, and this
+    grid's plots and CSVs)"""
     video: Path | None = None
     """write a GIF of the first episode here (rendered offscreen)"""
     plots: Path | None = None
@@ -77,6 +78,12 @@ class EvalConfig:
     """write each episode's trajectory and torques as CSV files here"""
     viewer: bool = False
     """replay the first episode in the interactive MuJoCo viewer (needs a display)"""
+    html: Path | None = None
+    """write one self-contained HTML file here that replays every episode in 3D in a browser,
+    offline (needs the html extra: pip install -e '.[html]'; docs/eval.md)"""
+    html_compare: Path | None = None
+    """with --html: another run or policy directory, replayed on the same tasks and seeds (without
+    --aim's correction) and shown beside each episode"""
 
     def physics(self) -> PhysicsRanges:
         """The fixed physics of the options."""
@@ -92,13 +99,15 @@ class EvalConfig:
 
 
 def run(cfg: EvalConfig) -> int:
-    for out in (cfg.json, cfg.video):
+    for out in (cfg.json, cfg.video, cfg.html):
         if out is not None and out.exists() and not cfg.overwrite:
             print(f"eval.py: {out} exists; pass --overwrite to replace it", file=sys.stderr)
             return 2
     try:
         check_seeds(cfg.seeds, cfg.first_seed)
+        check_html_options(cfg)
         policy = Policy(cfg.path)
+        other = Policy(cfg.html_compare) if cfg.html_compare is not None else None
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
                            cfg.laterals)
         if cfg.plots is not None or cfg.csv is not None:
@@ -124,12 +133,16 @@ def run(cfg: EvalConfig) -> int:
                       file=sys.stderr)
             env_cfg = dataclasses.replace(env_cfg, hold_steps=cfg.hold_steps)  # checks the range
         episodes = run_grid(policy, tasks, cfg.seeds, env_cfg, aim=aim, first_seed=cfg.first_seed)
+        other_episodes = run_grid(other, tasks, cfg.seeds, other_env_config(cfg, other),
+                                  first_seed=cfg.first_seed) if other is not None else None
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
     summary = summarize(episodes)
     print(accuracy_table_markdown(summary))
     write_outputs(cfg, episodes)
+    if cfg.html is not None and save_html(cfg, episodes, other_episodes) != 0:
+        return 2
     for what, where in (("plots (x-z path, torques, roll and pitch of each task's first episode)",
                          cfg.plots), ("CSV of every episode", cfg.csv), ("GIF of the first episode",
                                                                            cfg.video)):
@@ -143,6 +156,37 @@ def run(cfg: EvalConfig) -> int:
                                         "summary": summary,
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
+    return 0
+
+
+def check_html_options(cfg: EvalConfig) -> None:
+    """Refuse --html options that cannot work, before any episode runs."""
+    if cfg.html_compare is not None and cfg.html is None:
+        raise ValueError("--html-compare needs --html: the comparison is drawn in the HTML replay")
+    if cfg.html is not None:
+        if cfg.html.is_dir():
+            raise ValueError(f"--html {cfg.html} is a directory: give the HTML file's name")
+        html_view.require_viser()
+
+
+def other_env_config(cfg: EvalConfig, other: Policy):
+    """The compared policy's own env config, under the options' physics and hold."""
+    env_cfg = env_config_of(other, cfg.physics())
+    if cfg.hold_steps is not None:
+        env_cfg = dataclasses.replace(env_cfg, hold_steps=cfg.hold_steps)
+    return env_cfg
+
+
+def save_html(cfg: EvalConfig, episodes, other_episodes) -> int:
+    mine = html_view.Run(str(cfg.path), episodes)
+    theirs = (html_view.Run(str(cfg.html_compare), other_episodes)
+              if other_episodes is not None else None)
+    try:
+        size = html_view.write_html(cfg.html, mine, theirs)
+    except html_view.HtmlViewError as err:
+        print(f"eval.py: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote the 3D replay of every episode: {cfg.html} ({size / 1e6:.1f} MB)")
     return 0
 
 
