@@ -113,7 +113,7 @@ def add_lighting(server) -> None:
     sc.configure_environment_map(None)
     sc.add_light_ambient("/light/ambient", intensity=0.6)
     sc.add_light_directional("/light/sun", intensity=2.0, position=(0.3, -0.6, 1.2))
-    sc.add_grid("/floor", width=3.0, height=3.0, cell_size=0.1, section_size=0.5,
+    sc.add_grid("/floor", width=6.0, height=6.0, cell_size=0.1, section_size=0.5,
                 plane_color=(209, 214, 219), plane_opacity=1.0, position=(0.5, 0.0, 0.0))
 
 
@@ -123,10 +123,10 @@ def place_camera(server, lanes: list[tuple[str, Episode]]) -> None:
     d = float(lanes[0][1].layout.target_pos[0])
     server.initial_camera.fov = np.radians(45.0)
     if len(lanes) == 1:
-        server.initial_camera.position = (0.5 * d, -(0.45 + d), 0.15 + 0.4 * d)
+        server.initial_camera.position = (0.5 * d, -(0.5 + 1.1 * d), 0.12 + 0.3 * d)
     else:
         server.initial_camera.position = (-0.35 - 0.5 * d, -(0.85 + d), 0.35 + 0.6 * d)
-    server.initial_camera.look_at = (0.5 * d, 0.0, 0.05)
+    server.initial_camera.look_at = (0.5 * d, 0.0, 0.1)
 
 
 def sample_every(t: np.ndarray) -> int:
