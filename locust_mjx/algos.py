@@ -5,11 +5,14 @@ by :class:`TrainConfig`). ddpg and a2c are ``Run`` with another agent and loop s
 their run directories hold the same config.json, metrics.jsonl, tb/, checkpoints (with exact
 resume) and exported policy. ppo hands the loop to brax: its rows are written at brax's
 ``num_evals`` points, with our own evaluation; it writes no checkpoints (brax keeps its
-training state to itself) and so cannot resume.
+training state to itself) and so cannot resume. A run whose envs step in CPU MuJoCo
+(``env.impl='mujoco'``, or ``'auto'`` on a machine without an accelerator) is
+:class:`locust_mjx.host_loop.HostRun`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 import warnings
@@ -23,25 +26,53 @@ from tensorboardX import SummaryWriter
 from locust_mjx.agents import ppo
 from locust_mjx.agents.a2c import A2C
 from locust_mjx.agents.ddpg import DDPG
+from locust_mjx.config import AUTO_IMPL, CPU_IMPL
+from locust_mjx.host_loop import HostRun
 from locust_mjx.onpolicy import OnPolicyTrainer
 from locust_mjx.run import CONFIG_NAME, METRICS_NAME, Run
 from locust_mjx.train_config import TrainConfig
 from locust_mjx.training import Trainer
 
 ALGOS: tuple[str, ...] = get_args(get_type_hints(TrainConfig)["algo"])
+OFF_POLICY = ("sac", "jca-star", "ddpg")  # the learners whose envs may step in CPU MuJoCo
+
+
+def _saved(cfg: TrainConfig) -> dict:
+    """The config.json of the run that ``cfg`` resumes ({} for a new run, or where it is
+    missing: Run reports that, with its own message)."""
+    if cfg.resume is not None:
+        path = Path(cfg.resume) / CONFIG_NAME
+        if path.is_file():
+            return json.loads(path.read_text())
+    return {}
 
 
 def run_algo(cfg: TrainConfig) -> str:
     """The algorithm of the run that ``cfg`` starts or (with ``resume``) continues."""
+    return _saved(cfg).get("algo", "sac") if cfg.resume is not None else cfg.algo
+
+
+def run_impl(cfg: TrainConfig) -> str:
+    """The physics back end of the run that ``cfg`` starts or continues."""
     if cfg.resume is not None:
-        path = Path(cfg.resume) / CONFIG_NAME
-        if path.is_file():  # a missing one is reported by Run, with its own message
-            return json.loads(path.read_text()).get("algo", "sac")
-    return cfg.algo
+        return _saved(cfg).get("env", {}).get("impl", "jax")
+    return cfg.env.impl
+
+
+def resolve_impl(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` with ``env.impl='auto'`` (the cpu presets) made concrete, for config.json to
+    record: CPU MuJoCo where JAX sees only the CPU and the learner is off-policy, else MJX."""
+    if cfg.env.impl != AUTO_IMPL:
+        return cfg
+    cpu = jax.default_backend() == "cpu" and cfg.algo in OFF_POLICY
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, impl=CPU_IMPL if cpu else "jax"))
 
 
 def make_run(cfg: TrainConfig, preset: str = "custom") -> Run:
+    cfg = resolve_impl(cfg)
     algo = run_algo(cfg)
+    if run_impl(cfg) == CPU_IMPL:
+        return HostRun(cfg, preset)
     if algo == "ppo":
         return PPORun(cfg, preset)
     if algo in ("ddpg", "a2c"):

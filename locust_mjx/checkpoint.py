@@ -52,8 +52,9 @@ def _restore_target(leaf):
     """What orbax restores ``leaf`` as. An uncommitted array (the single-device loop's) is read
     into host memory, to be placed as a fresh one is: orbax's arrays come back committed to their
     device, a committed argument lowers with a sharding annotation, and so a resumed run's
-    programs would miss the compilation-cache entries of the run that wrote the checkpoint."""
-    if isinstance(leaf, jax.Array) and not leaf.committed:
+    programs would miss the compilation-cache entries of the run that wrote the checkpoint. A
+    NumPy leaf (the CPU MuJoCo envs' state, float64) is restored as NumPy, and stays so."""
+    if isinstance(leaf, np.ndarray) or (isinstance(leaf, jax.Array) and not leaf.committed):
         return np.empty(leaf.shape, leaf.dtype)  # numpy target: orbax restores a numpy array
     return ocp.utils.to_shape_dtype_struct(leaf)
 
@@ -93,7 +94,8 @@ class Checkpointer:
         abstract = {k: _restore_target(leaves[i]) for k, i in layout.items()}
         saved = self.manager.restore(step, args=ocp.args.StandardRestore(abstract))
         for k, i in layout.items():  # the others (zero-size, or an older version's missing) stay
-            leaves[i] = jax.numpy.asarray(saved[k]) if isinstance(abstract[k], np.ndarray) else saved[k]
+            to_jax = isinstance(abstract[k], np.ndarray) and isinstance(leaves[i], jax.Array)
+            leaves[i] = jax.numpy.asarray(saved[k]) if to_jax else saved[k]
         return jax.tree.unflatten(treedef, leaves)
 
     def restore_newest_complete(self, like) -> tuple[int, object]:

@@ -11,6 +11,10 @@ from dataclasses import dataclass, field, fields
 from locust_mjx.constants import MJX_IMPLS, TARGET_FRAMES
 from locust_mjx.tasks import FixedTask, TaskRanges
 
+CPU_IMPL = "mujoco"  # CPU MuJoCo in threads (locust_mjx.host_env): EnvConfig.impl's non-MJX back end
+AUTO_IMPL = "auto"  # the cpu presets': CPU MuJoCo on a machine without an accelerator, else MJX
+ENV_IMPLS = (*MJX_IMPLS, CPU_IMPL, AUTO_IMPL)
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -162,8 +166,12 @@ class EnvConfig:
     bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
     """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
     impl: str = "jax"
-    """MJX physics back end of the env: 'jax', or 'warp' (MJX's Warp kernels, for NVIDIA GPUs;
-    needs warp-lang; docs/performance.md has the measured ratio). The CPU twin ignores it"""
+    """physics back end of the training envs: 'jax' (MJX's JAX), 'warp' (MJX's Warp kernels, for
+    NVIDIA GPUs; needs warp-lang; docs/performance.md has the measured ratio), 'mujoco' (CPU
+    MuJoCo stepped in threads, for a machine without an accelerator; the off-policy learners sac,
+    jca-star and ddpg), or 'auto' (the cpu presets: 'mujoco' where JAX sees only the CPU and the
+    learner is off-policy, else 'jax'; a run's config.json records the one chosen). The CPU twin
+    ignores it, and an MJX env made from a 'mujoco' or 'auto' config steps MJX's JAX"""
 
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
@@ -171,8 +179,8 @@ class EnvConfig:
         if self.target_frame not in TARGET_FRAMES:
             raise ValueError(f"EnvConfig.target_frame = {self.target_frame!r}: choose one of "
                              f"{TARGET_FRAMES}")
-        if self.impl not in MJX_IMPLS:
-            raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {MJX_IMPLS}")
+        if self.impl not in ENV_IMPLS:
+            raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {ENV_IMPLS}")
         if self.impl == "warp" and not self.physics.is_nominal():
             raise ValueError("EnvConfig.physics: randomised physics runs on impl='jax' only "
                              "(Warp's batched model does not take per-env masses and gears "

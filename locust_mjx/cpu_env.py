@@ -42,15 +42,10 @@ class CpuLocustEnv:
         self.applied = np.zeros(self.model.nu)
 
     def _initial(self, key):
-        k_task, k_rest = jax.random.split(key)
-        return self._initial_with_task(k_rest, episode.choose_task(k_task, self.cfg))
+        return episode.sampled_start(key, self.cfg, self.frame, self._home_qpos, self.model.nv)
 
     def _initial_with_task(self, key, task):
-        k_init, k_next = jax.random.split(key)
-        qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
-                                                self._home_qpos, self.model.nv)
-        return qpos, qvel, lay, episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps,
-                                                     self.cfg.physics)
+        return episode.start(key, task, self.cfg, self.frame, self._home_qpos, self.model.nv)
 
     def reset(self, key, task=None) -> np.ndarray:
         """Start an episode: a sampled task (as the MJX env's ``reset``), or a given ``Task``

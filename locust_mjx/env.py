@@ -12,6 +12,7 @@ whose Data is made for a whole batch (:mod:`locust_mjx.batch`), they are the onl
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
@@ -25,7 +26,7 @@ from locust_mjx import batch as B
 from locust_mjx import constants as C
 from locust_mjx import episode, physics, scene
 from locust_mjx import features as F
-from locust_mjx.config import EnvConfig
+from locust_mjx.config import AUTO_IMPL, CPU_IMPL, EnvConfig
 
 
 @struct.dataclass
@@ -51,6 +52,8 @@ class LocustEnv(Env):
 
     def __init__(self, config: EnvConfig | None = None, scene_xml=C.SCENE_XML):
         self.cfg = config or EnvConfig()
+        if self.cfg.impl in (CPU_IMPL, AUTO_IMPL):  # the MJX env of a CPU MuJoCo run (evaluation)
+            self.cfg = dataclasses.replace(self.cfg, impl="jax")
         B.require_impl(self.cfg.impl)
         self.mj_model = scene.load_model(scene_xml)
         self.mjx_model = B.put_model(self.mj_model, self.cfg.impl)
@@ -143,13 +146,10 @@ class LocustEnv(Env):
     def _start(self, rng, task, mocap_pos) -> State:
         """An episode's first State, whose ``data`` is only the fields a start sets (qpos, qvel,
         mocap_pos), for the caller to put into its mjx.Data."""
-        k_init, k_next = jax.random.split(rng)
-        qpos, qvel, lay = episode.initial_state(k_init, task, self.cfg, self.frame,
-                                                self._home_qpos, self.mj_model.nv)
+        qpos, qvel, lay, info = episode.start(rng, task, self.cfg, self.frame, self._home_qpos,
+                                              self.mj_model.nv)
         fields = {"qpos": qpos, "qvel": qvel,
                   "mocap_pos": scene.place_mocap(mocap_pos, self._mocap, lay)}
-        info = episode.initial_info(k_next, task, lay, qpos, self.cfg.hold_steps,
-                                    self.cfg.physics)
         snap = F.resting_snapshot(qpos, qvel, self.frame, jnp)
         obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)
         _, _, metrics, _ = episode.transition(snap, info, jnp.zeros(9), jnp.float32(0), self.frame,

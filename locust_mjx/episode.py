@@ -1,5 +1,8 @@
-"""Episode logic shared by the MJX env and the CPU twin: initial state, and what one control
-step means (stage, reward, termination, metrics) once the physics has been stepped."""
+"""Episode logic shared by the MJX env, the CPU twin and the CPU MuJoCo batch: initial state,
+and what one control step means (stage, reward, termination, metrics) once the physics has been
+stepped. The step functions read their arrays along the last axis, so that the batch of
+:mod:`locust_mjx.host_env` runs them once over a leading env axis (NumPy) where the MJX env
+vmaps them over one env (JAX) and the twin calls them on one (NumPy)."""
 
 from __future__ import annotations
 
@@ -54,18 +57,19 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
 
 def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
                  ranges: PhysicsRanges | None = None) -> dict:
-    """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` is there only
-    with a hold, and ``physics`` (the episode's draw, :func:`locust_mjx.physics.draw`) with
-    ``pending`` (the action a latency holds back) only with randomised ``ranges``, so that a run
-    without them keeps the state (and checkpoints) it had before."""
-    hold = {"hold_left": jnp.int32(hold_steps)} if hold_steps > 0 else {}
+    """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` counts the
+    hold's steps down (0 throughout without a hold). ``physics`` (the episode's draw,
+    :func:`locust_mjx.physics.draw`) and ``pending`` (the action a latency holds back) are there
+    only with randomised ``ranges``: without them every env steps the one compiled model, not a
+    model of its own."""
+    randomised = {}
     if ranges is not None and not ranges.is_nominal():
         # a key of its own (a large fold-in, apart from the split keys of this episode), so
         # that the other draws stay as they are without randomisation
-        hold.update(physics=physics.draw(jax.random.fold_in(key, PHYSICS_FOLD), ranges),
-                    pending=jnp.zeros(9, jnp.float32))
+        randomised = {"physics": physics.draw(jax.random.fold_in(key, PHYSICS_FOLD), ranges),
+                      "pending": jnp.zeros(9, jnp.float32)}
     return {
-        **hold,
+        **randomised, "hold_left": jnp.int32(hold_steps),
         "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
         "target_pos": lay.target_pos, "start_pos": jnp.stack([qpos[0], qpos[1], lay.start_z]),
         "stage": jnp.int32(F.TAKEOFF), "prev_action": jnp.zeros(9, jnp.float32),
@@ -73,6 +77,19 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
         "prev_dist": rewards.horizontal_distance(qpos[0:3], lay.target_pos, jnp),
     }
 
+
+def start(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
+    """An episode's (qpos, qvel, layout, info) for ``task``: what every back end starts from
+    (JAX; the CPU back ends evaluate it jitted and copy it into MuJoCo)."""
+    k_init, k_next = jax.random.split(key)
+    qpos, qvel, lay = initial_state(k_init, task, cfg, frame, home_qpos, nv)
+    return qpos, qvel, lay, initial_info(k_next, task, lay, qpos, cfg.hold_steps, cfg.physics)
+
+
+def sampled_start(key, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
+    """:func:`start` of a task drawn from ``key`` (:func:`choose_task`), as every reset splits it."""
+    k_task, k_rest = jax.random.split(key)
+    return start(k_rest, choose_task(k_task, cfg), cfg, frame, home_qpos, nv)
 
 
 def platform_top_allowed(kind):
@@ -83,9 +100,7 @@ def platform_top_allowed(kind):
 
 def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str = "world"):
     # no stage while the hold lasts: the critic can tell steps whose action is ignored
-    stage = info["stage"]
-    if "hold_left" in info:
-        stage = xp.where(info["hold_left"] > 0, -1, stage)
+    stage = xp.where(info["hold_left"] > 0, -1, info["stage"])
     return F.observation(snap, frame, info["task"].kind, info["start_pos"], info["target_pos"],
                          info["box_pos"], info["box_half"], stage, info["prev_action"], xp,
                          target_frame)
@@ -95,10 +110,9 @@ def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
     """The policy's (clipped) action as the episode's latency delays it, or the hold PD's while
     the episode's hold lasts."""
     action = physics.delayed(xp.clip(action, -1.0, 1.0), info, xp)
-    if "hold_left" not in info:
-        return action
-    hold = scripted.hold_action(qpos[frame.act_qadr], qvel[frame.act_dadr], frame.q_home, xp)
-    return xp.where(info["hold_left"] > 0, hold, action)
+    hold = scripted.hold_action(qpos[..., frame.act_qadr], qvel[..., frame.act_dadr],
+                                frame.q_home, xp)
+    return xp.where(xp.asarray(info["hold_left"])[..., None] > 0, hold, action)
 
 
 def remember_action(info: dict, action, xp) -> dict:
@@ -114,16 +128,16 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
 
     Returns (reward, terminated, metrics, info) with ``info`` updated (stage, counters, action).
     """
-    start_z = info["start_pos"][2]
+    start_z = info["start_pos"][..., 2]
     stage = F.next_stage(info["stage"], snap, start_z, frame, xp)
     target = info["target_pos"]
     dist = rewards.horizontal_distance(snap.pos, target, xp)
     flipped = (F.up_z(snap.quat, xp) < cfg.flip_up_z).astype(xp.float32)
     x_lo, x_hi, y_hi = cfg.bounds
-    out = ((snap.pos[0] < x_lo) | (snap.pos[0] > x_hi) | (xp.abs(snap.pos[1]) > y_hi)
-           | (snap.pos[2] < start_z - 0.5) | (snap.pos[2] > 3.0))
-    slow = ((xp.sqrt(xp.sum(snap.lin_vel**2)) < cfg.settle_speed)
-            & (xp.sqrt(xp.sum(snap.ang_vel**2)) < 10 * cfg.settle_speed))
+    x, y, z = snap.pos[..., 0], snap.pos[..., 1], snap.pos[..., 2]
+    out = (x < x_lo) | (x > x_hi) | (xp.abs(y) > y_hi) | (z < start_z - 0.5) | (z > 3.0)
+    slow = ((xp.sqrt(xp.sum(snap.lin_vel**2, axis=-1)) < cfg.settle_speed)
+            & (xp.sqrt(xp.sum(snap.ang_vel**2, axis=-1)) < 10 * cfg.settle_speed))
     ready = (stage == F.LANDING) if cfg.mode == "jump" else (dist < 0.05)
     still_steps = xp.where(slow & ready, info["still_steps"] + 1, 0)
     settled = ((still_steps >= cfg.settle_steps) & (flipped == 0)).astype(xp.float32)
@@ -135,7 +149,7 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
     rpy = F.roll_pitch_yaw(snap.quat, xp)
     metrics = {
         **terms, "stage": stage.astype(xp.float32), "energy": step_energy, "distance": dist,
-        "height": snap.pos[2] - start_z, "roll": rpy[0], "pitch": rpy[1],
+        "height": z - start_z, "roll": rpy[..., 0], "pitch": rpy[..., 1],
         "flipped": flipped, "out_of_bounds": out.astype(xp.float32), "settled": settled,
         "torso_hit": snap.torso_hit, "leg_hit": snap.leg_hit,
         "obstacle_hit": xp.maximum(snap.torso_hit, snap.leg_hit),
@@ -143,7 +157,6 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
         "touched_down": ((info["stage"] == F.SOARING) & (stage == F.LANDING)).astype(xp.float32),
     }
     info = {**info, "stage": stage, "prev_action": xp.asarray(action, dtype=xp.float32),
-            "still_steps": still_steps, "prev_dist": dist}
-    if "hold_left" in info:
-        info["hold_left"] = xp.maximum(info["hold_left"] - 1, 0)
+            "still_steps": still_steps, "prev_dist": dist,
+            "hold_left": xp.maximum(info["hold_left"] - 1, 0)}
     return reward, terminated, metrics, info

@@ -1,7 +1,9 @@
 """What the env reads off the physics state, shared by the MJX env and the CPU twin.
 
-Every function takes ``xp`` (``jax.numpy`` or ``numpy``) so that one code path serves both.
-:class:`Snapshot` holds the few quantities the observation, stages and rewards need.
+Every function takes ``xp`` (``jax.numpy`` or ``numpy``) so that one code path serves both, and
+reads its arrays along their last axis, so that the same code also serves a batch of envs with a
+leading env axis (the CPU MuJoCo batch of :mod:`locust_mjx.host_env`; under ``vmap`` there is
+none). :class:`Snapshot` holds the few quantities the observation, stages and rewards need.
 """
 
 from __future__ import annotations
@@ -81,9 +83,9 @@ def touch_pairs(frame: Frame) -> list[tuple[int, tuple[int, ...]]]:
 
 
 def pair_hits(geom, dist, frame: Frame, xp):
-    """(contacts, flags) booleans: contact i is a touch of flag j's pair (contact arrays of any
-    length, one env's or a whole batch's)."""
-    g0, g1 = geom[:, 0], geom[:, 1]
+    """(..., contacts, flags) booleans: contact i is a touch of flag j's pair (contact arrays of
+    any length, one env's or a whole batch's; ``geom`` may lack the leading axes of ``dist``)."""
+    g0, g1 = geom[..., 0], geom[..., 1]
     near = dist < CONTACT_DIST
     cols = []
     for a, b_set in touch_pairs(frame):
@@ -91,32 +93,35 @@ def pair_hits(geom, dist, frame: Frame, xp):
         for b in b_set:
             hit = hit | (((g0 == a) & (g1 == b)) | ((g0 == b) & (g1 == a)))
         cols.append(hit & near)
-    return xp.stack(cols, axis=1)
+    return xp.stack(cols, axis=-1)
 
 
 def touching(geom, dist, frame: Frame, xp):
-    """(flags,) 1.0 where each pair of :func:`touch_pairs` touches, from one env's contacts."""
-    return xp.any(pair_hits(geom, dist, frame, xp), axis=0).astype(xp.float32)
+    """(..., flags) 1.0 where each pair of :func:`touch_pairs` touches, from one env's contacts
+    (the last axis of ``dist``)."""
+    return xp.any(pair_hits(geom, dist, frame, xp), axis=-2).astype(xp.float32)
 
 
 def contact_hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
     """(contacts, 2) booleans: contact i is a hit of the torso (column 0) or of a link (column
     1) on the obstacle box. Any touch of an ``over`` obstacle is a hit; on a platform (``up``,
     ``down``: ``top_allowed``, a scalar or one flag per contact) only a touch of its side is, as
-    the top is ground to stand and land on. Feet never hit."""
-    g0, g1 = geom[:, 0], geom[:, 1]
+    the top is ground to stand and land on. Feet never hit. Leading axes of ``dist`` and
+    ``normal_z`` (envs, substeps) carry through; ``geom`` may lack them."""
+    g0, g1 = geom[..., 0], geom[..., 1]
     box = frame.obstacle_geom
     other = xp.where(g0 == box, g1, g0)
     counts = (((g0 == box) | (g1 == box)) & (dist < CONTACT_DIST)
               & (xp.logical_not(top_allowed) | (xp.abs(normal_z) < SIDE_NORMAL_Z)))
     legs = xp.isin(other, frame.leg_geoms)
-    return xp.stack([counts & (other == frame.torso_geom), counts & legs], axis=1)
+    return xp.stack([counts & (other == frame.torso_geom), counts & legs], axis=-1)
 
 
 def hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
-    """(2,) float flags of one env's contacts: the torso hit, a link hit (:func:`contact_hits`)."""
+    """(..., 2) float flags of one env's contacts (the last axis of ``dist``): the torso hit, a
+    link hit (:func:`contact_hits`)."""
     return xp.any(contact_hits(geom, dist, normal_z, top_allowed, frame, xp),
-                  axis=0).astype(xp.float32)
+                  axis=-2).astype(xp.float32)
 
 
 def snapshot_touching(qpos, qvel, touch, hit, frame: Frame) -> Snapshot:
@@ -124,38 +129,40 @@ def snapshot_touching(qpos, qvel, touch, hit, frame: Frame) -> Snapshot:
     of :func:`hits` (the largest over the step's physics substeps, so a graze is not missed)."""
     n_feet = len(frame.foot_geoms)
     return Snapshot(
-        pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
-        q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr], feet=touch[:n_feet],
-        torso_ground=touch[n_feet], torso_obstacle=touch[n_feet + 1], torso_hit=hit[0],
-        leg_hit=hit[1])
+        pos=qpos[..., 0:3], quat=qpos[..., 3:7], lin_vel=qvel[..., 0:3], ang_vel=qvel[..., 3:6],
+        q=qpos[..., frame.act_qadr], qd=qvel[..., frame.act_dadr], feet=touch[..., :n_feet],
+        torso_ground=touch[..., n_feet], torso_obstacle=touch[..., n_feet + 1],
+        torso_hit=hit[..., 0], leg_hit=hit[..., 1])
 
 
 def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:
     """The snapshot of an episode's first state: at rest on its feet, every foot touches and
     nothing else does (both back ends start from it, before any contact is computed)."""
-    zero = xp.float32(0)
-    return Snapshot(pos=qpos[0:3], quat=qpos[3:7], lin_vel=qvel[0:3], ang_vel=qvel[3:6],
-                    q=qpos[frame.act_qadr], qd=qvel[frame.act_dadr],
-                    feet=xp.ones(len(frame.foot_geoms), xp.float32),
+    batch = qpos.shape[:-1]
+    zero = xp.zeros(batch, xp.float32)
+    return Snapshot(pos=qpos[..., 0:3], quat=qpos[..., 3:7], lin_vel=qvel[..., 0:3],
+                    ang_vel=qvel[..., 3:6], q=qpos[..., frame.act_qadr],
+                    qd=qvel[..., frame.act_dadr],
+                    feet=xp.ones((*batch, len(frame.foot_geoms)), xp.float32),
                     torso_ground=zero, torso_obstacle=zero, torso_hit=zero, leg_hit=zero)
 
 
 def up_z(quat, xp):
     """z component of the torso's up vector (1 upright, -1 upside down)."""
-    return 1.0 - 2.0 * (quat[1] ** 2 + quat[2] ** 2)
+    return 1.0 - 2.0 * (quat[..., 1] ** 2 + quat[..., 2] ** 2)
 
 
 def roll_pitch_yaw(quat, xp):
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
     roll = xp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = xp.arcsin(xp.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = xp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return xp.stack([roll, pitch, yaw])
+    return xp.stack([roll, pitch, yaw], axis=-1)
 
 
 def actuator_power(qvel, actuator_force, frame: Frame, xp):
     """|torque x joint speed| per actuator (W)."""
-    return xp.abs(actuator_force * frame.gear * qvel[frame.act_dadr])
+    return xp.abs(actuator_force * frame.gear * qvel[..., frame.act_dadr])
 
 
 # --- stages ------------------------------------------------------------------------------------
@@ -166,8 +173,8 @@ STAGES = ("takeoff", "soaring", "landing")
 def next_stage(stage, snap: Snapshot, start_z, frame: Frame, xp):
     """Take-off until every foot has left the ground (and the torso has risen), soaring while
     nothing touches, landing from the first touch-down. Never goes back."""
-    touching = (xp.sum(snap.feet) + snap.torso_ground + snap.torso_obstacle) > 0
-    risen = snap.pos[2] - start_z > frame.home_z + LIFT
+    touching = (xp.sum(snap.feet, axis=-1) + snap.torso_ground + snap.torso_obstacle) > 0
+    risen = snap.pos[..., 2] - start_z > frame.home_z + LIFT
     stage = xp.where((stage == TAKEOFF) & ~touching & risen, SOARING, stage)
     return xp.where((stage == SOARING) & touching, LANDING, stage)
 
@@ -200,16 +207,18 @@ def slot_start(name: str) -> int:
 def to_heading(vec, quat, xp):
     """A world vector in the torso's heading frame: turned about z by minus the torso's yaw (x
     along the way the robot faces, on the ground plane; z stays up)."""
-    yaw = roll_pitch_yaw(quat, xp)[2]
+    yaw = roll_pitch_yaw(quat, xp)[..., 2]
     c, s = xp.cos(yaw), xp.sin(yaw)
-    return xp.stack([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
+    return xp.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1],
+                     vec[..., 2]], axis=-1)
 
 
 def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_pos, box_half,
                 stage, prev_action, xp, target_frame: str = "world"):
     """The observation; ``target_frame`` "heading" gives the target and obstacle vectors in the
     torso's heading frame (:func:`to_heading`) instead of the world frame."""
-    quat = snap.quat * xp.where(snap.quat[0] < 0, -1.0, 1.0)
+    batch = snap.pos.shape[:-1]
+    quat = snap.quat * xp.where(snap.quat[..., 0:1] < 0, -1.0, 1.0)
     target, box = target_pos - snap.pos, box_pos - snap.pos
     if target_frame == "heading":
         target, box = to_heading(target, quat, xp), to_heading(box, quat, xp)
@@ -217,9 +226,11 @@ def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_p
         "position": snap.pos - start_pos, "quat": quat, "lin_vel": snap.lin_vel,
         "ang_vel": snap.ang_vel, "joint_pos": snap.q - frame.q_home, "joint_vel": snap.qd,
         "target": target, "obstacle_pos": box,
-        "obstacle_size": box_half, "stage": (xp.arange(3) == stage).astype(xp.float32),
-        "prev_action": prev_action, "task_type": (xp.arange(4) == kind).astype(xp.float32),
+        "obstacle_size": box_half,
+        "stage": (xp.arange(3) == xp.asarray(stage)[..., None]).astype(xp.float32),
+        "prev_action": prev_action,
+        "task_type": (xp.arange(4) == xp.asarray(kind)[..., None]).astype(xp.float32),
         "feet": snap.feet,
     }
-    return xp.concatenate([xp.asarray(parts[name], dtype=xp.float32).reshape(size) * scale
-                           for name, size, scale in OBS_SLOTS])
+    return xp.concatenate([xp.asarray(parts[name], dtype=xp.float32).reshape((*batch, size))
+                           * scale for name, size, scale in OBS_SLOTS], axis=-1)

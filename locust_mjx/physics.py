@@ -98,4 +98,4 @@ def delayed(action, info: dict, xp):
     the action of the step before, held in ``info['pending']``, where the latency is 1."""
     if "physics" not in info:
         return action
-    return xp.where(info["physics"]["latency"] > 0, info["pending"], action)
+    return xp.where(xp.asarray(info["physics"]["latency"])[..., None] > 0, info["pending"], action)

@@ -1,6 +1,7 @@
 """The stage incentive mechanism (SIM): one small function per reward term.
 
-Each returns the *unweighted* term (penalties are negative); :func:`weighted_terms` multiplies by
+Each returns the *unweighted* term (penalties are negative), per env of a leading batch axis where
+there is one; :func:`weighted_terms` multiplies by
 :class:`~locust_mjx.config.RewardWeights` and gates by stage. ``sim=False`` (JCA*) zeroes the SIM
 terms (cooperation, posture, re-contraction) and keeps tracking and the terminal terms.
 """
@@ -12,7 +13,7 @@ from locust_mjx.features import LANDING, SOARING, TAKEOFF, Frame, Snapshot
 
 
 def horizontal_distance(pos, target_pos, xp):
-    return xp.sqrt(xp.sum((target_pos[:2] - pos[:2]) ** 2))
+    return xp.sqrt(xp.sum((target_pos[..., :2] - pos[..., :2]) ** 2, axis=-1))
 
 
 def track(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
@@ -22,19 +23,19 @@ def track(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
 
 def cooperation(snap: Snapshot, cfg: EnvConfig, xp):
     """(b) -(mean |forelimb rate| / fore scale - |femur rate| / hind scale)^2: limbs push together."""
-    fore = xp.mean(xp.abs(snap.qd[:8])) / cfg.fore_rate_scale
-    hind = xp.abs(snap.qd[8]) / cfg.hind_rate_scale
+    fore = xp.mean(xp.abs(snap.qd[..., :8]), axis=-1) / cfg.fore_rate_scale
+    hind = xp.abs(snap.qd[..., 8]) / cfg.hind_rate_scale
     return -((fore - hind) ** 2)
 
 
 def posture(snap: Snapshot, xp):
     """(c) -(roll rate^2 + pitch rate^2 + yaw rate^2) / 100, body rates in rad/s."""
-    return -xp.sum(snap.ang_vel**2) / 100.0
+    return -xp.sum(snap.ang_vel**2, axis=-1) / 100.0
 
 
 def recontract(snap: Snapshot, frame: Frame, xp):
     """(d) -(femur angle / full extension)^2: hind legs folded back in the air (0 = contracted)."""
-    return -((snap.q[8] / frame.femur_max) ** 2)
+    return -((snap.q[..., 8] / frame.femur_max) ** 2)
 
 
 def settle(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
@@ -56,7 +57,7 @@ def energy(step_energy, xp):
 
 
 def flight(snap: Snapshot, xp):
-    return -(xp.sum(snap.feet) == 0).astype(xp.float32)
+    return -(xp.sum(snap.feet, axis=-1) == 0).astype(xp.float32)
 
 
 def progress(prev_dist, dist, xp):
@@ -68,7 +69,7 @@ def weighted_terms(snap: Snapshot, stage, frame: Frame, cfg: EnvConfig, *, targe
     """Every term, weighted and gated by stage, keyed ``reward/<name>``."""
     w = cfg.weights
     dist = horizontal_distance(snap.pos, target_pos, xp)
-    high = (snap.pos[2] - start_z) > cfg.recontract_height
+    high = (snap.pos[..., 2] - start_z) > cfg.recontract_height
     in_air_or_after = (stage == SOARING) | (stage == LANDING)
     raw = {
         "track": (w.track, track(snap, target_pos, cfg, xp)),

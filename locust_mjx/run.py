@@ -98,11 +98,12 @@ def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
         if not config_path.is_file():
             raise FileNotFoundError(f"--resume {run_dir}: no {CONFIG_NAME} there (not a run dir)")
         saved = from_json(TrainConfig, json.loads(config_path.read_text()))
-        # the saved run's settings win; only the step budget, the progress bar, the time limit
-        # and the devices may change (checkpoints do not depend on the device count)
+        # the saved run's settings win; only the step budget, the progress bar, the time limit,
+        # the devices and the env threads may change (checkpoints depend on neither count)
         return run_dir, dataclasses.replace(saved, total_env_steps=max(
             saved.total_env_steps, cfg.total_env_steps), progress=cfg.progress, resume=run_dir,
-            time_limit_min=cfg.time_limit_min, devices=cfg.devices, distributed=cfg.distributed)
+            time_limit_min=cfg.time_limit_min, devices=cfg.devices, distributed=cfg.distributed,
+            threads=cfg.threads)
     if jax.process_count() > 1:
         # every host runs the same command: the run directory must be named, and only the
         # first host creates it (the others wait for its config.json)

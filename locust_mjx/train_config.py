@@ -11,7 +11,7 @@ from locust_mjx.agents.a2c import A2CConfig
 from locust_mjx.agents.ddpg import DDPGConfig
 from locust_mjx.agents.ppo import PPOConfig
 from locust_mjx.agents.sac import SACConfig
-from locust_mjx.config import TRAIN_PHYSICS, EnvConfig, walk_config
+from locust_mjx.config import CPU_IMPL, TRAIN_PHYSICS, EnvConfig, walk_config
 from locust_mjx.onpolicy import OnPolicyConfig
 from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
 from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
@@ -92,6 +92,9 @@ class TrainConfig:
     time_limit_min: float | None = None
     """stop after this many minutes of wall time (then evaluate, checkpoint and export as at
     the end); resume later with --resume"""
+    threads: int | None = None
+    """CPU threads that step the envs under env.impl 'mujoco' (None: every core this process
+    may use; the learner's JAX uses them too, between env steps)"""
 
     sweep: tuple[str, ...] = ()
     """train several variants side by side in one compiled program on one device, each a run
@@ -115,6 +118,15 @@ class TrainConfig:
                              "Warp Data, on one device (the first, where --devices is not "
                              "given); brax's PPO (algo ppo), --devices > 1 and --distributed "
                              "split the batch themselves: use env.impl='jax' for those")
+        if self.env.impl == CPU_IMPL and (self.algo in ("a2c", "ppo") or (self.devices or 1) > 1
+                                          or self.distributed or self.sweep):
+            raise ValueError("TrainConfig: env.impl='mujoco' steps the envs in CPU MuJoCo for the "
+                             "off-policy learners (sac, jca-star, ddpg) on one device; for algo "
+                             "a2c or ppo, --devices > 1, --distributed or --sweep pass "
+                             "--env.impl jax")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"TrainConfig.threads = {self.threads} must be >= 1 (or None: every "
+                             "core)")
         if self.devices is not None and self.devices < 1:
             raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
         if (self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0

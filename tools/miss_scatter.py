@@ -94,7 +94,7 @@ def ridge_r2(fit, test, distances, lam: float) -> np.ndarray:
 def _yaw(states) -> np.ndarray:
     """The initial yaw (rad) of each start, from its observed quaternion."""
     start = F.slot_start("quat")
-    return F.roll_pitch_yaw(states[:, start:start + 4].T, np)[2]
+    return F.roll_pitch_yaw(states[:, start:start + 4], np)[:, 2]
 
 
 def _turns(per_task, tasks):

@@ -1,0 +1,168 @@
+"""The off-policy training loop with the envs in CPU MuJoCo (``EnvConfig.impl='mujoco'``).
+
+The loop of :class:`locust_mjx.training.Trainer`, with the env step taken out of JAX: per
+vectorised step, one jitted call draws the actions, the batch of envs steps on the host
+(:class:`locust_mjx.host_env.HostBatchEnv`, threads over CPU MuJoCo), and one jitted,
+buffer-donating call puts the transitions into the replay (with the observation normaliser and
+the n-step window) and makes K gradient steps. The replay stays where JAX keeps its arrays (host
+memory on a CPU). The random keys are split as the Trainer splits them, so that the learner
+sees its batches and draws its actions as it would in the MJX loop; the carry is the Trainer's
+:class:`~locust_mjx.training.Carry` with a :class:`~locust_mjx.host_env.HostState` as its env
+state, so checkpoints, exact resume, warm starts and the learner snapshot work as there.
+
+:class:`HostRun` is :class:`locust_mjx.run.Run` with this loop, and with its in-training
+evaluation in CPU MuJoCo too (:func:`locust_mjx.host_env.episode_ends`), as eval.py measures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from locust_mjx.agents.common import policy_state
+from locust_mjx.agents.ddpg import DDPG
+from locust_mjx.agents.sac import SAC
+from locust_mjx.config import PhysicsRanges
+from locust_mjx.host_env import HostBatchEnv, HostState, episode_ends
+from locust_mjx.replay import NStepWindow, ReplayBuffer, Transition
+from locust_mjx.run import Run
+from locust_mjx.training import Carry, LoopBase, LoopConfig, summarize
+
+STAT_METRICS = ("distance", "flipped", "settled")  # per-episode ends in the epoch's summary
+
+
+class HostTrainer(LoopBase):
+    """``init`` / ``prefill`` / ``prefill_policy`` / ``epoch`` of the Trainer, over host envs."""
+
+    def __init__(self, env: HostBatchEnv, agent, loop: LoopConfig):
+        if env.num_envs != loop.num_envs:
+            raise ValueError(f"HostTrainer: the env has {env.num_envs} envs, loop.num_envs is "
+                             f"{loop.num_envs}")
+        self.env, self.sac, self.loop = env, agent, loop
+        self._learner_init = jax.jit(self._learner_init_fn)
+        self._act = jax.jit(self._act_fn, static_argnames="uniform")
+        self._store = jax.jit(self._store_fn, donate_argnums=0)
+        self._store_learn = jax.jit(self._store_learn_fn, donate_argnums=0)
+
+    # --- the JAX side: everything of the carry but the env state ----------------------------
+    def _learner_init_fn(self, key, obs0) -> Carry:
+        k_sac, _, k_run = jax.random.split(key, 3)  # the middle key resets the envs (init)
+        example = Transition(obs=obs0, action=jnp.zeros(self.sac.net.action_size),
+                             reward=jnp.float32(0), next_obs=obs0, terminated=jnp.float32(0),
+                             truncated=jnp.float32(0))
+        window = None
+        if self.loop.n_step > 1:
+            envs = jax.tree.map(lambda x: jnp.zeros((self.loop.num_envs, *jnp.shape(x)),
+                                                    jnp.asarray(x).dtype), example)
+            window = NStepWindow.create(self.loop.n_step, envs)
+            example = example.replace(discount=jnp.float32(0))
+        return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
+                     None, k_run, jnp.int32(0), window)
+
+    def _act_fn(self, sac_state, key, obs, uniform: bool):
+        key, k_act = jax.random.split(key)
+        if uniform:
+            return key, jax.random.uniform(k_act, (obs.shape[0], self.sac.net.action_size),
+                                           minval=-1.0, maxval=1.0)
+        return key, self.sac.act(sac_state, obs, k_act)
+
+    def _store_fn(self, learner: Carry, tr: Transition) -> Carry:
+        sac = learner.sac
+        if self.sac.cfg.normalize_obs:
+            sac = sac.replace(normalizer=sac.normalizer.update(tr.obs))
+        window, valid = learner.nstep, None
+        if window is not None:  # the n-step transitions that start n - 1 steps back
+            window, tr, valid = window.push(tr, self.sac.cfg.discount)
+        return learner.replace(sac=sac, buffer=learner.buffer.insert(tr, valid), nstep=window,
+                               env_steps=learner.env_steps + self.loop.num_envs)
+
+    def _store_learn_fn(self, learner: Carry, tr: Transition):
+        learner = self._store_fn(learner, tr)
+        buffer, batch_size = learner.buffer, self.sac.cfg.batch_size
+
+        def body(state, key):
+            k_batch, k_update = jax.random.split(key)
+            return self.sac.update(state, buffer.sample(k_batch, batch_size), k_update)
+
+        key, *keys = jax.random.split(learner.key, self.loop.updates_per_step + 1)
+        state, losses = jax.lax.scan(body, learner.sac, jnp.stack(keys))
+        return learner.replace(sac=state, key=key), jax.tree.map(jnp.mean, losses)
+
+    # --- one vectorised step: actions (JAX), envs (host), replay and learning (JAX) ----------
+    def _collect(self, carry: Carry, uniform: bool, learn: bool):
+        state: HostState = carry.env_state
+        key, action = self._act(carry.sac, carry.key, state.obs, uniform=uniform)
+        nstate = self.env.step(state, np.asarray(action))
+        trunc = nstate.truncation
+        tr = Transition(obs=state.obs, action=action, reward=nstate.reward.astype(np.float32),
+                        next_obs=nstate.last_obs, terminated=nstate.done * (1.0 - trunc),
+                        truncated=trunc)
+        learner = carry.replace(env_state=None, key=key)
+        if learn:
+            learner, losses = self._store_learn(learner, tr)
+        else:
+            learner, losses = self._store(learner, tr), None
+        stats = {"done": nstate.done, "return": nstate.episode_return, "reward": nstate.reward,
+                 **{k: nstate.metrics[k] for k in STAT_METRICS if k in nstate.metrics}}
+        return learner.replace(env_state=nstate), stats, losses
+
+    # --- what Run calls ----------------------------------------------------------------------
+    def init(self, key) -> Carry:
+        """As Trainer.init: the agent, an empty replay and a reset of every env."""
+        _, k_env, _ = jax.random.split(key, 3)
+        env_state = self.env.reset(jax.random.split(k_env, self.loop.num_envs))
+        return self._learner_init(key, jnp.asarray(env_state.obs[0])).replace(env_state=env_state)
+
+    def prefill(self, carry: Carry, uniform: bool = True) -> Carry:
+        carry = carry.replace(env_state=self.env.load(carry.env_state))
+        for _ in range(self.loop.prefill_steps):
+            carry = self._collect(carry, uniform, learn=False)[0]
+        return carry
+
+    def prefill_policy(self, carry: Carry) -> Carry:
+        """A warm-started run refills its empty replay with the policy it continues."""
+        return self.prefill(carry, uniform=False)
+
+    def epoch(self, carry: Carry):
+        carry = carry.replace(env_state=self.env.load(carry.env_state))
+        stats, losses = [], []
+        for _ in range(self.loop.steps_per_epoch):
+            carry, s, loss = self._collect(carry, uniform=False, learn=True)
+            stats.append(s)
+            losses.append(loss)
+        stack = lambda rows: jax.tree.map(lambda *x: np.stack(x), *rows)  # noqa: E731
+        return carry, summarize(stack(stats), stack(jax.device_get(losses)))
+
+    def from_saved(self, carry: Carry) -> Carry:
+        return carry.replace(env_state=self.env.load(carry.env_state))
+
+
+class HostRun(Run):
+    """A training run (sac, jca-star or ddpg) whose envs step in CPU MuJoCo, and whose
+    in-training evaluations do too."""
+
+    def make_agent(self):
+        return DDPG(self.net, self.cfg.ddpg) if self.cfg.algo == "ddpg" else SAC(self.net, self.cfg.sac)
+
+    def make_trainer(self, devices):
+        cfg = self.cfg
+        return HostTrainer(HostBatchEnv(cfg.env, cfg.loop.num_envs, cfg.threads), self.sac,
+                           cfg.loop)
+
+    def __init__(self, cfg, preset: str = "custom"):
+        super().__init__(cfg, preset)
+        cfg = self.cfg
+        # Run.evaluate's episodes, here in CPU MuJoCo: the model as compiled, as Run evaluates
+        env = HostBatchEnv(dataclasses.replace(cfg.env, physics=PhysicsRanges()),
+                           len(cfg.eval_tasks) * cfg.eval_seeds, cfg.threads)
+        greedy = jax.jit(lambda state, obs: self.sac.act(state, obs, None, deterministic=True))
+
+        def evaluate(state, key):
+            state = policy_state(state)
+            return episode_ends(env, lambda obs: greedy(state, obs), self.eval_tasks, key,
+                                cfg.env.episode_steps())
+
+        self._evaluate = evaluate
