@@ -66,7 +66,10 @@ class CheckpointError(ValueError):
 class Checkpointer:
     def __init__(self, directory: Path, max_to_keep: int = 3):
         options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=True)
-        self.manager = ocp.CheckpointManager(Path(directory).resolve(), options=options)
+        # the one item's handler named up front: reading a step's metadata (its format) before
+        # any restore would otherwise warn that orbax cannot read the item
+        self.manager = ocp.CheckpointManager(Path(directory).resolve(), options=options,
+                                             item_handlers=ocp.StandardCheckpointHandler())
 
     def save(self, step: int, carry) -> None:
         leaves = jax.tree.leaves(carry)

@@ -113,6 +113,9 @@ class FixedTask:
                     obstacle_x=jnp.float32(self.obstacle_x), lateral=jnp.float32(self.lateral))
 
 
+LATERAL_FOLD = 5  # sample_task's fold-in number for the sideways offset
+
+
 def sample_task(key: jax.Array, ranges: TaskRanges) -> Task:
     """A random task within ``ranges``, with the obstacle kept between robot and target."""
     k_type, k_dist, k_h, k_d, k_x = jax.random.split(key, 5)
@@ -131,10 +134,12 @@ def sample_task(key: jax.Array, ranges: TaskRanges) -> Task:
     edge = jnp.clip(ranges.obstacle_x[0] + u * (ranges.obstacle_x[1] - ranges.obstacle_x[0]),
                     ROBOT_FRONT, distance - CLEARANCE)
     obstacle_x = jnp.where(kind == TASK_TYPES.index("up"), edge, centre)
-    # a key of its own, so that the other fields are drawn as before the sideways offset existed
-    # (fold_in(key, i) can equal a split key of index i: if the split above grows past 5 keys,
-    # fold in a larger number)
-    lateral = jax.random.uniform(jax.random.fold_in(key, 5), (), minval=ranges.lateral[0],
-                                 maxval=ranges.lateral[1])
+    # The sideways offset from a key of its own, not a sixth split key: the other fields are
+    # drawn from the 5-way split as before the offset existed, so that the runs trained since
+    # keep their tasks and numbers (a kept random-draw scheme, not a format to version).
+    # fold_in(key, i) can equal a split key of index i: if the split above grows past 5 keys,
+    # raise LATERAL_FOLD past it.
+    lateral = jax.random.uniform(jax.random.fold_in(key, LATERAL_FOLD), (),
+                                 minval=ranges.lateral[0], maxval=ranges.lateral[1])
     return Task(kind=kind, distance=distance, height=height, depth=depth, obstacle_x=obstacle_x,
                 lateral=lateral)

@@ -124,3 +124,15 @@ def test_a_checkpoint_of_a_newer_format_names_the_fix(tmp_path):
     manager.close()
     with pytest.raises(CheckpointError, match="newer than this locust-mjx reads"):
         Checkpointer(tmp_path / "c").restore_newest_complete({"a": jnp.zeros(2)})
+
+
+def test_every_env_state_holds_hold_left_as_format_1_needs():
+    """One state layout for runs with and without a hold: ``hold_left`` is 0 throughout without."""
+    from locust_mjx.config import EnvConfig
+    from locust_mjx.cpu_env import CpuLocustEnv
+
+    twin = CpuLocustEnv(EnvConfig())
+    twin.reset(jax.random.PRNGKey(0))
+    for _ in range(2):
+        assert int(twin.info["hold_left"]) == 0
+        twin.step(np.zeros(9))
