@@ -29,7 +29,7 @@ POS_TOL = 2e-4  # m
 QUAT_TOL = 2e-3
 LANDING_RGB = (30, 150, 70)
 PATH_RGB = (90, 90, 90)
-MISS_RGB = (200, 40, 40)
+SUCCESS_RGB = (200, 40, 40)  # the target's colour
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,8 @@ def unit_mesh(name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def geom_parts(kind: int, size) -> list[tuple[str, tuple, tuple]]:
     """(unit mesh, scale, offset in the geom's frame) of the pieces that draw a geom; none for
-    the types not drawn (the plane is the floor, drawn as a grid; no mesh is in the model)."""
+    a plane (the floor, drawn once as a grid) and for the mesh, height-field and SDF types,
+    which the model has none of."""
     G = mujoco.mjtGeom
     size = tuple(float(s) for s in size)
     r, centre = size[0], (0.0, 0.0, 0.0)
@@ -121,6 +122,7 @@ def geom_rgba(model: mujoco.MjModel, g: int) -> np.ndarray:
 
 
 def drawn_geoms(model: mujoco.MjModel, body: int) -> list[int]:
+    """A body's geoms that MuJoCo's viewer shows by default."""
     return [g for g in range(model.ngeom) if model.geom_bodyid[g] == body
             and model.geom_group[g] in VISIBLE_GROUPS and geom_rgba(model, g)[3] > 0]
 
@@ -202,7 +204,7 @@ def add_markers(sc, prefix: str, ep: Episode, motion: Motion, shift) -> None:
     landing = np.array([m.landing_x, m.landing_y, 0.0]) + shift
     landing[2] = surface_z(ep.layout, m.landing_x, m.landing_y) + lift
     sc.add_line_segments(f"{prefix}/success", circle(target, SUCCESS_ERROR * ep.task.distance),
-                         colors=MISS_RGB, thickness=1.5, thickness_units="screen")
+                         colors=SUCCESS_RGB, thickness=1.5, thickness_units="screen")
     sc.add_line_segments(f"{prefix}/landing", circle(landing, 0.008, 24), colors=LANDING_RGB,
                          thickness=3.0, thickness_units="screen")
     sc.add_line_segments(f"{prefix}/miss", np.array([[landing, target]]), colors=LANDING_RGB,

@@ -74,12 +74,15 @@ def task_text(ep: Episode) -> str:
     return " ".join(parts)
 
 
+def failures(ep: Episode) -> list[str]:
+    m = ep.metrics
+    return [name for name, on in (("flip", m.flipped), ("torso hit", m.torso_hit),
+                                  ("leg hit", m.leg_hit), ("diverged", m.diverged)) if on]
+
+
 def outcome_text(ep: Episode) -> str:
     """Landing error and what went wrong, as the chooser shows it."""
-    m = ep.metrics
-    flags = [name for name, on in (("flip", m.flipped), ("torso hit", m.torso_hit),
-                                   ("leg hit", m.leg_hit), ("diverged", m.diverged)) if on]
-    return ", ".join([f"{m.error_cm:.1f} cm", *flags])
+    return ", ".join([f"{ep.metrics.error_cm:.1f} cm", *failures(ep)])
 
 
 def lane_info(name: str, ep: Episode) -> str:
@@ -87,7 +90,7 @@ def lane_info(name: str, ep: Episode) -> str:
     verdict = "success" if m.success else "no success"
     return (f"{name}: landed {m.error_cm:.2f} cm from the target ({m.error_pct:.1f}%), "
             f"peak {100 * m.peak_height:.1f} cm, flight {m.flight_s:.2f} s, {verdict}; "
-            f"{outcome_text(ep).partition(', ')[2] or 'no flip or hit'}")
+            f"{', '.join(failures(ep)) or 'no flip or hit'}")
 
 
 def entry(lanes: list[tuple[str, Episode]], data: str) -> dict:
@@ -163,7 +166,7 @@ def play(rec, robots) -> None:
     sampled (one clock for every lane: their episodes may end at different times)."""
     frames = [{round(float(t), 6): i for i, t in enumerate(m.t) if i > 0} for m, *_ in robots]
     times = sorted({t for f in frames for t in f})
-    now = round(float(min(m.t[0] for m, *_ in robots)), 6)
+    now = 0.0  # the replay's clock is the episode's; the scene as built shows the first sample
     for t in times:
         rec.insert_sleep(t - now)
         now = t
@@ -201,7 +204,8 @@ def write_html(path: Path, run: Run, other: Run | None = None) -> int:
     model = scene.load_model()
     entries = []
     for lanes in pair_episodes(run, other):
-        # a server of its own: one reused would replay its last scene's removals in the next
+        # a server of its own: a reused one starts each recording with the last scene's
+        # removals, and viser's player then held the robot at its final pose throughout
         with quiet_server() as server:
             html = record(server, model, lanes)
         # every episode's page carries the same viewer: the file keeps one
