@@ -11,7 +11,7 @@ from locust_mjx.agents.a2c import A2CConfig
 from locust_mjx.agents.ddpg import DDPGConfig
 from locust_mjx.agents.ppo import PPOConfig
 from locust_mjx.agents.sac import SACConfig
-from locust_mjx.config import CPU_IMPL, TRAIN_PHYSICS, EnvConfig, walk_config
+from locust_mjx.config import AUTO_IMPL, CPU_IMPL, TRAIN_PHYSICS, EnvConfig, walk_config
 from locust_mjx.onpolicy import OnPolicyConfig
 from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
 from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
@@ -170,13 +170,19 @@ SMOKE = TrainConfig(
                     replay_capacity=10_000), sac=SACConfig(batch_size=64),
     ddpg=DDPGConfig(batch_size=64),
     ppo=PPOConfig(unroll_length=8, batch_size=8, num_minibatches=4, num_evals=4))
+# The cpu presets step their envs in CPU MuJoCo on a machine without an accelerator (env.impl
+# 'auto'; MJX elsewhere), sized for a laptop: 64 envs keep every core's thread busy and spread
+# the learner's cost, 2 gradient steps of 256 per vectorised step (a replay ratio of 8, the
+# earlier 32-env preset's 16) leave the learner about half of a 2-core machine
+# (docs/performance.md, "Training on CPU MuJoCo"), and 2 M env steps take some 15 minutes there.
+CPU_ENV = dataclasses.replace(JUMP, impl=AUTO_IMPL)
 CPU = TrainConfig(
-    total_env_steps=400_000, env=JUMP, eval_every=20, checkpoint_every=20, actor_hidden=(128, 128),
-    critic_hidden=(128, 128),
-    loop=LoopConfig(num_envs=32, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
-                    replay_capacity=300_000), sac=SACConfig(batch_size=256),
+    total_env_steps=2_000_000, env=CPU_ENV, eval_every=20, checkpoint_every=20,
+    actor_hidden=(128, 128), critic_hidden=(128, 128),
+    loop=LoopConfig(num_envs=64, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
+                    replay_capacity=500_000), sac=SACConfig(batch_size=256),
     # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
-    onpolicy=OnPolicyConfig(num_envs=32), ppo=PPOConfig(num_envs=32, batch_size=32))
+    onpolicy=OnPolicyConfig(num_envs=64), ppo=PPOConfig(num_envs=64, batch_size=64))
 GPU = TrainConfig(
     # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
     total_env_steps=50_000_000, env=JUMP, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
@@ -214,11 +220,13 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
         SMOKE, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
-    "cpu": ("32 envs, a laptop-sized run", CPU),
+    "cpu": ("64 envs, a laptop-sized run; CPU MuJoCo on a machine without an accelerator", CPU),
     "cpu-over": ("cpu, jump-over tasks only", dataclasses.replace(
-        CPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
+        CPU, env=dataclasses.replace(_jump(("over",)), impl=AUTO_IMPL),
+        eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "cpu-walk": ("cpu, the walking task", dataclasses.replace(
-        CPU, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
+        CPU, env=walk_config(physics=TRAIN_PHYSICS, impl=AUTO_IMPL),
+        eval_tasks=(FixedTask("flat", 0.5),))),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
              "actor for evaluation and export, batch 16384 and 16 updates per step, 8 minutes; "

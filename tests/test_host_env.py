@@ -74,6 +74,12 @@ def test_the_batch_steps_each_env_as_the_twin_bit_for_bit():
     twins = [CpuLocustEnv(cfg) for _ in range(n)]
     obs = np.stack([tw.reset(k, t.to_task()) for tw, k, t in zip(twins, keys, TASKS, strict=True)])
     np.testing.assert_array_equal(state.obs, obs)
+    box = scene.obstacle_geom_id(env.readout.model)
+    for i, model in enumerate(env.physics.models):  # each env's own obstacle and physics draw
+        np.testing.assert_array_equal(model.geom_size[box], twins[i].model.geom_size[box])
+        for name in env.physics.nominal.fields({k: 1.0 for k in state.info["physics"]}):
+            np.testing.assert_array_equal(getattr(model, name), getattr(twins[i].model, name))
+    assert episode.platform_top_allowed(state.info["task"].kind).shape == (n,)
     rng = np.random.default_rng(0)
     hit = 0.0
     for _ in range(60):
@@ -154,20 +160,6 @@ def test_a_terminated_env_restarts_as_the_twin_resets_from_the_wrappers_key():
             np.testing.assert_array_equal(state.info["rng"][i], twin.info["rng"])
             np.testing.assert_array_equal(env.physics.qpos(state.physics)[i], twin.data.qpos)
     assert np.all(state.steps == 1)
-    env.close()
-
-
-def test_a_batch_env_takes_its_obstacle_and_physics_draw_into_its_own_model():
-    cfg = EnvConfig(physics=TRAIN_PHYSICS)
-    env = HostBatchEnv(cfg, 2, threads=1)
-    state = env.reset(jax.random.split(jax.random.PRNGKey(2), 2))
-    box = scene.obstacle_geom_id(env.readout.model)
-    for i, model in enumerate(env.physics.models):
-        np.testing.assert_allclose(model.geom_size[box], state.info["box_half"][i])
-        draw = {k: float(v[i]) for k, v in state.info["physics"].items()}
-        for name, value in env.physics.nominal.fields(draw).items():
-            np.testing.assert_array_equal(getattr(model, name), value)
-    assert episode.platform_top_allowed(state.info["task"].kind).shape == (2,)
     env.close()
 
 

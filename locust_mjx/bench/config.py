@@ -9,12 +9,14 @@ from typing import Literal
 from locust_mjx.constants import MJX_IMPLS
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
-                  "xla_flags", "backend", "backend_train"]
+                  "xla_flags", "backend", "backend_train", "host_train"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
-                                 "sac_variants", "xla_flags", "backend", "backend_train")
-# sac_variants and xla_flags compile a training epoch per variant, and the backend sections' Warp
-# needs an NVIDIA GPU and warp-lang: asked for by name only
-DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-4]
+                                 "sac_variants", "xla_flags", "backend", "backend_train",
+                                 "host_train")
+# sac_variants and xla_flags compile a training epoch per variant, the backend sections' Warp
+# needs an NVIDIA GPU and warp-lang, and host_train trains in a child process per back end and
+# core count: asked for by name only
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-5]
 IMPLS = MJX_IMPLS
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bf16", "num_envs=8192"]
@@ -83,7 +85,9 @@ class BenchConfig:
     a time; only when named), xla_flags (our SAC under XLA flags, a child process each; only
     when named), backend (MJX's JAX and Warp implementations: physics speed and accuracy; only
     when named), backend_train (the env's control steps and our SAC's epoch under each of
-    --backend-impls, at the --sac preset's size; only when named)"""
+    --backend-impls, at the --sac preset's size; only when named), host_train (our SAC's training
+    with the envs in CPU MuJoCo against MJX, on the CPU, at each of --host-cores; only when
+    named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -123,6 +127,15 @@ class BenchConfig:
     """backend section: the batch each implementation is timed at"""
     backend_steps: int = 200
     """backend section: physics steps per timed call (from the push of the scripted jump on)"""
+    host_impls: list[str] = field(default_factory=lambda: ["jax", "mujoco"])
+    """host_train section: back ends to train with (jax: MJX; mujoco: CPU MuJoCo in threads)"""
+    host_cores: list[int] | None = None
+    """host_train section: core counts to measure at, each row in a child process pinned to that
+    many cores (the env threads and XLA alike); None: 2, and --threads (every core where unset)"""
+    host_preset: str = "cpu"
+    """host_train section: the train.py preset it trains (the --sac.* overrides apply to it)"""
+    host_collect_seconds: float = 3.0
+    """host_train section: how long to time CPU MuJoCo's collection alone (no learning)"""
     sac: SacBench = field(default_factory=SacBench)
     sb3: Sb3Bench = field(default_factory=Sb3Bench)
     compile_cache: bool = False

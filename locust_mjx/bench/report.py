@@ -36,7 +36,14 @@ def ratios(result: dict) -> dict:
             _get(result, "cpu", "rollout_one_thread", "physics_steps_per_s")),
         "sac_vs_brax_sac": _ratio(ours, _get(result, "brax_sac", "env_steps_per_s")),
         "sac_vs_sb3_sac": _ratio(ours, _get(result, "sb3_sac", "env_steps_per_s")),
+        "host_train_vs_mjx": _host_vs_mjx(result),
     }
+
+
+def _host_vs_mjx(result: dict):
+    """CPU MuJoCo's training env steps/s over MJX's, at the most cores both ran at."""
+    rows = [r for r in result.get("host_train", []) if r.get("train_speed_vs_mjx") is not None]
+    return max(rows, key=lambda r: r["cores"])["train_speed_vs_mjx"] if rows else None
 
 
 def compile_summary(result: dict) -> dict:
@@ -112,6 +119,18 @@ def print_backend_train(result: dict) -> None:
                    f"{r['step_compile_s']:>8.1f} {r['epoch_compile_s']:>9.1f}"))
 
 
+def print_host_train(result: dict) -> None:
+    if not result.get("host_train"):
+        return
+    rows = [dict(r, name=f"{r['impl']}, {r['cores']} cores") for r in result["host_train"]]
+    _print_variants(
+        rows, "name", "training back end", 20,
+        f"{'envs':>6} {'env steps/s':>12} {'grad steps/s':>12} {'x MJX':>7} {'collection/s':>12}",
+        lambda r: (f"{r['envs']:>6} {r['env_steps_per_s']:>12,.0f} {r['grad_steps_per_s']:>12,.1f} "
+                   f"{_fmt(r.get('train_speed_vs_mjx'), '.2f'):>7} "
+                   f"{_fmt(r.get('collect_env_steps_per_s')):>12}"))
+
+
 def print_sac_variants(result: dict, section: str = "sac_variants",
                        title: str = "SAC variant") -> None:
     if not result.get(section):
@@ -150,6 +169,7 @@ def print_report(result: dict) -> None:
     print_solver(result)
     print_backend(result)
     print_backend_train(result)
+    print_host_train(result)
     print_sac_variants(result)
     print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)
