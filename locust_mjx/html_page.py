@@ -46,12 +46,12 @@ PANEL_JS = """(function () {
 })();"""
 
 PANEL_CSS = """#locust-panel { position: fixed; top: 0.75em; right: 0.75em; z-index: 10;
-  max-width: 30em; padding: 0.5em 0.7em; background: rgba(255, 255, 255, 0.92);
+  max-width: 32em; padding: 0.5em 0.7em; background: rgba(255, 255, 255, 0.92);
   border: 1px solid #ccc; border-radius: 4px; font: 13px/1.35 system-ui, sans-serif;
   color: #222; }
 #locust-panel select { max-width: 100%; font: inherit; margin: 0.3em 0; }
 #locust-panel .title { font-weight: 600; }
-#locust-info div { white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }"""
+#locust-info div { margin-top: 0.15em; }"""
 
 
 class PageError(RuntimeError):

@@ -154,7 +154,9 @@ def record(server, model, lanes: list[tuple[str, Episode]]) -> str:
         hs.add_markers(sc, prefix, ep, motion, shift)
         handles = hs.add_robot(sc, f"{prefix}/robot", model, motion)
         if len(lanes) > 1:
-            sc.add_label(f"{prefix}/name", name, position=tuple(shift + (0.0, 0.0, 0.12)))
+            # behind the start, above the robot's crouch
+            sc.add_label(f"{prefix}/name", name, position=tuple(
+                shift + (-0.12, 0.0, float(ep.layout.start_z) + 0.1)))
         sent = {b: (motion.pos[0, b], motion.quat[0, b]) for b in handles}
         robots.append((motion, handles, sent))
     play(rec, robots)

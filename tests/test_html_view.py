@@ -14,6 +14,7 @@ import json
 import os
 import select
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -58,7 +59,7 @@ class Browser:
              "--enable-unsafe-swiftshader", "--remote-debugging-pipe", "--window-size=900,600")
 
     def __init__(self):
-        self.profile = tempfile.TemporaryDirectory()
+        self.profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
         child_in, self.to_child = os.pipe()
         self.from_child, child_out = os.pipe()
         # a fresh Python moves the pipe's ends to 3 and 4, where --remote-debugging-pipe wants
@@ -68,7 +69,8 @@ class Browser:
             [sys.executable, "-c", MOVE_FDS_AND_EXEC, str(child_in), str(child_out), CHROMIUM,
              *self.FLAGS, f"--user-data-dir={self.profile.name}", "about:blank"],
             pass_fds=(child_in, child_out), stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)  # a group of its own: close() ends its helpers with it
         os.close(child_in)
         os.close(child_out)
         self.buffer, self.next_id, self.session, self.requests = b"", 0, None, []
@@ -128,7 +130,7 @@ class Browser:
         return iio.imread(io.BytesIO(png))[..., :3].astype(int)
 
     def close(self) -> None:
-        self.proc.kill()
+        os.killpg(self.proc.pid, signal.SIGKILL)  # Chromium and the helpers it started
         self.proc.wait()
         self.profile.cleanup()
 
