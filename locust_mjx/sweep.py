@@ -130,6 +130,14 @@ def variant_name(i: int, overrides: dict) -> str:
     return re.sub(r"[^A-Za-z0-9_.=,+-]", "", f"{i:02d}-{text}" if text else f"{i:02d}")[:120]
 
 
+def joint_epoch(trainers):
+    """One jitted, carry-donating call that runs the epoch of each trainer on its own carry:
+    ``(carry_1, ..., carry_n) -> ((carry_1, metrics_1), ..., (carry_n, metrics_n))``. Each
+    epoch is a separate computation of the one program, with its own keys and shapes."""
+    return jax.jit(lambda carries: tuple(t._epoch(c) for t, c in zip(trainers, carries, strict=True)),
+                   donate_argnums=0)
+
+
 def is_sweep(cfg: TrainConfig) -> bool:
     """A new sweep, or the resume of one (its directory holds ``sweep.json``)."""
     return bool(cfg.sweep) or (cfg.resume is not None and (Path(cfg.resume) / SWEEP_NAME).is_file())
@@ -188,13 +196,10 @@ class Sweep:
         return root, named
 
     def epoch_of(self, active: tuple[int, ...]):
-        """One jitted call that steps the epoch of each active variant (compiled once per set of
-        active variants: they differ only where variants end at different epochs)."""
+        """The joint epoch of the active variants (compiled once per set of them: the set
+        changes only where variants end at different epochs)."""
         if active not in self._epochs:
-            trainers = [self.runs[i].trainer for i in active]
-            self._epochs[active] = jax.jit(
-                lambda carries: tuple(t._epoch(c) for t, c in zip(trainers, carries, strict=True)),
-                donate_argnums=0)
+            self._epochs[active] = joint_epoch([self.runs[i].trainer for i in active])
         return self._epochs[active]
 
     def train(self) -> Path:

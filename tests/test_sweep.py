@@ -1,5 +1,5 @@
-"""--sweep: the variants it describes, the errors it names, and that variant k of a sweep trains
-exactly as the same config run alone."""
+"""--sweep: the variants it describes, the errors it names, that a variant of the joint epoch
+trains exactly as alone, and a sweep's run directories and resume."""
 
 import dataclasses
 import json
@@ -7,11 +7,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from locust_mjx.run import Run
-from locust_mjx.sweep import TABLE_NAME, Sweep, apply, parse_items, split_values
+from locust_mjx.agents.sac import SAC, SACConfig
+from locust_mjx.networks import NetworkConfig
+from locust_mjx.probes import Bandit
+from locust_mjx.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, split_values
 from locust_mjx.train_config import SMOKE
+from locust_mjx.training import LoopConfig, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,38 +59,51 @@ def test_train_py_names_a_bad_sweep_in_one_line(tmp_path):
     assert not (tmp_path / "s").exists()  # nothing written before every variant is checked
 
 
+def test_a_trainer_in_a_joint_epoch_trains_as_it_would_alone():
+    # the second differs in its shapes (batch, n-step window, width), not only its key
+    env = Bandit()
+    trainers = [Trainer(env, 1, SAC(NetworkConfig(1, 1, hidden, hidden), SACConfig(batch_size=b)),
+                        LoopConfig(num_envs=4, steps_per_epoch=5, prefill_steps=4,
+                                   replay_capacity=256, n_step=n))
+                for hidden, b, n in (((8,), 16, 1), ((16,), 8, 2))]
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    starts = [t.prefill(t.init(k)) for t, k in zip(trainers, keys, strict=True)]
+    joint = joint_epoch(trainers)(tuple(jax.tree.map(jnp.copy, c) for c in starts))
+    for t, start, (carry, metrics) in zip(trainers, starts, joint, strict=True):
+        alone, alone_metrics = t.epoch(start)
+        for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(carry), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        assert jax.tree.map(float, alone_metrics) == jax.tree.map(float, metrics)
+
+
 def tiny(epochs: int, **kw):
     steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + epochs * SMOKE.loop.steps_per_epoch)
     return dataclasses.replace(SMOKE, total_env_steps=steps, checkpoint_every=1, progress=False,
                                **kw)
 
 
+def rows(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
 @pytest.mark.timeout(900)
-def test_a_variant_trains_as_it_would_alone(tmp_path):
-    # the second variant differs in its shapes (batch, n-step window), not only its seed
-    variants = tmp_path / "variants.json"
-    variants.write_text(json.dumps([{"seed": 0}, {"seed": 1, "sac.batch_size": 32,
-                                                  "loop.n_step": 2}]))
-    sweep = Sweep(tiny(2, run_dir=tmp_path / "sweep", sweep=(str(variants),)))
+def test_a_sweep_writes_a_run_per_variant_and_resumes_them_all(tmp_path):
+    sweep = Sweep(tiny(1, run_dir=tmp_path / "sweep", sweep=("seed=0,1",)))
     root = sweep.train()
     names = sorted(p.name for p in root.iterdir() if p.is_dir())
-    assert names == ["00-seed=0", "01-seed=1-sac.batch_size=32-loop.n_step=2"]
-    saved = json.loads((root / "sweep.json").read_text())["variants"]
-    assert saved == {names[0]: {"seed": 0}, names[1]: {"seed": 1, "sac.batch_size": 32,
-                                                       "loop.n_step": 2}}
-    alone = Run(tiny(2, run_dir=tmp_path / "alone", seed=1, loop=dataclasses.replace(
-        SMOKE.loop, n_step=2), sac=dataclasses.replace(SMOKE.sac, batch_size=32)))
-    alone.train()
-    swept = root / names[1]
-    for name in ("policy/policy.msgpack", "policy-best/policy.msgpack"):
-        assert (swept / name).read_bytes() == (tmp_path / "alone" / name).read_bytes(), name
-    timing = ("env_steps_per_s", "grad_steps_per_s", "wall_s")
-    # as text, so that a NaN (an epoch in which no episode ended) equals itself
-    rows = [json.dumps({k: v for k, v in json.loads(line).items() if k not in timing})
-            for path in (swept, tmp_path / "alone")
-            for line in (path / "metrics.jsonl").read_text().splitlines()]
-    assert len(rows) == 4 and rows[:2] == rows[2:]
+    assert names == ["00-seed=0", "01-seed=1"]
+    assert json.loads((root / "sweep.json").read_text())["variants"] == {
+        "00-seed=0": {"seed": 0}, "01-seed=1": {"seed": 1}}
+    for name, seed in zip(names, (0, 1), strict=True):
+        saved = json.loads((root / name / "config.json").read_text())
+        assert saved["seed"] == seed and saved["sweep"] == [] and len(rows(root / name)) == 1
     assert (root / names[0] / "policy/policy.msgpack").read_bytes() != (
-        swept / "policy/policy.msgpack").read_bytes()
+        root / names[1] / "policy/policy.msgpack").read_bytes()
+    with pytest.raises(FileExistsError, match="--resume"):
+        Sweep(tiny(1, run_dir=root, sweep=("seed=0,1",)))
+    # resumed with a larger budget, every variant trains on from its checkpoint
+    Sweep(tiny(2, resume=root)).train()
+    for name in names:
+        assert [r["epoch"] for r in rows(root / name)] == [1, 2]
     table = (root / TABLE_NAME).read_text()
     assert all(f"| {n} | {SMOKE.loop.num_envs * 150} |" in table for n in names)
