@@ -31,3 +31,16 @@ def test_eval_of_the_shipped_policy_on_one_row_prints_the_table_and_its_files(tm
     for column in ("mean error", "95% interval", "max error", "at target"):
         assert column in head, column
     assert f"wrote every episode and the summary: {out}" in proc.stdout
+
+
+def test_the_readme_notebook_command_runs_quietly(tmp_path):
+    readme = (ROOT / "README.md").read_text()
+    assert "papermill --cwd notebooks notebooks/jumps.ipynb runs/jumps.ipynb" in readme
+    out = tmp_path / "jumps.ipynb"
+    proc = subprocess.run([sys.executable, "-m", "papermill", "--cwd", "notebooks",
+                           "notebooks/jumps.ipynb", str(out), "-p", "eval_dir",
+                           "../results/smoke/eval"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert out.is_file() and "Failed to import" not in out.read_text()
+    assert not any(n in proc.stdout + proc.stderr for n in NOISE)
