@@ -176,9 +176,13 @@ class HostBatchEnv:
         """(energy, hit) of the step: the actuators' work summed over the substeps in their order
         (as the twin adds them), and the largest hit flags of any substep."""
         r, frame = self.readout, self.frame
-        dist, normal_z = r.hits.read(out.sensordata)
-        top_ok = episode.platform_top_allowed(info["task"].kind)[:, None, None]
-        hit = F.hits(r.hits.geom, dist, normal_z, top_ok, frame, np).max(axis=1)
+        hit = np.zeros((self.num_envs, 2), np.float32)
+        # only the envs that touched the obstacle with anything but a foot are read: most do not
+        near = np.flatnonzero(np.any(out.sensordata[..., r.hits.found] > 0, axis=(1, 2)))
+        if near.size:
+            dist, normal_z = r.hits.read(out.sensordata[near])
+            top_ok = episode.platform_top_allowed(info["task"].kind[near])[:, None, None]
+            hit[near] = F.hits(r.hits.geom, dist, normal_z, top_ok, frame, np).max(axis=1)
         power = _rows(F.actuator_power(self.physics.qvel(out.substeps),
                                        out.sensordata[..., r.force], frame, np))
         power = power.sum(axis=-1) * frame.timestep

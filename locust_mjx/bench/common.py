@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import platform
 import time
 from collections.abc import Callable
@@ -10,6 +9,8 @@ from pathlib import Path
 
 import jax
 import numpy as np
+
+from locust_mjx.host_physics import usable_cores
 
 CACHE_HIT_EVENT = "/jax/compilation_cache/cache_hits"
 _cache_hits = [0]
@@ -80,13 +81,6 @@ def tree_bytes(tree) -> int:
     """Bytes of every array (or ShapeDtypeStruct) leaf of a pytree."""
     return int(sum(np.prod(x.shape, dtype=np.int64) * np.dtype(x.dtype).itemsize
                    for x in jax.tree.leaves(tree)))
-
-
-def usable_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def cpu_name() -> str:
