@@ -171,18 +171,20 @@ SMOKE = TrainConfig(
     ddpg=DDPGConfig(batch_size=64),
     ppo=PPOConfig(unroll_length=8, batch_size=8, num_minibatches=4, num_evals=4))
 # The cpu presets step their envs in CPU MuJoCo on a machine without an accelerator (env.impl
-# 'auto'; MJX elsewhere), sized for a laptop: 64 envs keep every core's thread busy and spread
-# the learner's cost, 2 gradient steps of 256 per vectorised step (a replay ratio of 8, the
-# earlier 32-env preset's 16) leave the learner about half of a 2-core machine
-# (docs/performance.md, "Training on CPU MuJoCo"), and 2 M env steps take some 15 minutes there.
+# 'auto'; MJX elsewhere), sized for a laptop. There an env step costs far less than a gradient
+# step (a control step of one env about 0.16 ms on 2 cores, a gradient step of 256 about 4 ms):
+# 128 envs and 3 gradient steps of 256 per vectorised step (a replay ratio of 6; the 32-env MJX
+# preset before had 16, the gpu preset 8) make about as many gradient steps per second as 64
+# envs and 2 did, on twice the experience per step (docs/performance.md, "Training on CPU
+# MuJoCo"); 3 M env steps take some 15 minutes on 2 cores.
 CPU_ENV = dataclasses.replace(JUMP, impl=AUTO_IMPL)
 CPU = TrainConfig(
-    total_env_steps=2_000_000, env=CPU_ENV, eval_every=20, checkpoint_every=20,
+    total_env_steps=3_000_000, env=CPU_ENV, eval_every=20, checkpoint_every=20,
     actor_hidden=(128, 128), critic_hidden=(128, 128),
-    loop=LoopConfig(num_envs=64, steps_per_epoch=100, updates_per_step=2, prefill_steps=100,
+    loop=LoopConfig(num_envs=128, steps_per_epoch=100, updates_per_step=3, prefill_steps=100,
                     replay_capacity=500_000), sac=SACConfig(batch_size=256),
     # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
-    onpolicy=OnPolicyConfig(num_envs=64), ppo=PPOConfig(num_envs=64, batch_size=64))
+    onpolicy=OnPolicyConfig(num_envs=128), ppo=PPOConfig(num_envs=128, batch_size=64))
 GPU = TrainConfig(
     # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
     total_env_steps=50_000_000, env=JUMP, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
@@ -220,7 +222,7 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
         SMOKE, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
-    "cpu": ("64 envs, a laptop-sized run; CPU MuJoCo on a machine without an accelerator", CPU),
+    "cpu": ("128 envs, a laptop-sized run; CPU MuJoCo on a machine without an accelerator", CPU),
     "cpu-over": ("cpu, jump-over tasks only", dataclasses.replace(
         CPU, env=dataclasses.replace(_jump(("over",)), impl=AUTO_IMPL),
         eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
