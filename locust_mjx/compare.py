@@ -140,7 +140,8 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p = argparse.ArgumentParser(prog="python -m locust_mjx.compare", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", default="smoke", help="train.py preset (default smoke)")
-    p.add_argument("--algos", nargs="+", default=["sac", "jca-star", "ddpg", "a2c", "ppo"])
+    p.add_argument("--algos", nargs="+", default=None,
+                   help="learners to compare (default: every registered one)")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 per algorithm")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     mode = p.add_mutually_exclusive_group()
@@ -157,14 +158,16 @@ def main(argv: list[str] | None = None) -> Path:
     configure_cpu_runtime()
     import tyro
 
-    from locust_mjx.algos import ALGOS, make_run
+    from locust_mjx.algos import make_run
+    from locust_mjx.learners import learner, names
     from locust_mjx.run import CONFIG_NAME
     from locust_mjx.train_config import PRESETS
 
     args, overrides = parse(sys.argv[1:] if argv is None else argv)
-    unknown = [a for a in args.algos if a not in ALGOS]
+    args.algos = args.algos or list(names())
+    unknown = [a for a in args.algos if a not in names()]
     if unknown or args.preset not in PRESETS or args.seeds < 1:
-        raise SystemExit(f"compare: unknown algos {unknown} (choose from {list(ALGOS)}), preset "
+        raise SystemExit(f"compare: unknown algos {unknown} (choose from {list(names())}), preset "
                          f"{args.preset!r} (choose from {list(PRESETS)}) or --seeds {args.seeds}")
     out = args.out
     if out.exists() and any(out.iterdir()) and not args.resume:
@@ -187,8 +190,8 @@ def main(argv: list[str] | None = None) -> Path:
                 make_run(cfg, args.preset).train()
             elif finished(run_dir, base.total_env_steps):
                 print(f"compare: {algo} seed {seed}: finished, kept", flush=True)
-            elif algo == "ppo":
-                raise FileExistsError(f"{run_dir}: a PPO run that stopped before it ended "
+            elif not learner(algo).resume:
+                raise FileExistsError(f"{run_dir}: a {algo} run that stopped before it ended "
                                       "cannot resume; delete it to run it again")
             else:
                 print(f"compare: {algo} seed {seed}: resuming {run_dir}", flush=True)

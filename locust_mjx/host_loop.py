@@ -23,8 +23,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from locust_mjx.agents.common import policy_state
-from locust_mjx.agents.ddpg import DDPG
-from locust_mjx.agents.sac import SAC
 from locust_mjx.config import PhysicsRanges
 from locust_mjx.host_env import HostBatchEnv, HostState, episode_ends
 from locust_mjx.replay import NStepWindow, ReplayBuffer, Transition
@@ -41,7 +39,7 @@ class HostTrainer(LoopBase):
         if env.num_envs != loop.num_envs:
             raise ValueError(f"HostTrainer: the env has {env.num_envs} envs, loop.num_envs is "
                              f"{loop.num_envs}")
-        self.env, self.sac, self.loop = env, agent, loop
+        self.env, self.agent, self.loop = env, agent, loop
         self._learner_init = jax.jit(self._learner_init_fn)
         self._act = jax.jit(self._act_fn, static_argnames="uniform")
         self._store = jax.jit(self._store_fn, donate_argnums=0)
@@ -49,8 +47,8 @@ class HostTrainer(LoopBase):
 
     # --- the JAX side: everything of the carry but the env state ----------------------------
     def _learner_init_fn(self, key, obs0) -> Carry:
-        k_sac, _, k_run = jax.random.split(key, 3)  # the middle key resets the envs (init)
-        example = Transition(obs=obs0, action=jnp.zeros(self.sac.net.action_size),
+        k_agent, _, k_run = jax.random.split(key, 3)  # the middle key resets the envs (init)
+        example = Transition(obs=obs0, action=jnp.zeros(self.agent.net.action_size),
                              reward=jnp.float32(0), next_obs=obs0, terminated=jnp.float32(0),
                              truncated=jnp.float32(0))
         window = None
@@ -59,42 +57,42 @@ class HostTrainer(LoopBase):
                                                     jnp.asarray(x).dtype), example)
             window = NStepWindow.create(self.loop.n_step, envs)
             example = example.replace(discount=jnp.float32(0))
-        return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
+        return Carry(self.agent.init(k_agent), ReplayBuffer.create(self.loop.replay_capacity, example),
                      None, k_run, jnp.int32(0), window)
 
-    def _act_fn(self, sac_state, key, obs, uniform: bool):
+    def _act_fn(self, agent_state, key, obs, uniform: bool):
         key, k_act = jax.random.split(key)
         if uniform:
-            return key, jax.random.uniform(k_act, (obs.shape[0], self.sac.net.action_size),
+            return key, jax.random.uniform(k_act, (obs.shape[0], self.agent.net.action_size),
                                            minval=-1.0, maxval=1.0)
-        return key, self.sac.act(sac_state, obs, k_act)
+        return key, self.agent.act(agent_state, obs, k_act)
 
     def _store_fn(self, learner: Carry, tr: Transition) -> Carry:
-        sac = learner.sac
-        if self.sac.cfg.normalize_obs:
-            sac = sac.replace(normalizer=sac.normalizer.update(tr.obs))
+        agent = learner.agent
+        if self.agent.cfg.normalize_obs:
+            agent = agent.replace(normalizer=agent.normalizer.update(tr.obs))
         window, valid = learner.nstep, None
         if window is not None:  # the n-step transitions that start n - 1 steps back
-            window, tr, valid = window.push(tr, self.sac.cfg.discount)
-        return learner.replace(sac=sac, buffer=learner.buffer.insert(tr, valid), nstep=window,
+            window, tr, valid = window.push(tr, self.agent.cfg.discount)
+        return learner.replace(agent=agent, buffer=learner.buffer.insert(tr, valid), nstep=window,
                                env_steps=learner.env_steps + self.loop.num_envs)
 
     def _store_learn_fn(self, learner: Carry, tr: Transition):
         learner = self._store_fn(learner, tr)
-        buffer, batch_size = learner.buffer, self.sac.cfg.batch_size
+        buffer, batch_size = learner.buffer, self.agent.cfg.batch_size
 
         def body(state, key):
             k_batch, k_update = jax.random.split(key)
-            return self.sac.update(state, buffer.sample(k_batch, batch_size), k_update)
+            return self.agent.update(state, buffer.sample(k_batch, batch_size), k_update)
 
         key, *keys = jax.random.split(learner.key, self.loop.updates_per_step + 1)
-        state, losses = jax.lax.scan(body, learner.sac, jnp.stack(keys))
-        return learner.replace(sac=state, key=key), jax.tree.map(jnp.mean, losses)
+        state, losses = jax.lax.scan(body, learner.agent, jnp.stack(keys))
+        return learner.replace(agent=state, key=key), jax.tree.map(jnp.mean, losses)
 
     # --- one vectorised step: actions (JAX), envs (host), replay and learning (JAX) ----------
     def _collect(self, carry: Carry, uniform: bool, learn: bool):
         state: HostState = carry.env_state
-        key, action = self._act(carry.sac, carry.key, state.obs, uniform=uniform)
+        key, action = self._act(carry.agent, carry.key, state.obs, uniform=uniform)
         nstate = self.env.step(state, np.asarray(action))
         trunc = nstate.truncation
         tr = Transition(obs=state.obs, action=action, reward=nstate.reward.astype(np.float32),
@@ -141,15 +139,12 @@ class HostTrainer(LoopBase):
 
 
 class HostRun(Run):
-    """A training run (sac, jca-star or ddpg) whose envs step in CPU MuJoCo, and whose
-    in-training evaluations do too."""
-
-    def make_agent(self):
-        return DDPG(self.net, self.cfg.ddpg) if self.cfg.algo == "ddpg" else SAC(self.net, self.cfg.sac)
+    """A training run whose envs step in CPU MuJoCo (for a learner whose registry entry says
+    ``host_env``: its agent on the off-policy loop), and whose in-training evaluations do too."""
 
     def make_trainer(self, devices):
         cfg = self.cfg
-        return HostTrainer(HostBatchEnv(cfg.env, cfg.loop.num_envs, cfg.threads), self.sac,
+        return HostTrainer(HostBatchEnv(cfg.env, cfg.loop.num_envs, cfg.threads), self.agent,
                            cfg.loop)
 
     def __init__(self, cfg, preset: str = "custom"):
@@ -158,7 +153,7 @@ class HostRun(Run):
         # Run.evaluate's episodes, here in CPU MuJoCo: the model as compiled, as Run evaluates
         env = HostBatchEnv(dataclasses.replace(cfg.env, physics=PhysicsRanges()),
                            len(cfg.eval_tasks) * cfg.eval_seeds, cfg.threads)
-        greedy = jax.jit(lambda state, obs: self.sac.act(state, obs, None, deterministic=True))
+        greedy = jax.jit(lambda state, obs: self.agent.act(state, obs, None, deterministic=True))
 
         def evaluate(state, key):
             state = policy_state(state)

@@ -24,22 +24,17 @@ from locust_mjx.wrappers import wrap_for_training
 
 @dataclass(frozen=True)
 class OnPolicyConfig:
-    """How on-policy experience is gathered."""
+    """How on-policy experience is gathered (the envs: ``loop.num_envs``)."""
 
-    num_envs: int = 8
-    """parallel environments"""
     unroll_length: int = 16
     """vectorised env steps per rollout (the n of the n-step returns)"""
     rollouts_per_epoch: int = 4
     """rollouts (each followed by one update) per jitted epoch"""
 
     def __post_init__(self):
-        for name in ("num_envs", "unroll_length", "rollouts_per_epoch"):
+        for name in ("unroll_length", "rollouts_per_epoch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"OnPolicyConfig.{name} = {getattr(self, name)} must be >= 1")
-
-    def env_steps_per_epoch(self) -> int:
-        return self.num_envs * self.unroll_length * self.rollouts_per_epoch
 
 
 @struct.dataclass
@@ -51,23 +46,20 @@ class OnPolicyCarry:
     key: jax.Array
     env_steps: jax.Array  # transitions collected so far
 
-    @property
-    def sac(self):
-        """The agent state under the name :class:`run.Run` reads from a training carry."""
-        return self.agent
-
 
 class OnPolicyTrainer(LoopBase):  # one device (LoopBase.n_devices): no sharded on-policy loop
 
-    def __init__(self, env, episode_length: int, agent: A2C, cfg: OnPolicyConfig):
+    def __init__(self, env, episode_length: int, agent: A2C, cfg: OnPolicyConfig, num_envs: int):
+        if num_envs < 1:
+            raise ValueError(f"OnPolicyTrainer: num_envs = {num_envs} must be >= 1")
         self.env = wrap_for_training(env, episode_length)
-        self.agent, self.cfg = agent, cfg
+        self.agent, self.cfg, self.num_envs = agent, cfg, num_envs
         self.init = jax.jit(self._init)
         self.epoch = jax.jit(self._epoch, donate_argnums=0)
 
     def _init(self, key) -> OnPolicyCarry:
         k_agent, k_env, k_run = jax.random.split(key, 3)
-        env_state = self.env.reset(jax.random.split(k_env, self.cfg.num_envs))
+        env_state = self.env.reset(jax.random.split(k_env, self.num_envs))
         return OnPolicyCarry(self.agent.init(k_agent), env_state, k_run, jnp.int32(0))
 
     # nothing to prefill: kept so that Run drives this trainer like the other
@@ -89,7 +81,7 @@ class OnPolicyTrainer(LoopBase):  # one device (LoopBase.n_devices): no sharded 
             if name in nstate.metrics:
                 stats[name] = nstate.metrics[name]
         carry = carry.replace(env_state=nstate, key=key,
-                              env_steps=carry.env_steps + self.cfg.num_envs)
+                              env_steps=carry.env_steps + self.num_envs)
         return carry, (row, stats)
 
     def _rollout_and_update(self, carry: OnPolicyCarry, _):

@@ -52,7 +52,7 @@ def carry_specs(carry):
     (an n-step window, ``(n, envs, ...)``, split along its envs)."""
     buffer = ReplayBuffer(data=P(AXIS), insert_at=P(), size=P())
     nstep = None if carry.nstep is None else NStepWindow(steps=P(None, AXIS), filled=P())
-    return carry.replace(sac=P(), buffer=buffer, env_state=P(AXIS), key=P(), env_steps=P(),
+    return carry.replace(agent=P(), buffer=buffer, env_state=P(AXIS), key=P(), env_steps=P(),
                          nstep=nstep)
 
 

@@ -7,6 +7,7 @@ import json
 import math
 import shutil
 import time
+import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -18,19 +19,19 @@ from tensorboardX import SummaryWriter
 from tqdm import tqdm
 
 from locust_mjx.agents.common import policy_state
-from locust_mjx.agents.sac import SAC
 from locust_mjx.checkpoint import Checkpointer
 from locust_mjx.config import PhysicsRanges
 from locust_mjx.constants import CONFIG_NAME, METRICS_NAME
 from locust_mjx.env import LocustEnv
+from locust_mjx.learners import learner
 from locust_mjx.metrics import tasks_at_target
 from locust_mjx.networks import NetworkConfig
 from locust_mjx.parallel import pick_devices
 from locust_mjx.policy import export_policy
-from locust_mjx.serialize import from_json, to_json
-from locust_mjx.snapshot import AGENT_OF_ALGO, SNAPSHOT_DIR, load_snapshot, read_meta, save_snapshot
-from locust_mjx.train_config import TrainConfig
-from locust_mjx.training import Trainer, evaluate
+from locust_mjx.serialize import to_json
+from locust_mjx.snapshot import SNAPSHOT_DIR, load_snapshot, read_meta, save_snapshot
+from locust_mjx.train_config import TrainConfig, saved_config
+from locust_mjx.training import evaluate
 
 # policies exported every snapshot_every_s of wall clock, named <wall s>-<env steps>
 TIME_DIR = "policy-time"
@@ -97,7 +98,7 @@ def prepare_run_dir(cfg: TrainConfig, preset: str) -> tuple[Path, TrainConfig]:
         config_path = run_dir / CONFIG_NAME
         if not config_path.is_file():
             raise FileNotFoundError(f"--resume {run_dir}: no {CONFIG_NAME} there (not a run dir)")
-        saved = from_json(TrainConfig, json.loads(config_path.read_text()))
+        saved = saved_config(json.loads(config_path.read_text()))
         # the saved run's settings win; only the step budget, the progress bar, the time limit,
         # the devices and the env threads may change (checkpoints depend on neither count)
         return run_dir, dataclasses.replace(saved, total_env_steps=max(
@@ -195,7 +196,8 @@ class Run:
         self.env = LocustEnv(cfg.env)
         self.net = NetworkConfig(self.env.observation_size, self.env.action_size,
                                  cfg.actor_hidden, cfg.critic_hidden)
-        self.sac = self.make_agent()
+        self.learner = learner(cfg.algo)
+        self.agent = self.make_agent()
         # a Warp batch is one Data on one device (TrainConfig refuses more): all devices -> one
         devices = pick_devices(1 if cfg.env.impl == "warp" and cfg.devices is None else cfg.devices)
         self.trainer = self.make_trainer(devices if len(devices) > 1 else None)
@@ -208,16 +210,23 @@ class Run:
         eval_env = (self.env if cfg.env.physics.is_nominal()
                     else LocustEnv(dataclasses.replace(cfg.env, physics=PhysicsRanges())))
         self._evaluate = jax.jit(lambda state, key: evaluate(
-            eval_env, self.sac, state, self.eval_tasks, key, cfg.env.episode_steps()))
+            eval_env, self.agent, state, self.eval_tasks, key, cfg.env.episode_steps()))
 
     def make_agent(self):
-        """The learner (subclasses swap in another; Run reads it as ``self.sac``)."""
-        return SAC(self.net, self.cfg.sac)
+        """The agent of the run's learner, with its settings."""
+        return self.learner.make_agent(self.net, getattr(self.cfg, self.learner.settings))
 
     def make_trainer(self, devices):
-        """The loop; ``devices`` None: one device, else a data-parallel mesh of them."""
-        return Trainer(self.env, self.cfg.env.episode_steps(), self.sac, self.cfg.loop,
-                       devices=devices)
+        """The loop; ``devices`` None: one device, else a data-parallel mesh of them (None for a
+        learner with a loop of its own)."""
+        if self.learner.make_trainer is None:
+            return None
+        if devices is not None and not self.learner.devices:
+            warnings.warn(f"--algo {self.cfg.algo} trains on one device (of the {len(devices)} "
+                          "asked for)", stacklevel=2)
+            devices = None
+        return self.learner.make_trainer(self.env, self.cfg.env.episode_steps(), self.agent,
+                                         self.cfg, devices)
 
     def _start(self) -> Start:
         """The carry to train on, its epoch, the wall-clock seconds already spent on it, and
@@ -238,10 +247,10 @@ class Run:
         return Start(carry, epoch, wall, restored=False)
 
     def _warm_start(self, carry):
-        state, meta = load_snapshot(self.cfg.warm_start, carry.sac, algo=self.cfg.algo,
+        state, meta = load_snapshot(self.cfg.warm_start, carry.agent, algo=self.cfg.algo,
                                     network=self.net.to_json())
         # a key of its own, so the new run does not replay the first run's random draws
-        carry = carry.replace(sac=state, env_steps=jnp.int32(meta["env_steps"]),
+        carry = carry.replace(agent=state, env_steps=jnp.int32(meta["env_steps"]),
                               key=jax.random.fold_in(carry.key, int(meta["epoch"])))
         if hasattr(self.trainer, "shardings"):  # data-parallel: place it as init placed its own
             carry = jax.device_put(carry, self.trainer.shardings)
@@ -250,19 +259,19 @@ class Run:
         return self.trainer.prefill_policy(carry), int(meta["epoch"]), float(meta["wall_s"])
 
     def save_snapshot(self, carry, metrics: dict) -> None:
-        if self.cfg.algo in AGENT_OF_ALGO:
-            save_snapshot(self.run_dir / SNAPSHOT_DIR, carry.sac, algo=self.cfg.algo,
+        if self.learner.snapshot is not None:
+            save_snapshot(self.run_dir / SNAPSHOT_DIR, carry.agent, algo=self.cfg.algo,
                           network=self.net.to_json(),
                           progress={k: metrics[k] for k in ("epoch", "env_steps", "wall_s")})
 
     def evaluate(self, carry) -> dict:
         # evaluation is small: one local device runs it, whatever the training layout
-        sac = jax.device_put(carry.sac, jax.local_devices()[0])
+        agent = jax.device_put(carry.agent, jax.local_devices()[0])
         # fresh starts at every evaluation (keyed by the env steps done), so that policy-best is
         # not the policy that happens to suit one fixed set of starts
         steps = int(getattr(carry, "env_steps", 0))
         key = jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed + 1), steps % (2**31 - 1))
-        out = jax.device_get(self._evaluate(sac, key))
+        out = jax.device_get(self._evaluate(agent, key))
         dist, bad = np.asarray(out["distance"]), np.asarray(out["nonfinite"]) > 0
         shape = (len(self.cfg.eval_tasks), self.cfg.eval_seeds)  # episodes are task-major
         # a diverged episode is no landing, and a hit misses the target as the reported tables
@@ -282,6 +291,8 @@ class Run:
                 "eval/settled": float(np.mean(out["settled"]))}
 
     def train(self) -> Path:
+        if self.learner.own_loop is not None:
+            return self.learner.own_loop(self)
         p = self.open()
         try:
             while p.epoch < p.epochs:
@@ -397,7 +408,7 @@ class Run:
     def export(self, carry, directory: str = "policy", selected: dict | None = None) -> Path:
         """The deterministic policy (of the actor's moving average where the learner keeps one,
         as evaluation uses: :func:`agents.common.policy_state`)."""
-        state = policy_state(carry.sac)
+        state = policy_state(carry.agent)
         return export_policy(self.run_dir / directory, state.params.actor, state.normalizer,
                              self.net, to_json(self.cfg.env), selected)
 

@@ -20,16 +20,22 @@ import jax
 import numpy as np
 from flax import serialization
 
+from locust_mjx.learners import REGISTRY
 from locust_mjx.serialize import Format, read_format_json
 
 SNAPSHOT_DIR, PARAMS_NAME, META_NAME = "agent", "agent.msgpack", "agent.json"
 FORMAT = Format("locust-mjx-agent", 1, legacy={"locust-mjx-agent-1": 1})
-# learners whose states can continue one another (jca-star is SAC on an env without SIM)
-AGENT_OF_ALGO = {"sac": "sac", "jca-star": "sac", "ddpg": "ddpg"}
 
 
 class SnapshotError(ValueError):
     """A learner snapshot that is missing, unreadable or made for another learner or network."""
+
+
+def family(algo) -> str | None:
+    """The snapshot family of ``algo``'s learner: learners of one family continue one another's
+    states (jca-star is SAC on an env without SIM); None: it writes no snapshots."""
+    entry = REGISTRY.get(algo)
+    return None if entry is None else entry.snapshot
 
 
 def snapshot_dir(path: Path) -> Path:
@@ -62,7 +68,7 @@ def read_meta(path: Path, *, algo: str, network: dict) -> dict:
     meta, _ = read_format_json(meta_path, directory / PARAMS_NAME, FORMAT, SnapshotError,
                                f"--warm-start {path} is not a learner snapshot, nor a run "
                                "directory with one")
-    if AGENT_OF_ALGO.get(meta.get("algo")) != AGENT_OF_ALGO.get(algo):
+    if family(meta.get("algo")) is None or family(meta.get("algo")) != family(algo):
         raise SnapshotError(f"{meta_path} holds a {meta.get('algo')!r} learner; this run's algo "
                             f"{algo!r} cannot continue it")
     network = json.loads(json.dumps(network))  # as the file holds it (tuples become lists)

@@ -27,6 +27,7 @@ from pathlib import Path
 import jax
 
 from locust_mjx.constants import METRICS_NAME
+from locust_mjx.learners import learner, names
 from locust_mjx.run import eval_score
 from locust_mjx.serialize import from_json, to_json
 from locust_mjx.train_config import TrainConfig
@@ -144,9 +145,9 @@ def is_sweep(cfg: TrainConfig) -> bool:
 
 
 def check_shared(cfg: TrainConfig) -> None:
-    if cfg.algo == "ppo":
-        raise ValueError("--sweep: algo ppo trains in brax's own loop; sweep sac, jca-star, ddpg "
-                         "or a2c")
+    if not learner(cfg.algo).sweep:
+        raise ValueError(f"--sweep: algo {cfg.algo} trains in a loop of its own; sweep "
+                         f"{', '.join(names(sweep=True))}")
     if cfg.env.impl == "warp":
         raise ValueError("--sweep runs every variant in one JAX program on one device: use "
                          "--env.impl jax")

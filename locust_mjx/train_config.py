@@ -12,11 +12,14 @@ from locust_mjx.agents.ddpg import DDPGConfig
 from locust_mjx.agents.ppo import PPOConfig
 from locust_mjx.agents.sac import SACConfig
 from locust_mjx.config import AUTO_IMPL, CPU_IMPL, TRAIN_PHYSICS, EnvConfig, walk_config
+from locust_mjx.learners import learner, names
 from locust_mjx.onpolicy import OnPolicyConfig
-from locust_mjx.serialize import from_json, to_json  # noqa: F401  (re-exported for runs)
+from locust_mjx.serialize import from_json, to_json  # noqa: F401  (to_json re-exported for runs)
 from locust_mjx.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
 from locust_mjx.training import LoopConfig
 
+# the choices of --algo: the learners registered in locust_mjx.learners
+Algo = Literal[names()]
 DEFAULT_EVAL_TASKS = (FixedTask("over", 0.5, 0.06, 0.06, 0.2), FixedTask("down", 0.5, 0.06),
                       FixedTask("up", 0.5, 0.06, 0.06, 0.3))
 # the accuracy grid of docs/results.md (eval.py's defaults for the obstacle): the gpu preset
@@ -69,18 +72,18 @@ class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     sac: SACConfig = field(default_factory=SACConfig)
-    algo: Literal["sac", "jca-star", "ddpg", "a2c", "ppo"] = "sac"
+    algo: Algo = "sac"
     """the learner: sac (the jumping control algorithm, SAC with the stage incentive mechanism),
     jca-star (the same SAC with env.sim off), ddpg (off-policy, the loop of sac), a2c
     (on-policy, the onpolicy loop), ppo (brax's PPO); docs/training.md"""
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
-    """DDPG's update (algo ddpg; experience as set by loop)"""
+    """DDPG's update (algo ddpg)"""
     a2c: A2CConfig = field(default_factory=A2CConfig)
     """A2C's update (algo a2c)"""
     onpolicy: OnPolicyConfig = field(default_factory=OnPolicyConfig)
-    """rollouts of the on-policy loop (algo a2c)"""
+    """rollouts of the on-policy loop (algo a2c; its envs: loop.num_envs)"""
     ppo: PPOConfig = field(default_factory=PPOConfig)
-    """brax PPO's settings (algo ppo)"""
+    """brax PPO's settings (algo ppo; its envs: loop.num_envs)"""
     progress: bool = True
     """show a live progress bar"""
     devices: int | None = None
@@ -103,27 +106,30 @@ class TrainConfig:
     value}`` objects, e.g. ``--sweep seed=0,1,2 sac.ema-decay=0.99,0.999``"""
 
     def __post_init__(self):
-        if self.algo == "jca-star" and self.env.sim:
+        entry = learner(self.algo)
+        if not entry.sim and self.env.sim:
             # JCA* is defined by the env, so the saved config must say sim=False; setting it here
             # (not in the CLI) keeps every way of building a config consistent
             object.__setattr__(self, "env", dataclasses.replace(self.env, sim=False))
         if self.total_env_steps < 1:
             raise ValueError(f"TrainConfig.total_env_steps = {self.total_env_steps} must be >= 1")
-        if self.warm_start is not None and self.algo in ("a2c", "ppo"):
+        if self.warm_start is not None and entry.snapshot is None:
             raise ValueError(f"TrainConfig.warm_start: algo {self.algo!r} has no learner snapshot "
-                             "(sac, jca-star and ddpg do)")
-        if self.env.impl == "warp" and (self.algo == "ppo" or (self.devices or 1) > 1
+                             f"({', '.join(n for n in names() if learner(n).snapshot)} do)")
+        if self.env.impl == "warp" and (not entry.warp or (self.devices or 1) > 1
                                         or self.distributed):
             raise ValueError("TrainConfig: env.impl='warp' steps the whole batch of envs as one "
                              "Warp Data, on one device (the first, where --devices is not "
-                             "given); brax's PPO (algo ppo), --devices > 1 and --distributed "
+                             f"given); algo {self.algo!r}, --devices > 1 and --distributed "
                              "split the batch themselves: use env.impl='jax' for those")
-        if self.env.impl == CPU_IMPL and (self.algo in ("a2c", "ppo") or (self.devices or 1) > 1
+        if self.env.impl == CPU_IMPL and (not entry.host_env or (self.devices or 1) > 1
                                           or self.distributed or self.sweep):
             raise ValueError("TrainConfig: env.impl='mujoco' steps the envs in CPU MuJoCo for the "
-                             "off-policy learners (sac, jca-star, ddpg) on one device; for algo "
-                             "a2c or ppo, --devices > 1, --distributed or --sweep pass "
-                             "--env.impl jax")
+                             f"off-policy learners ({', '.join(names(host_env=True))}) on one "
+                             "device; for another algo, --devices > 1, --distributed or --sweep "
+                             "pass --env.impl jax")
+        if entry.check is not None:
+            entry.check(self)
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"TrainConfig.threads = {self.threads} must be >= 1 (or None: every "
                              "core)")
@@ -137,14 +143,10 @@ class TrainConfig:
                              f"{self.keep_top}, {self.snapshot_every_s})")
 
     def env_steps_per_epoch(self) -> int:
-        if self.algo == "a2c":
-            return self.onpolicy.env_steps_per_epoch()
-        return self.loop.num_envs * self.loop.steps_per_epoch
+        return learner(self.algo).env_steps_per_epoch(self)
 
     def grad_steps_per_epoch(self) -> int:
-        if self.algo == "a2c":
-            return self.onpolicy.rollouts_per_epoch
-        return self.loop.steps_per_epoch * self.loop.updates_per_step
+        return learner(self.algo).grad_steps_per_epoch(self)
 
     def epochs_left(self, env_steps_done: int, *, at_least_one: bool) -> int:
         """Epochs still to run once ``env_steps_done`` transitions are in (the prefill, and a
@@ -153,6 +155,18 @@ class TrainConfig:
         stops at ``total_env_steps``."""
         left = -(-(self.total_env_steps - env_steps_done) // self.env_steps_per_epoch())
         return max(int(at_least_one), left)
+
+
+def saved_config(data: dict) -> TrainConfig:
+    """The TrainConfig of a run's config.json. Runs written while the on-policy loop and PPO
+    kept envs counts of their own (``onpolicy.num_envs``, ``ppo.num_envs``) read as
+    ``loop.num_envs``: the count their learner stepped."""
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for name in ("onpolicy", "ppo"):
+        count = data.get(name, {}).pop("num_envs", None)
+        if count is not None and data.get("algo") == ("a2c" if name == "onpolicy" else name):
+            data.setdefault("loop", {})["num_envs"] = count
+    return from_json(TrainConfig, data)
 
 
 # the training presets randomise the robot's physics (docs/robustness.md)
@@ -183,8 +197,7 @@ CPU = TrainConfig(
     actor_hidden=(128, 128), critic_hidden=(128, 128),
     loop=LoopConfig(num_envs=128, steps_per_epoch=100, updates_per_step=3, prefill_steps=100,
                     replay_capacity=500_000), sac=SACConfig(batch_size=256),
-    # the baselines step as many envs as SAC does, so that a comparison differs only in the learner
-    onpolicy=OnPolicyConfig(num_envs=128), ppo=PPOConfig(num_envs=128, batch_size=64))
+    ppo=PPOConfig(batch_size=64))
 GPU = TrainConfig(
     # evaluations pick policy-best/: every 5 epochs (about 2 M steps), 8 starts per task
     total_env_steps=50_000_000, env=JUMP, eval_every=5, checkpoint_every=10, eval_tasks=GRID_EVAL_TASKS,
@@ -192,8 +205,7 @@ GPU = TrainConfig(
     loop=LoopConfig(num_envs=4096, steps_per_epoch=100, updates_per_step=8, prefill_steps=50,
                     replay_capacity=4_000_000), sac=SACConfig(batch_size=4096, actor_lr=1e-3,
                                                                critic_lr=1e-3),
-    onpolicy=OnPolicyConfig(num_envs=4096),
-    ppo=PPOConfig(num_envs=4096, batch_size=1024, num_minibatches=32, num_updates_per_batch=4))
+    ppo=PPOConfig(batch_size=1024, num_minibatches=32, num_updates_per_batch=4))
 # The fast from-scratch recipe (FastTD3 / Parallel Q-Learning style): the gpu preset with
 # LayerNorm critics, 3-step returns, an EMA of the actor for evaluation and export, and 4x the
 # batch and 2x the updates per vectorised step. A starting point to be measured on a GPU, not a

@@ -66,7 +66,7 @@ class LoopConfig:
 class Carry:
     """Everything a run needs to continue exactly: the unit of checkpointing."""
 
-    sac: SACState
+    agent: SACState  # the learner's state (of whichever off-policy learner)
     buffer: ReplayBuffer
     env_state: Any
     key: jax.Array
@@ -94,10 +94,10 @@ class Trainer(LoopBase):
     data-parallel over a mesh of them (all of a multi-host runtime's devices included).
     """
 
-    def __init__(self, env, episode_length: int, sac: SAC, loop: LoopConfig,
+    def __init__(self, env, episode_length: int, agent: SAC, loop: LoopConfig,
                  devices: Sequence | None = None):
         self.env = wrap_for_training(env, episode_length)
-        self.sac, self.loop = sac, loop
+        self.agent, self.loop = agent, loop
         self.n_devices = 1 if devices is None else len(devices)
         if self.n_devices == 1:
             self.init = jax.jit(self._init)
@@ -116,11 +116,11 @@ class Trainer(LoopBase):
         n = self.n_devices
         parallel.check_divisible(n, **{"loop.num_envs": self.loop.num_envs,
                                        "loop.replay_capacity": self.loop.replay_capacity,
-                                       "sac.batch_size": self.sac.cfg.batch_size})
+                                       "sac.batch_size": self.agent.cfg.batch_size})
         self.mesh = parallel.make_mesh(devices)
         # the agent seen inside shard_map averages its gradients over the device axis
-        self.local_sac = copy.copy(self.sac)
-        self.local_sac.axis_name = parallel.AXIS
+        self.local_agent = copy.copy(self.agent)
+        self.local_agent.axis_name = parallel.AXIS
         like = jax.eval_shape(self._init, jax.random.PRNGKey(0))
         specs = parallel.carry_specs(like)
         self.shardings = parallel.carry_shardings(self.mesh, like)
@@ -145,9 +145,9 @@ class Trainer(LoopBase):
         return carry.replace(buffer=parallel.buffer_from_canonical(carry.buffer, self.n_devices))
 
     def _init(self, key) -> Carry:
-        k_sac, k_env, k_run = jax.random.split(key, 3)
+        k_agent, k_env, k_run = jax.random.split(key, 3)
         env_state = self.env.reset(jax.random.split(k_env, self.loop.num_envs))
-        example = Transition(obs=env_state.obs[0], action=jnp.zeros(self.sac.net.action_size),
+        example = Transition(obs=env_state.obs[0], action=jnp.zeros(self.agent.net.action_size),
                              reward=jnp.float32(0), next_obs=env_state.obs[0],
                              terminated=jnp.float32(0), truncated=jnp.float32(0))
         window = None
@@ -156,7 +156,7 @@ class Trainer(LoopBase):
                                                     jnp.asarray(x).dtype), example)
             window = NStepWindow.create(self.loop.n_step, envs)
             example = example.replace(discount=jnp.float32(0))
-        return Carry(self.sac.init(k_sac), ReplayBuffer.create(self.loop.replay_capacity, example),
+        return Carry(self.agent.init(k_agent), ReplayBuffer.create(self.loop.replay_capacity, example),
                      env_state, k_run, jnp.int32(0), window)
 
     def _collect(self, carry: Carry, explore_uniform: bool, axis_name: str | None = None):
@@ -164,19 +164,19 @@ class Trainer(LoopBase):
         if axis_name is not None:  # the key is replicated: each device draws its own actions
             k_act = jax.random.fold_in(k_act, jax.lax.axis_index(axis_name))
         state = carry.env_state
-        shape = (state.obs.shape[0], self.sac.net.action_size)
+        shape = (state.obs.shape[0], self.agent.net.action_size)
         if explore_uniform:
             action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
         else:
-            action = self.sac.act(carry.sac, state.obs, k_act)
+            action = self.agent.act(carry.agent, state.obs, k_act)
         nstate = self.env.step(state, action)
         trunc = nstate.info["truncation"]
         tr = Transition(obs=state.obs, action=action, reward=nstate.reward,
                         next_obs=nstate.info["last_obs"], terminated=nstate.done * (1.0 - trunc),
                         truncated=trunc)
-        sac = carry.sac
-        if self.sac.cfg.normalize_obs:
-            sac = sac.replace(normalizer=sac.normalizer.update(state.obs, axis_name))
+        agent = carry.agent
+        if self.agent.cfg.normalize_obs:
+            agent = agent.replace(normalizer=agent.normalizer.update(state.obs, axis_name))
         stats = {"done": nstate.done, "return": nstate.info["episode_metrics"]["sum_reward"],
                  "reward": nstate.reward}
         for name in ("distance", "flipped", "settled"):
@@ -184,14 +184,14 @@ class Trainer(LoopBase):
                 stats[name] = nstate.metrics[name]
         window, valid = carry.nstep, None
         if window is not None:  # the n-step transitions that start n - 1 steps back
-            window, tr, valid = window.push(tr, self.sac.cfg.discount)
+            window, tr, valid = window.push(tr, self.agent.cfg.discount)
         buffer = carry.buffer
         if axis_name is None:
             buffer = buffer.insert(tr, valid)
         else:
             local = parallel.local_buffer(buffer, self.n_devices).insert(tr, valid)
             buffer = parallel.global_buffer(local, self.n_devices)
-        carry = carry.replace(sac=sac, buffer=buffer, env_state=nstate, key=key,
+        carry = carry.replace(agent=agent, buffer=buffer, env_state=nstate, key=key,
                               env_steps=carry.env_steps + self.loop.num_envs, nstep=window)
         return carry, stats
 
@@ -201,9 +201,9 @@ class Trainer(LoopBase):
 
         return jax.lax.scan(body, carry, None, length=self.loop.prefill_steps)[0]
 
-    def _learn(self, carry: Carry, sac: SAC, axis_name: str | None = None):
+    def _learn(self, carry: Carry, agent: SAC, axis_name: str | None = None):
         buffer = carry.buffer
-        batch_size = self.sac.cfg.batch_size
+        batch_size = self.agent.cfg.batch_size
         if axis_name is not None:
             buffer = parallel.local_buffer(buffer, self.n_devices)
             batch_size //= self.n_devices
@@ -212,29 +212,29 @@ class Trainer(LoopBase):
             k_batch, k_update = jax.random.split(key)
             if axis_name is not None:  # each device samples its own shard of the batch
                 k_batch = jax.random.fold_in(k_batch, jax.lax.axis_index(axis_name))
-            return sac.update(state, buffer.sample(k_batch, batch_size), k_update)
+            return agent.update(state, buffer.sample(k_batch, batch_size), k_update)
 
         key, *keys = jax.random.split(carry.key, self.loop.updates_per_step + 1)
-        state, metrics = jax.lax.scan(body, carry.sac, jnp.stack(keys))
-        return carry.replace(sac=state, key=key), jax.tree.map(jnp.mean, metrics)
+        state, metrics = jax.lax.scan(body, carry.agent, jnp.stack(keys))
+        return carry.replace(agent=state, key=key), jax.tree.map(jnp.mean, metrics)
 
-    def _scan_epoch(self, carry: Carry, sac: SAC, axis_name: str | None):
+    def _scan_epoch(self, carry: Carry, agent: SAC, axis_name: str | None):
         def body(c, _):
             c, stats = self._collect(c, explore_uniform=False, axis_name=axis_name)
-            c, losses = self._learn(c, sac, axis_name)
+            c, losses = self._learn(c, agent, axis_name)
             return c, (stats, losses)
 
         carry, (stats, losses) = jax.lax.scan(body, carry, None, length=self.loop.steps_per_epoch)
         return carry, stats, losses
 
     def _epoch(self, carry: Carry):
-        return _summarized(*self._scan_epoch(carry, self.sac, None))
+        return _summarized(*self._scan_epoch(carry, self.agent, None))
 
     def _prefill_local(self, carry: Carry, uniform: bool = True) -> Carry:
         return self._prefill(carry, parallel.AXIS, uniform)
 
     def _epoch_local(self, carry: Carry):
-        return self._scan_epoch(carry, self.local_sac, parallel.AXIS)
+        return self._scan_epoch(carry, self.local_agent, parallel.AXIS)
 
 
 def _summarized(carry: Carry, stats: dict, losses: dict):
@@ -255,11 +255,11 @@ def summarize(stats: dict, losses: dict) -> dict:
     return out
 
 
-def evaluate(env, sac: SAC, state: SACState, tasks, key, episode_length: int) -> dict:
+def evaluate(env, agent: SAC, state: SACState, tasks, key, episode_length: int) -> dict:
     """:func:`episode_ends` of the learner's deterministic policy (of its actor's moving average
     where it keeps one: :func:`agents.common.policy_state`)."""
     state = policy_state(state)
-    return episode_ends(env, lambda obs: sac.act(state, obs, None, deterministic=True), tasks, key,
+    return episode_ends(env, lambda obs: agent.act(state, obs, None, deterministic=True), tasks, key,
                         episode_length)
 
 

@@ -96,7 +96,7 @@ def sharded_learning_and_resume(out: Path) -> dict:
                "replay_shards": [len(s.data) for s in carry.buffer.data.obs.addressable_shards]}
     for _ in range(25):
         carry, metrics = trainer4.epoch(carry)
-    results.update(point_mass_returns(sac, carry.sac))
+    results.update(point_mass_returns(sac, carry.agent))
     results["epoch_metrics_finite"] = bool(all(np.isfinite(float(v)) for k, v in metrics.items()
                                                if not k.startswith("episode/")))
     # checkpoint on 4 devices, resume on 2 and on 1
@@ -110,7 +110,7 @@ def sharded_learning_and_resume(out: Path) -> dict:
         restored = trainer.from_saved(Checkpointer(out / "ckpt").restore(like))
         back = jax.device_get(trainer.to_saved(restored))
         results[f"resume_on_{n}_max_diff"] = max_diff(canonical4.buffer, back.buffer) + max_diff(
-            canonical4.sac.params, back.sac.params)
+            canonical4.agent.params, back.agent.params)
         nxt, metrics = trainer.epoch(restored)
         results[f"resume_on_{n}_env_steps"] = int(nxt.env_steps)
         results[f"resume_on_{n}_loss_q"] = float(metrics["loss/q"])

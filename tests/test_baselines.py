@@ -13,7 +13,7 @@ import pytest
 
 from locust_mjx.agents.a2c import A2C, A2CConfig, Rollout, gae
 from locust_mjx.agents.ddpg import DDPG, DDPGConfig
-from locust_mjx.agents.ppo import PPOConfig, PPOPolicy
+from locust_mjx.agents.ppo import PPOConfig, PPOPolicy, check_num_envs
 from locust_mjx.agents.ppo import train as train_ppo
 from locust_mjx.networks import NetworkConfig
 from locust_mjx.onpolicy import OnPolicyConfig, OnPolicyTrainer
@@ -64,8 +64,8 @@ def test_ddpg_config_names_bad_values():
         DDPGConfig(tau=0.0)
     with pytest.raises(ValueError, match="gae_lambda = 1.5"):
         A2CConfig(gae_lambda=1.5)
-    with pytest.raises(ValueError, match="num_envs = 3"):
-        PPOConfig(num_envs=3, batch_size=4, num_minibatches=1)
+    with pytest.raises(ValueError, match="loop.num_envs = 3"):
+        check_num_envs(PPOConfig(batch_size=4, num_minibatches=1), 3)
 
 
 def test_gae_by_hand():
@@ -99,8 +99,8 @@ def test_ddpg_finds_the_bandit_optimum():
     for _ in range(20):
         carry, metrics = trainer.epoch(carry)
     obs = jnp.ones((1, 1))
-    assert float(ddpg.act(carry.sac, obs, None, deterministic=True)[0, 0]) == pytest.approx(0.5, abs=0.1)
-    q = float(ddpg.q.apply(carry.sac.params.q, carry.sac.normalizer(obs), jnp.array([[0.5]]))[0])
+    assert float(ddpg.act(carry.agent, obs, None, deterministic=True)[0, 0]) == pytest.approx(0.5, abs=0.1)
+    q = float(ddpg.q.apply(carry.agent.params.q, carry.agent.normalizer(obs), jnp.array([[0.5]]))[0])
     assert q == pytest.approx(0.0, abs=0.05)  # Q(s, a*) = r(a*) = 0: the episode ends
     assert np.isfinite(float(metrics["loss/q"]))
 
@@ -111,8 +111,8 @@ def test_a2c_drives_the_point_mass_to_its_goal():
     env = PointMass()
     a2c = A2C(NetworkConfig(2, 1, (32, 32), (32, 32)),
               A2CConfig(discount=0.9, actor_lr=1e-3, critic_lr=3e-3, entropy_cost=0.0))
-    trainer = OnPolicyTrainer(env, 20, a2c, OnPolicyConfig(num_envs=32, unroll_length=10,
-                                                           rollouts_per_epoch=20))
+    trainer = OnPolicyTrainer(env, 20, a2c, OnPolicyConfig(unroll_length=10, rollouts_per_epoch=20),
+                              num_envs=32)
     carry = trainer.init(jax.random.PRNGKey(0))
     first = None
     for _ in range(15):
@@ -135,11 +135,12 @@ def test_brax_ppo_finds_the_bandit_optimum():
     ended within 0.015 of it."""
     net = NetworkConfig(1, 1, (16, 16), (16, 16))
     policy, actions = PPOPolicy(net), []
-    cfg = PPOConfig(num_envs=16, unroll_length=1, batch_size=16, num_minibatches=4, num_evals=4,
+    cfg = PPOConfig(unroll_length=1, batch_size=16, num_minibatches=4, num_evals=4,
                     learning_rate=1e-3, discounting=0.9)
     final = train_ppo(Bandit(0.5), cfg, net, 1, 8 * cfg.env_steps_per_update() * 16, 0,
                       lambda step, state: actions.append(
-                          float(policy.act(state, jnp.ones((1, 1)), None, deterministic=True)[0, 0])))
+                          float(policy.act(state, jnp.ones((1, 1)), None, deterministic=True)[0, 0])),
+                      num_envs=16)
     assert len(actions) == 5  # the initial policy and one per evaluation point
     assert abs(actions[-1] - 0.5) < 0.05 < 0.1 < abs(actions[0] - 0.5)
     assert float(policy.act(final, jnp.ones((1, 1)), None, deterministic=True)[0, 0]) == \
@@ -236,11 +237,16 @@ def test_compare_writes_summary_and_plot(compared):
     assert json.loads((out / "summary.json").read_text()) == summary
 
 
-def test_presets_give_every_learner_the_same_envs():
-    from locust_mjx.train_config import PRESETS
+def test_every_learner_steps_loop_num_envs():
+    """One home for the envs count; config.json of runs from when the on-policy loop and PPO
+    had their own read it as loop.num_envs, for their learner."""
+    from locust_mjx.train_config import TrainConfig, saved_config, to_json
 
-    for name, (_, cfg) in PRESETS.items():
-        assert cfg.onpolicy.num_envs == cfg.ppo.num_envs == cfg.loop.num_envs, name
+    assert not hasattr(OnPolicyConfig(), "num_envs") and not hasattr(PPOConfig(), "num_envs")
+    for algo, field in (("a2c", "onpolicy"), ("ppo", "ppo"), ("sac", "onpolicy")):
+        data = to_json(TrainConfig(algo=algo))
+        data[field]["num_envs"] = 32
+        assert saved_config(data).loop.num_envs == (8 if algo == "sac" else 32), algo
 
 
 @pytest.mark.parametrize("make, field, value", [

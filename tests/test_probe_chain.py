@@ -101,7 +101,7 @@ def sac(**kw):
 def test_sac_solves_the_chain():
     agent = sac()
     _, carry = train_off_policy(agent)
-    assert_solves(lambda obs: agent.act(carry.sac, obs, None, deterministic=True))
+    assert_solves(lambda obs: agent.act(carry.agent, obs, None, deterministic=True))
 
 
 @pytest.mark.timeout(600)
@@ -112,9 +112,9 @@ def test_sac_fails_the_chain_without_bootstrapping(broken):
     sees the prize one step before it)."""
     agent = sac(**broken)
     trainer, carry = train_off_policy(agent)
-    assert_fails(lambda obs: agent.act(carry.sac, obs, None, deterministic=True))
-    frozen = jax.tree.leaves(carry.sac.params.v_target)
-    initial = jax.tree.leaves(trainer.init(jax.random.PRNGKey(0)).sac.params.v_target)
+    assert_fails(lambda obs: agent.act(carry.agent, obs, None, deterministic=True))
+    frozen = jax.tree.leaves(carry.agent.params.v_target)
+    initial = jax.tree.leaves(trainer.init(jax.random.PRNGKey(0)).agent.params.v_target)
     moved = any(not np.array_equal(a, b) for a, b in zip(frozen, initial, strict=True))
     assert moved is ("tau" not in broken)  # tau = 0 really froze it; discount 0 did not
 
@@ -127,7 +127,7 @@ def test_ddpg_solves_the_chain_only_with_a_discount(discount):
                                  critic_lr=1e-3, exploration_noise=0.3))
     _, carry = train_off_policy(agent)
     check = assert_solves if discount > 0 else assert_fails
-    check(lambda obs: agent.act(carry.sac, obs, None, deterministic=True))
+    check(lambda obs: agent.act(carry.agent, obs, None, deterministic=True))
 
 
 @pytest.mark.timeout(600)
@@ -135,7 +135,7 @@ def test_a2c_solves_the_chain():
     """10-step rollouts cut episodes anywhere: GAE must bootstrap at each rollout's end."""
     agent = A2C(NET, A2CConfig(discount=GAMMA, actor_lr=1e-3, critic_lr=3e-3, entropy_cost=0.0))
     trainer = OnPolicyTrainer(Chain(), EPISODE, agent, OnPolicyConfig(
-        num_envs=32, unroll_length=10, rollouts_per_epoch=20))
+        unroll_length=10, rollouts_per_epoch=20), num_envs=32)
     carry = trainer.init(jax.random.PRNGKey(0))
     for _ in range(20):
         carry, _ = trainer.epoch(carry)
@@ -146,10 +146,10 @@ def test_a2c_solves_the_chain():
 def test_brax_ppo_solves_the_chain():
     """80 updates at learning rate 3e-3: at 1e-3 one seed of 8 had not left x = 0 after 60
     (it got there after 120); at 3e-3 seeds 0-7 all solved it within 80."""
-    cfg = PPOConfig(num_envs=16, unroll_length=10, batch_size=16, num_minibatches=4, num_evals=1,
+    cfg = PPOConfig(unroll_length=10, batch_size=16, num_minibatches=4, num_evals=1,
                     learning_rate=3e-3, discounting=GAMMA)
     final = train_ppo(Chain(), cfg, NET, EPISODE, 80 * cfg.env_steps_per_update(), 0,
-                      lambda step, state: None)
+                      lambda step, state: None, num_envs=16)
     assert_solves(lambda obs: PPOPolicy(NET).act(final, obs, None, deterministic=True))
 
 

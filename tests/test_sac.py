@@ -117,9 +117,9 @@ def test_sac_finds_the_bandit_optimum():
                                                  prefill_steps=10, replay_capacity=4096),
                           init_alpha=0.05, actor_lr=1e-3, critic_lr=1e-3)
     obs = jnp.ones((1, 1))
-    best = float(sac.act(carry.sac, obs, None, deterministic=True)[0, 0])
+    best = float(sac.act(carry.agent, obs, None, deterministic=True)[0, 0])
     assert best == pytest.approx(0.5, abs=0.1)
-    q = float(jnp.min(sac.q.apply(carry.sac.params.q, carry.sac.normalizer(obs),
+    q = float(jnp.min(sac.q.apply(carry.agent.params.q, carry.agent.normalizer(obs),
                                   jnp.array([[0.5]]))))
     assert q == pytest.approx(0.0, abs=0.05)  # Q(s, a*) = r(a*) = 0: the episode ends
 
@@ -137,7 +137,7 @@ def test_sac_drives_the_point_mass_to_its_goal():
         s = env.reset(jax.random.PRNGKey(0)).replace(data=x0, obs=env._obs(x0))
         total = 0.0
         for _ in range(20):
-            s = env.step(s, sac.act(carry.sac, s.obs[None], None, deterministic=True)[0])
+            s = env.step(s, sac.act(carry.agent, s.obs[None], None, deterministic=True)[0])
             total += float(s.reward)
         returns.append((total, env.optimal_return(float(x0))))
         assert float(s.metrics["distance"]) < 0.05
@@ -158,11 +158,11 @@ def test_seeds_vmap_into_one_sweep():
     swept, _ = trainer.epoch_seeds(trainer.prefill_seeds(trainer.init_seeds(keys)))
     for i in range(2):
         single, _ = trainer.epoch(trainer.prefill(trainer.init(keys[i])))
-        for a, b in zip(jax.tree.leaves(single.sac.params),
-                        jax.tree.leaves(jax.tree.map(lambda x, i=i: x[i], swept.sac.params)),
+        for a, b in zip(jax.tree.leaves(single.agent.params),
+                        jax.tree.leaves(jax.tree.map(lambda x, i=i: x[i], swept.agent.params)),
                         strict=True):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
-    first = jax.tree.leaves(swept.sac.params.actor)[0]
+    first = jax.tree.leaves(swept.agent.params.actor)[0]
     assert not np.allclose(first[0], first[1])  # the seeds really differ
 
 
@@ -172,4 +172,4 @@ def test_normalisation_can_be_switched_off():
     trainer = Trainer(env, 1, sac, LoopConfig(num_envs=4, steps_per_epoch=2, prefill_steps=2,
                                               replay_capacity=64))
     carry = trainer.prefill(trainer.init(jax.random.PRNGKey(0)))
-    assert float(carry.sac.normalizer.count) == 0.0
+    assert float(carry.agent.normalizer.count) == 0.0

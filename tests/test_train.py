@@ -83,7 +83,7 @@ def test_resume_continues_exactly(tmp_path):
     b_checkpoints = Checkpointer(tmp_path / "b" / "checkpoints")
     assert b_checkpoints.latest_step() == 3
     b = b_checkpoints.restore(like)
-    for x, y in zip(jax.tree.leaves(a.sac), jax.tree.leaves(b.sac), strict=True):
+    for x, y in zip(jax.tree.leaves(a.agent), jax.tree.leaves(b.agent), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     np.testing.assert_array_equal(np.asarray(a.buffer.data.obs), np.asarray(b.buffer.data.obs))
 
@@ -222,7 +222,7 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     assert (meta["epoch"], meta["env_steps"]) == (2, rows_a[-1]["env_steps"])
     assert meta["wall_s"] == rows_a[-1]["wall_s"]
     # make the snapshot's policy unmistakable: every action tanh(0.5) = 0.46, nearly noiseless
-    like = first.trainer.init(jax.random.PRNGKey(0)).sac
+    like = first.trainer.init(jax.random.PRNGKey(0)).agent
     state, _ = load_snapshot(tmp_path / "a", like, algo="sac", network=first.net.to_json())
     last = max(state.params.actor["params"]["MLP_0"])  # the output layer: mean, then log-std
     layer = state.params.actor["params"]["MLP_0"][last]
@@ -250,7 +250,7 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
     # the learner went on counting from the snapshot's 2 epochs of updates (a fresh one would
     # be at the one epoch's)
     per_step = int(first.cfg.loop.updates_per_step)
-    assert int(done.sac.grad_steps) == per_step * (2 * SMOKE.loop.steps_per_epoch + epoch_len)
+    assert int(done.agent.grad_steps) == per_step * (2 * SMOKE.loop.steps_per_epoch + epoch_len)
     assert int(done.buffer.size) == refill + one_epoch  # the replay started empty
     # and was refilled by the snapshot's policy, not by uniform actions
     np.testing.assert_allclose(np.asarray(done.buffer.data.action[:refill]), np.tanh(0.5), atol=0.05)

@@ -28,15 +28,13 @@ from locust_mjx.wrappers import wrap_for_training
 class PPOConfig:
     """brax PPO's settings (the names are brax's where they exist)."""
 
-    num_envs: int = 8
-    """parallel environments"""
     unroll_length: int = 16
     """env steps per unroll; the loss is computed over unrolls of this length"""
     batch_size: int = 16
     """unrolls per minibatch"""
     num_minibatches: int = 4
     """minibatches per update; batch_size * num_minibatches unrolls are collected per update
-    (a multiple of num_envs)"""
+    (a multiple of loop.num_envs)"""
     num_updates_per_batch: int = 2
     """passes over the collected unrolls per update"""
     learning_rate: float = 3e-4
@@ -60,7 +58,7 @@ class PPOConfig:
     after the one at step 0"""
 
     def __post_init__(self):
-        for name in ("num_envs", "unroll_length", "batch_size", "num_minibatches",
+        for name in ("unroll_length", "batch_size", "num_minibatches",
                      "num_updates_per_batch", "num_evals"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PPOConfig.{name} = {getattr(self, name)} must be >= 1")
@@ -69,13 +67,16 @@ class PPOConfig:
                 raise ValueError(f"PPOConfig.{name} = {getattr(self, name)} must be positive")
         if not 0.0 < self.discounting <= 1.0:
             raise ValueError(f"PPOConfig.discounting = {self.discounting} must lie in (0, 1]")
-        if (self.batch_size * self.num_minibatches) % self.num_envs:
-            raise ValueError(f"PPOConfig: batch_size * num_minibatches = "
-                             f"{self.batch_size * self.num_minibatches} must be a multiple of "
-                             f"num_envs = {self.num_envs} (brax's rule)")
 
     def env_steps_per_update(self) -> int:
         return self.batch_size * self.num_minibatches * self.unroll_length
+
+
+def check_num_envs(cfg: PPOConfig, num_envs: int) -> None:
+    if (cfg.batch_size * cfg.num_minibatches) % num_envs:
+        raise ValueError(f"PPOConfig: batch_size * num_minibatches = "
+                         f"{cfg.batch_size * cfg.num_minibatches} must be a multiple of "
+                         f"loop.num_envs = {num_envs} (brax's rule)")
 
 
 @struct.dataclass
@@ -121,19 +122,22 @@ def policy_state(brax_params, normalize_obs: bool) -> PolicyState:
 
 def train(env, cfg: PPOConfig, net: NetworkConfig, episode_length: int, total_env_steps: int,
           seed: int, on_policy: Callable[[int, PolicyState], None],
-          on_metrics: Callable[[int, dict], None] = lambda step, metrics: None) -> PolicyState:
-    """brax PPO for ``total_env_steps``; ``on_policy(env_steps, state)`` sees the policy at step 0
+          on_metrics: Callable[[int, dict], None] = lambda step, metrics: None, *,
+          num_envs: int) -> PolicyState:
+    """brax PPO for ``total_env_steps`` on ``num_envs`` envs; ``on_policy(env_steps, state)``
+    sees the policy at step 0
     and at each of ``cfg.num_evals`` points, ``on_metrics(env_steps, metrics)`` brax's training
     metrics (losses, steps per second) at the same points. Returns the final policy."""
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as brax_ppo
 
+    check_num_envs(cfg, num_envs)
     factory = functools.partial(ppo_networks.make_ppo_networks,
                                 policy_hidden_layer_sizes=tuple(net.actor_hidden),
                                 value_hidden_layer_sizes=tuple(net.critic_hidden))
     _, params, _ = brax_ppo.train(
         environment=env, num_timesteps=total_env_steps, episode_length=episode_length,
-        num_envs=cfg.num_envs, unroll_length=cfg.unroll_length, batch_size=cfg.batch_size,
+        num_envs=num_envs, unroll_length=cfg.unroll_length, batch_size=cfg.batch_size,
         num_minibatches=cfg.num_minibatches, num_updates_per_batch=cfg.num_updates_per_batch,
         learning_rate=cfg.learning_rate, entropy_cost=cfg.entropy_cost,
         discounting=cfg.discounting, gae_lambda=cfg.gae_lambda,

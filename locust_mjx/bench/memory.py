@@ -42,9 +42,9 @@ def measured_transition_bytes(example: Transition, capacity: int) -> float | Non
 def memory_section(train: TrainConfig) -> dict:
     trainer = make_trainer(train)
     per_env = env_state_bytes(trainer, 2) - env_state_bytes(trainer, 1)
-    example = example_transition(trainer.sac.net.obs_size, trainer.sac.net.action_size)
+    example = example_transition(trainer.agent.net.obs_size, trainer.agent.net.action_size)
     per_transition = tree_bytes(example)
-    sac_bytes = tree_bytes(jax.eval_shape(trainer.sac.init, jax.random.PRNGKey(0)))
+    sac_bytes = tree_bytes(jax.eval_shape(trainer.agent.init, jax.random.PRNGKey(0)))
     loop = train.loop
     return {"env_state_bytes_per_env": per_env, "transition_bytes": per_transition,
             "sac_state_bytes": sac_bytes, "num_envs": loop.num_envs,
