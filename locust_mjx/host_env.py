@@ -55,12 +55,13 @@ def _rows(tree):
     return jax.tree.map(np.ascontiguousarray, tree)
 
 
-def _select(mask, new, old):
-    """Per env, ``new`` where ``mask`` ((n,) bool), else ``old``, leaf by leaf."""
-    def pick(a, b):
-        a, b = np.asarray(a), np.asarray(b)
-        return np.where(np.reshape(mask, mask.shape + (1,) * (a.ndim - 1)), a, b)
-    return jax.tree.map(pick, new, old)
+def _put(envs, new, old):
+    """``old`` (a tree of per-env arrays) with rows ``envs`` replaced by ``new``'s, leaf by leaf."""
+    def put(a, b):
+        b = np.array(b)
+        b[envs] = a
+        return b
+    return jax.tree.map(put, new, old)
 
 
 class HostBatchEnv:
@@ -83,6 +84,9 @@ class HostBatchEnv:
         self._sampled = jax.jit(jax.vmap(lambda k: episode.sampled_start(k, cfg, frame, home, nv)))
         self._given = jax.jit(jax.vmap(lambda k, t: episode.start(k, t, cfg, frame, home, nv)))
         self._split = jax.jit(jax.vmap(jax.random.split))
+        # the fresh starts of a step's finished envs are drawn for this many at a time (padded),
+        # or for the whole batch where more finish, so that two programs serve every step
+        self._few = max(1, num_envs // 8)
 
     @property
     def observation_size(self) -> int:
@@ -127,6 +131,13 @@ class HostBatchEnv:
         snap = F.resting_snapshot(qpos, qvel, self.frame, np)
         obs = episode.observe(snap, info, self.frame, np, self.cfg.target_frame)
         return self.physics.start_state(qpos, qvel), obs
+
+    def _fresh_starts(self, keys):
+        """:func:`episode.sampled_start` of each key (NumPy), for as many keys as finished."""
+        k = len(keys)
+        size = self._few if k <= self._few else self.num_envs
+        padded = np.concatenate([keys, np.repeat(keys[:1], size - k, axis=0)])
+        return jax.tree.map(lambda x: np.asarray(x)[:k], self._sampled(padded))
 
     def load(self, state: HostState) -> HostState:
         """``state`` (a restored checkpoint's, of any array type) as NumPy, with every env's
@@ -203,15 +214,12 @@ class HostBatchEnv:
         keys = np.asarray(self._split(new.info["rng"]))
         info = {**new.info, "rng": keys[:, 0]}
         physics, warm, obs = new.physics, new.warmstart, new.obs
-        ended = done > 0
-        if np.any(ended):
-            qpos, qvel, lay, fresh = jax.tree.map(np.asarray, self._sampled(keys[:, 1]))
-            envs = np.flatnonzero(ended)
-            sub = jax.tree.map(lambda x: x[envs], (qpos, qvel, lay, fresh))
-            start, first_obs = self._begin(*sub, envs)
-            physics, warm, obs = physics.copy(), warm.copy(), obs.copy()
-            physics[envs], warm[envs], obs[envs] = start, 0.0, first_obs
-            info = _select(ended, fresh, info)
+        envs = np.flatnonzero(done > 0)
+        if envs.size:
+            qpos, qvel, lay, fresh = self._fresh_starts(keys[envs, 1])
+            start, first_obs = self._begin(qpos, qvel, lay, fresh, envs)
+            physics, warm, obs = _put(envs, (start, 0.0, first_obs), (physics, warm, obs))
+            info = _put(envs, fresh, info)
         return new.replace(physics=physics, warmstart=warm, obs=obs, done=done, info=info,
                            steps=steps, truncation=truncation, last_obs=new.obs,
                            episode_return=episode_return)

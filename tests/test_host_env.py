@@ -63,9 +63,12 @@ TASKS = (FixedTask("over", 0.5, 0.12, 0.1, 0.16), FixedTask("up", 0.5, 0.08, 0.0
 
 
 def test_the_batch_steps_each_env_as_the_twin_bit_for_bit():
-    """Randomised physics, a latency, the start hold and the heading frame: every array the
-    batch gives equals the twin's, to the last bit, for 60 steps of random actions."""
-    cfg = EnvConfig(physics=TRAIN_PHYSICS, hold_steps=3, target_frame="heading")
+    """Randomised physics, a latency, the start hold, the heading frame, 0.3 s episodes: every
+    array the batch gives equals the twin's, to the last bit, for 80 steps of random actions,
+    through terminations and time limits, the twin of a finished env reset from the key the
+    MJX wrappers reset it with."""
+    cfg = EnvConfig(physics=TRAIN_PHYSICS, hold_steps=3, target_frame="heading",
+                    episode_seconds=0.3)
     n = len(TASKS)
     keys = jax.random.split(jax.random.PRNGKey(11), n)
     tasks = jax.tree.map(lambda *x: jnp.stack(x), *[t.to_task() for t in TASKS])
@@ -81,19 +84,27 @@ def test_the_batch_steps_each_env_as_the_twin_bit_for_bit():
             np.testing.assert_array_equal(getattr(model, name), getattr(twins[i].model, name))
     assert episode.platform_top_allowed(state.info["task"].kind).shape == (n,)
     rng = np.random.default_rng(0)
-    hit = 0.0
-    for _ in range(60):
+    hit, some_ended = 0.0, 0
+    for _ in range(80):
         action = rng.uniform(-1, 1, (n, 9)).astype(np.float32)
-        state = env.advance(state, action)
+        before = state.info["rng"]
+        state = env.step(state, action)
         for i, twin in enumerate(twins):
-            obs, reward, terminated, _, metrics = twin.step(action[i])
+            obs, reward, terminated, truncated, metrics = twin.step(action[i])
+            np.testing.assert_array_equal(state.last_obs[i], obs)
+            assert state.reward[i] == reward and state.done[i] == (terminated or truncated)
+            assert state.truncation[i] == truncated
+            assert {k: state.metrics[k][i] for k in metrics} == metrics
+            if state.done[i]:  # the fresh episode, as the twin starts it from the same key
+                obs = twin.reset(jax.random.split(before[i])[1])
+                np.testing.assert_array_equal(state.info["rng"][i], twin.info["rng"])
             np.testing.assert_array_equal(state.physics[i], twin_state(twin))
             np.testing.assert_array_equal(state.obs[i], obs)
-            assert state.reward[i] == reward and state.done[i] == terminated
-            assert {k: state.metrics[k][i] for k in metrics} == metrics
         hit += state.metrics["obstacle_hit"].sum()
+        some_ended += 0 < state.done.sum() < n
     env.close()
     assert hit > 0  # the obstacle was hit, so the per-substep hit sensors were read
+    assert some_ended  # some steps restarted some of the envs and not others
 
 
 def test_a_diverged_step_ends_the_episode_where_it_began():
