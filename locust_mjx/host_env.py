@@ -87,6 +87,7 @@ class HostBatchEnv:
         # the fresh starts of a step's finished envs are drawn for this many at a time (padded),
         # or for the whole batch where more finish, so that two programs serve every step
         self._few = max(1, num_envs // 8)
+        self._hit_counts = np.unique(self.readout.hits.found)  # each hit sensor's contact count
 
     @property
     def observation_size(self) -> int:
@@ -189,7 +190,7 @@ class HostBatchEnv:
         r, frame = self.readout, self.frame
         hit = np.zeros((self.num_envs, 2), np.float32)
         # only the envs that touched the obstacle with anything but a foot are read: most do not
-        near = np.flatnonzero(np.any(out.sensordata[..., r.hits.found] > 0, axis=(1, 2)))
+        near = np.flatnonzero(np.any(out.sensordata[..., self._hit_counts] > 0, axis=(1, 2)))
         if near.size:
             dist, normal_z = r.hits.read(out.sensordata[near])
             top_ok = episode.platform_top_allowed(info["task"].kind[near])[:, None, None]
