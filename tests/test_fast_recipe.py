@@ -289,7 +289,7 @@ def test_evaluation_and_export_use_the_ema(ema_run, tmp_path, monkeypatch):
                                want, rtol=1e-5, atol=1e-6)
     # the exported policy (Run.export on a stand-in run: a directory, network and env config)
     run = SimpleNamespace(run_dir=tmp_path, net=sac.net, cfg=SimpleNamespace(env=sac.net))
-    Run.export(run, SimpleNamespace(sac=state))
+    Run.export(run, SimpleNamespace(agent=state))
     policy = Policy(tmp_path / "policy")
     for got, ema in zip(leaves(policy.params["actor"]), leaves(state.params.actor_ema), strict=True):
         np.testing.assert_array_equal(got, ema)
