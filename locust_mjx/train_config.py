@@ -186,11 +186,11 @@ SMOKE = TrainConfig(
     ppo=PPOConfig(unroll_length=8, batch_size=8, num_minibatches=4, num_evals=4))
 # The cpu presets step their envs in CPU MuJoCo on a machine without an accelerator (env.impl
 # 'auto'; MJX elsewhere), sized for a laptop. There an env step costs far less than a gradient
-# step (a control step of one env about 0.16 ms on 2 cores, a gradient step of 256 about 4 ms):
+# step (a control step of one env about 0.2 ms of 2 cores, a gradient step of 256 about 4 ms):
 # 128 envs and 3 gradient steps of 256 per vectorised step (a replay ratio of 6; the 32-env MJX
 # preset before had 16, the gpu preset 8) make about as many gradient steps per second as 64
-# envs and 2 did, on twice the experience per step (docs/performance.md, "Training on CPU
-# MuJoCo"); 3 M env steps take some 15 minutes on 2 cores.
+# envs and 2 did, on twice the experience per step, the learner a third of the time
+# (docs/performance.md, "Training on CPU MuJoCo"); 3 M env steps take 16-18 minutes on 2 cores.
 CPU_ENV = dataclasses.replace(JUMP, impl=AUTO_IMPL)
 CPU = TrainConfig(
     total_env_steps=3_000_000, env=CPU_ENV, eval_every=20, checkpoint_every=20,
