@@ -5,8 +5,8 @@ vectorised step, one jitted call draws the actions, the batch of envs steps on t
 (:class:`locust_mjx.host_env.HostBatchEnv`, threads over CPU MuJoCo), and one jitted,
 buffer-donating call puts the transitions into the replay (with the observation normaliser and
 the n-step window) and makes K gradient steps. The replay stays where JAX keeps its arrays (host
-memory on a CPU). The random keys are split as the Trainer splits them, so that the learner
-sees its batches and draws its actions as it would in the MJX loop; the carry is the Trainer's
+memory on a CPU). The random keys are split in the Trainer's order (a step's action draw, then
+its updates' batch and update keys); the carry is the Trainer's
 :class:`~locust_mjx.training.Carry` with a :class:`~locust_mjx.host_env.HostState` as its env
 state, so checkpoints, exact resume, warm starts and the learner snapshot work as there.
 
