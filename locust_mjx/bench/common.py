@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -91,3 +95,21 @@ def cpu_name() -> str:
     except OSError:
         pass
     return f"{platform.processor() or platform.machine()} x {usable_cores()}"
+
+
+def run_child(module: str, spec: dict, env: dict, timeout_s: float) -> dict:
+    """One benchmark row measured in a child process: ``python -m module SPEC OUT`` with the
+    environment ``env``, ``spec`` handed over as JSON, the row read back from ``OUT``; a row
+    ``{"failed": why}`` where the child timed out, failed or wrote nothing."""
+    with tempfile.TemporaryDirectory() as tmp:
+        spec_path, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
+        spec_path.write_text(json.dumps(spec))
+        try:
+            proc = subprocess.run([sys.executable, "-m", module, str(spec_path), str(out)], env=env,
+                                  capture_output=True, text=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return {"failed": f"no result within {timeout_s:.0f} s"}
+        if proc.returncode != 0 or not out.is_file():
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+            return {"failed": f"exit {proc.returncode}: " + " | ".join(tail)}
+        return json.loads(out.read_text())

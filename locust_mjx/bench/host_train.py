@@ -17,12 +17,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
+from locust_mjx.bench import common
 from locust_mjx.bench.config import SacBench
 from locust_mjx.serialize import from_json, to_json
 
@@ -75,20 +74,8 @@ def host_rates(train, threads: int, repeats: int, collect_seconds: float) -> dic
 
 
 def run_child(spec: dict, timeout_s: float) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        spec_path, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
-        spec_path.write_text(json.dumps(spec))
-        env = {**os.environ, "JAX_PLATFORMS": "cpu"}  # MJX on the CPU, beside CPU MuJoCo
-        try:
-            proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench.host_train",
-                                   str(spec_path), str(out)], env=env, capture_output=True,
-                                  text=True, timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            return {"failed": f"no result within {timeout_s:.0f} s"}
-        if proc.returncode != 0 or not out.is_file():
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-            return {"failed": f"exit {proc.returncode}: " + " | ".join(tail)}
-        return json.loads(out.read_text())
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}  # MJX on the CPU, beside CPU MuJoCo
+    return common.run_child("locust_mjx.bench.host_train", spec, env, timeout_s)
 
 
 def host_train_section(sac: SacBench, impls: list[str], cores: list[int], collect_seconds: float,

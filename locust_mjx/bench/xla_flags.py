@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
+from locust_mjx.bench import common
 from locust_mjx.bench.config import SacBench
 from locust_mjx.serialize import from_json, to_json
 
@@ -35,23 +34,12 @@ def variant_flags(variant: str) -> str:
 
 
 def run_child(sac: SacBench, flags: str, compile_cache: bool, timeout_s: float) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        spec, out = Path(tmp) / "spec.json", Path(tmp) / "row.json"
-        spec.write_text(json.dumps({"sac": to_json(sac), "compile_cache": compile_cache}))
-        # the parent already holds JAX's preallocated share of the GPU: the child allocates as it
-        # goes, in what is left (baseline too, so the rows compare like with like)
-        env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip(),
-               "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
-        try:
-            proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench.xla_flags", str(spec),
-                                   str(out)], env=env, capture_output=True, text=True,
-                                  timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            return {"failed": f"no result within {timeout_s:.0f} s"}
-        if proc.returncode != 0 or not out.is_file():
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-            return {"failed": f"exit {proc.returncode}: " + " | ".join(tail)}
-        return json.loads(out.read_text())
+    # the parent already holds JAX's preallocated share of the GPU: the child allocates as it
+    # goes, in what is left (baseline too, so the rows compare like with like)
+    env = {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} {flags}".strip(),
+           "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+    return common.run_child("locust_mjx.bench.xla_flags",
+                            {"sac": to_json(sac), "compile_cache": compile_cache}, env, timeout_s)
 
 
 def xla_flags_section(sac: SacBench, variants: list[str], compile_cache: bool,
