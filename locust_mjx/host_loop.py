@@ -25,9 +25,9 @@ import numpy as np
 from locust_mjx.agents.common import policy_state
 from locust_mjx.config import PhysicsRanges
 from locust_mjx.host_env import HostBatchEnv, HostState, episode_ends
-from locust_mjx.replay import NStepWindow, ReplayBuffer, Transition
+from locust_mjx.replay import Transition
 from locust_mjx.run import Run
-from locust_mjx.training import Carry, LoopBase, LoopConfig, summarize
+from locust_mjx.training import Carry, LoopBase, LoopConfig, fresh_carry, summarize
 
 STAT_METRICS = ("distance", "flipped", "settled")  # per-episode ends in the epoch's summary
 
@@ -48,17 +48,7 @@ class HostTrainer(LoopBase):
     # --- the JAX side: everything of the carry but the env state ----------------------------
     def _learner_init_fn(self, key, obs0) -> Carry:
         k_agent, _, k_run = jax.random.split(key, 3)  # the middle key resets the envs (init)
-        example = Transition(obs=obs0, action=jnp.zeros(self.agent.net.action_size),
-                             reward=jnp.float32(0), next_obs=obs0, terminated=jnp.float32(0),
-                             truncated=jnp.float32(0))
-        window = None
-        if self.loop.n_step > 1:
-            envs = jax.tree.map(lambda x: jnp.zeros((self.loop.num_envs, *jnp.shape(x)),
-                                                    jnp.asarray(x).dtype), example)
-            window = NStepWindow.create(self.loop.n_step, envs)
-            example = example.replace(discount=jnp.float32(0))
-        return Carry(self.agent.init(k_agent), ReplayBuffer.create(self.loop.replay_capacity, example),
-                     None, k_run, jnp.int32(0), window)
+        return fresh_carry(self.agent, self.loop, k_agent, k_run, obs0, None)
 
     def _act_fn(self, agent_state, key, obs, uniform: bool):
         key, k_act = jax.random.split(key)

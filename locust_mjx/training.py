@@ -74,6 +74,22 @@ class Carry:
     nstep: NStepWindow | None = None  # the last n steps of every env (LoopConfig.n_step > 1)
 
 
+def fresh_carry(agent, loop: LoopConfig, k_agent, k_run, obs0, env_state) -> Carry:
+    """A new run's carry: the agent's initial state, an empty replay whose rows are shaped like
+    one observation ``obs0``, and (n-step returns) an empty window of every env's last steps.
+    ``env_state`` None: the envs live outside the carry (CPU MuJoCo's, on the host)."""
+    example = Transition(obs=obs0, action=jnp.zeros(agent.net.action_size), reward=jnp.float32(0),
+                         next_obs=obs0, terminated=jnp.float32(0), truncated=jnp.float32(0))
+    window = None
+    if loop.n_step > 1:
+        envs = jax.tree.map(lambda x: jnp.zeros((loop.num_envs, *jnp.shape(x)),
+                                                jnp.asarray(x).dtype), example)
+        window = NStepWindow.create(loop.n_step, envs)
+        example = example.replace(discount=jnp.float32(0))
+    return Carry(agent.init(k_agent), ReplayBuffer.create(loop.replay_capacity, example), env_state,
+                 k_run, jnp.int32(0), window)
+
+
 class LoopBase:
     """What :class:`run.Run` asks of every training loop besides ``init``/``prefill``/``epoch``:
     the device count, and the checkpoint layout (the carry as it is unless data-parallel)."""
@@ -147,17 +163,7 @@ class Trainer(LoopBase):
     def _init(self, key) -> Carry:
         k_agent, k_env, k_run = jax.random.split(key, 3)
         env_state = self.env.reset(jax.random.split(k_env, self.loop.num_envs))
-        example = Transition(obs=env_state.obs[0], action=jnp.zeros(self.agent.net.action_size),
-                             reward=jnp.float32(0), next_obs=env_state.obs[0],
-                             terminated=jnp.float32(0), truncated=jnp.float32(0))
-        window = None
-        if self.loop.n_step > 1:
-            envs = jax.tree.map(lambda x: jnp.zeros((self.loop.num_envs, *jnp.shape(x)),
-                                                    jnp.asarray(x).dtype), example)
-            window = NStepWindow.create(self.loop.n_step, envs)
-            example = example.replace(discount=jnp.float32(0))
-        return Carry(self.agent.init(k_agent), ReplayBuffer.create(self.loop.replay_capacity, example),
-                     env_state, k_run, jnp.int32(0), window)
+        return fresh_carry(self.agent, self.loop, k_agent, k_run, env_state.obs[0], env_state)
 
     def _collect(self, carry: Carry, explore_uniform: bool, axis_name: str | None = None):
         key, k_act = jax.random.split(carry.key)
