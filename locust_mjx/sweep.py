@@ -26,6 +26,7 @@ from pathlib import Path
 
 import jax
 
+from locust_mjx.compare import read_rows
 from locust_mjx.constants import METRICS_NAME
 from locust_mjx.learners import learner, names
 from locust_mjx.run import eval_score
@@ -243,7 +244,8 @@ class Sweep:
         rows = ["| variant | env steps | best: tasks at target | best: mean error (cm) | "
                 "last: tasks at target | last: mean error (cm) |", "|---|---|---|---|---|---|"]
         for name, run in zip(self.names, self.runs, strict=True):
-            evals = [r for r in _rows(run.run_dir) if "eval/tasks_at_target" in r]
+            logged = (run.run_dir / METRICS_NAME).is_file()
+            evals = read_rows(run.run_dir) if logged else []
             if not evals:
                 rows.append(f"| {name} | - | - | - | - | - |")
                 continue
@@ -256,10 +258,3 @@ class Sweep:
         path.write_text("\n".join(rows) + "\n")
         print("\n".join(rows), flush=True)
         return path
-
-
-def _rows(run_dir: Path) -> list[dict]:
-    path = run_dir / METRICS_NAME
-    if not path.is_file():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
