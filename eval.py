@@ -10,13 +10,13 @@ Prints a table per (type, distance); --json writes every episode and the summary
 
 import sys
 
-from locust_mjx.runtime import configure_cpu_runtime
+from locust_mjx.core.runtime import configure_cpu_runtime
 
 
 def main() -> None:
     configure_cpu_runtime()  # before the package imports JAX (run_command repeats it harmlessly)
-    from locust_mjx.cli_help import run_command
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.core.cli_help import run_command
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     sys.exit(run_command(EvalConfig, run))
 

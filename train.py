@@ -16,7 +16,7 @@
 
 import sys
 
-from locust_mjx.runtime import configure_cpu_runtime
+from locust_mjx.core.runtime import configure_cpu_runtime
 
 
 def default_preset() -> str:
@@ -46,10 +46,10 @@ def main() -> None:
         init_distributed()
     import tyro
 
-    from locust_mjx.algos import make_run
-    from locust_mjx.cli_help import readable_help, refusals_as_errors
-    from locust_mjx.sweep import Sweep, is_sweep
-    from locust_mjx.train_config import PRESETS
+    from locust_mjx.core.cli_help import readable_help, refusals_as_errors
+    from locust_mjx.run.algos import make_run
+    from locust_mjx.run.config import PRESETS
+    from locust_mjx.run.sweep import Sweep, is_sweep
 
     if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
         args = [default_preset(), *args]

@@ -1,4 +1,16 @@
-"""locust-mjx: a locust-inspired jumping robot trained with MJX and an on-device SAC."""
+"""locust-mjx: a locust-inspired jumping robot trained with MJX and an on-device SAC.
+
+The subpackages, each importing only those before it (tests/test_layers.py checks it):
+
+- :mod:`locust_mjx.constants`: every path and MJCF name, in one place;
+- :mod:`locust_mjx.core`: serialisation, runtime settings, compatibility, command-line help;
+- :mod:`locust_mjx.robot`: the robot apart from any task;
+- :mod:`locust_mjx.env`: the jumping environment in MJX and CPU MuJoCo;
+- :mod:`locust_mjx.learn`: networks, learners, training loops, exported policies;
+- :mod:`locust_mjx.evaluate`: measuring a policy (eval.py);
+- :mod:`locust_mjx.run`: training runs (train.py) and the tools that work on them;
+- :mod:`locust_mjx.bench`: the side-by-side benchmark.
+"""
 
 import os
 

@@ -13,7 +13,7 @@ if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
                                + " --xla_backend_optimization_level=0").strip()
 
-from locust_mjx.runtime import configure_cpu_runtime  # noqa: E402
+from locust_mjx.core.runtime import configure_cpu_runtime  # noqa: E402
 
 configure_cpu_runtime()
 

@@ -15,15 +15,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec as P
 
-from locust_mjx import parallel
-from locust_mjx.agents.sac import SAC, SACConfig
-from locust_mjx.checkpoint import Checkpointer
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.normalizer import Normalizer
-from locust_mjx.probes import PointMass
-from locust_mjx.replay import Transition
-from locust_mjx.runtime import configure_cpu_runtime
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.core.runtime import configure_cpu_runtime
+from locust_mjx.env.probes import PointMass
+from locust_mjx.learn import parallel
+from locust_mjx.learn.agents.sac import SAC, SACConfig
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.normalizer import Normalizer
+from locust_mjx.learn.replay import Transition
+from locust_mjx.learn.training import LoopConfig, Trainer
+from locust_mjx.run.checkpoint import Checkpointer
 
 
 def max_diff(a, b) -> float:

@@ -1,4 +1,4 @@
-"""The aim correction (locust_mjx.aim): where it moves the target, how it interpolates, how its
+"""The aim correction (locust_mjx.evaluate.aim): where it moves the target, how it interpolates, how its
 fixed point converges, and that eval.py shows the policy the moved target but measures the
 landing from the real one."""
 
@@ -11,8 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx import aim as A
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import aim as A
+from locust_mjx.evaluate import aim_fit as AF
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,7 +61,7 @@ def test_aim_file_round_trip_and_errors(tmp_path):
 
 
 def test_eval_names_a_cpu_fit_that_saw_its_seeds(capsys):
-    from locust_mjx.eval_cli import warn_seed_overlap
+    from locust_mjx.evaluate.cli import warn_seed_overlap
 
     shifts = ({"up": (0.5,)}, {"up": (0.0,)})
     cpu = A.Aim(*shifts, {"simulator": "cpu", "seed": 8, "seeds": 2, "rounds": 3})
@@ -79,7 +80,7 @@ def test_fixed_point_on_a_linear_plant():
     """Miss = gain * shift + bias: after k rounds from 0 the shift is -bias / gain times
     (1 - (1 - gain)^k), by hand; it converges for 0 < gain < 2."""
     gain, bias = np.array([0.8, 1.3]), np.array([-0.03, 0.01])
-    shift, misses, _ = A.fixed_point(lambda s: gain * s + bias, np.zeros(2), rounds=4)
+    shift, misses, _ = AF.fixed_point(lambda s: gain * s + bias, np.zeros(2), rounds=4)
     np.testing.assert_allclose(shift, -bias / gain * (1 - (1 - gain) ** 4))
     np.testing.assert_allclose(misses[0], bias)
     assert np.all(np.abs(misses[-1]) < np.abs(misses[0]) / 10)
@@ -91,8 +92,8 @@ class ShownTarget:
     params = None
 
     def __init__(self):
-        from locust_mjx.config import EnvConfig
-        from locust_mjx.serialize import to_json
+        from locust_mjx.core.serialize import to_json
+        from locust_mjx.env.config import EnvConfig
 
         self.env_config = to_json(EnvConfig())
 
@@ -113,10 +114,11 @@ def plant(gain, nonfinite=0.0):
 def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
     """Through mjx_miss and fit: the shifts reach the observation, in the task order of the
     batch, and converge to -bias / gain per task."""
-    from locust_mjx import scene, training
+    from locust_mjx.env import scene
+    from locust_mjx.evaluate import mjx as mjx_eval
 
-    monkeypatch.setattr(training, "episode_ends", plant(0.8))
-    aim = A.fit(ShownTarget(), ["up", "over"], [0.6, 0.4], seeds=3, rounds=8)
+    monkeypatch.setattr(mjx_eval, "episode_ends", plant(0.8))
+    aim = AF.fit(ShownTarget(), ["up", "over"], [0.6, 0.4], seeds=3, rounds=8)
     assert aim.distances == {"up": (0.4, 0.6), "over": (0.4, 0.6)}
     for kind in ("up", "over"):
         bias = -0.05 * np.array([0.4, 0.6]) + 0.015 * scene.TASK_TYPES.index(kind)
@@ -125,15 +127,15 @@ def test_fit_drives_each_task_to_its_own_fixed_point(monkeypatch):
     assert len(aim.fitted["miss_m_per_round"]) == 8
     first = [-0.05 * d + 0.015 * scene.TASK_TYPES.index(k) for k, d in aim.fitted["tasks"]]
     np.testing.assert_allclose(aim.fitted["miss_m_per_round"][0], first, rtol=1e-5, atol=1e-7)
-    monkeypatch.setattr(training, "episode_ends", plant(0.8, nonfinite=1.0))
+    monkeypatch.setattr(mjx_eval, "episode_ends", plant(0.8, nonfinite=1.0))
     with pytest.raises(A.AimError, match="diverged"):
-        A.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1)
+        AF.fit(ShownTarget(), ["up"], [0.5], seeds=2, rounds=1)
 
 
 def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
     """--simulator cpu: eval.py's episodes with the shift, seeds first_seed onwards, disjoint
     between rounds; the shifts converge as in MJX."""
-    from locust_mjx import evaluation
+    from locust_mjx.evaluate import evaluation
 
     calls = []
 
@@ -145,7 +147,7 @@ def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
                                                        landing_y=aim_dy, target_y=0.0))
 
     monkeypatch.setattr(evaluation, "run_episode", run_episode)
-    aim = A.fit(ShownTarget(), ["down"], [0.5, 0.7], seeds=2, rounds=6, seed=1000,
+    aim = AF.fit(ShownTarget(), ["down"], [0.5, 0.7], seeds=2, rounds=6, seed=1000,
                 simulator="cpu")
     np.testing.assert_allclose(aim.offsets["down"],
                                0.04 * np.array([0.5, 0.7]) / 0.9 * (1 - 0.1**6), rtol=1e-9)
@@ -154,7 +156,7 @@ def test_cpu_fit_uses_new_seeds_each_round_from_the_first(monkeypatch):
                                            for k in range(2)]
     assert aim.fitted["simulator"] == "cpu" and aim.fitted["seed"] == 1000
     with pytest.raises(ValueError, match="simulator 'gpu'"):
-        A.fit(ShownTarget(), ["down"], [0.5], seeds=2, rounds=1, simulator="gpu")
+        AF.fit(ShownTarget(), ["down"], [0.5], seeds=2, rounds=1, simulator="gpu")
 
 
 class Recorder:
@@ -170,9 +172,9 @@ class Recorder:
 
 
 def test_eval_shows_the_moved_target_and_measures_the_real_one():
-    from locust_mjx.config import EnvConfig
-    from locust_mjx.cpu_env import CpuLocustEnv
-    from locust_mjx.evaluation import run_episode
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.evaluate.evaluation import run_episode
 
     twin = CpuLocustEnv(EnvConfig(episode_seconds=0.05))
     task = FixedTask("over", 0.5)
@@ -185,7 +187,7 @@ def test_eval_shows_the_moved_target_and_measures_the_real_one():
 
 
 def test_commands_name_a_bad_aim_file_and_keep_an_existing_one(tmp_path, capsys):
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     policy = tmp_path / "policy"
     shutil.copytree(ROOT / "results" / "gpu_all" / "policy", policy)
@@ -203,7 +205,7 @@ def test_commands_name_a_bad_aim_file_and_keep_an_existing_one(tmp_path, capsys)
     kept = (policy / A.AIM_NAME).read_text()
     # a run directory: its aim is the one beside its exported policy, as eval.py reads it
     for path in (policy, tmp_path):
-        assert A.main([str(path)]) == 2
+        assert AF.main([str(path)]) == 2
         assert f"{policy / A.AIM_NAME} exists" in capsys.readouterr().err
     assert (policy / A.AIM_NAME).read_text() == kept
 
@@ -221,17 +223,17 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
 
-    monkeypatch.setattr(A, "fit", fit)
+    monkeypatch.setattr(AF, "fit", fit)
     out = tmp_path / "fits" / "cpu.json"
-    assert A.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 0
-    assert A.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 2
+    assert AF.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 0
+    assert AF.main([str(policy), "--simulator", "cpu", "--out", str(out)]) == 2
     assert "--overwrite" in capsys.readouterr().err
     assert A.Aim.load(out).offsets["down"] == (1.0,)
-    assert A.main([str(policy), "--simulator", "cpu", "--seed", "7", "--out", str(out),
+    assert AF.main([str(policy), "--simulator", "cpu", "--seed", "7", "--out", str(out),
                    "--overwrite"]) == 0
-    assert A.main([str(policy), "--out", str(tmp_path)]) == 2
+    assert AF.main([str(policy), "--out", str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
-    assert A.main([str(policy)]) == 0
+    assert AF.main([str(policy)]) == 0
     assert seen == [("cpu", 1000), ("cpu", 7), ("mjx", 0)]
     assert A.Aim.load(out).offsets["down"] == (2.0,)
     assert A.Aim.load(policy / A.AIM_NAME).offsets["down"] == (3.0,)
@@ -276,13 +278,13 @@ def test_fixed_point_with_a_gain_per_axis():
     """Miss = g * shift + b per axis: with the update divided by g, one round removes it; divided
     by 0.6 g, each round overshoots (by 2/3 of the miss) and it still converges."""
     g, b = np.array([1.0, 0.4]), np.array([[-0.02, 0.01]])
-    shift, misses, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=2, gain=g)
+    shift, misses, _ = AF.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=2, gain=g)
     np.testing.assert_allclose(shift, -b / g)
     np.testing.assert_allclose(misses[1], 0.0, atol=1e-12)
-    shift, _, _ = A.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
+    shift, _, _ = AF.fixed_point(lambda s: g * s + b, np.zeros((1, 2)), rounds=25, gain=g * 0.6)
     np.testing.assert_allclose(shift, -b / g, rtol=1e-3)
     with pytest.raises(ValueError, match="one per axis"):
-        A.fixed_point(lambda s: s, np.zeros(2), rounds=1, gain=g)
+        AF.fixed_point(lambda s: s, np.zeros(2), rounds=1, gain=g)
 
 
 class ShownTargetXY(ShownTarget):
@@ -295,7 +297,7 @@ class ShownTargetXY(ShownTarget):
 def test_mjx_fit_across_reaches_each_tasks_sideways_fixed_point(monkeypatch):
     """The landing follows 0.8 of the shown x and 0.3 of the shown y, with biases known per
     task; the fit, told the sideways gain, converges to -bias / gain on both axes."""
-    from locust_mjx import training
+    from locust_mjx.evaluate import mjx as mjx_eval
 
     def episode_ends(env, act, tasks, key, episode_length):
         shown = act(jnp.zeros((tasks.kind.shape[0], 62)))
@@ -303,8 +305,8 @@ def test_mjx_fit_across_reaches_each_tasks_sideways_fixed_point(monkeypatch):
                 "across": 0.3 * shown[:, 1] + 0.01 + 0.01 * tasks.distance,
                 "nonfinite": jnp.zeros(tasks.kind.shape)}
 
-    monkeypatch.setattr(training, "episode_ends", episode_ends)
-    aim = A.fit(ShownTargetXY(), ["down"], [0.4, 0.7], seeds=2, rounds=10, across_gain=0.3)
+    monkeypatch.setattr(mjx_eval, "episode_ends", episode_ends)
+    aim = AF.fit(ShownTargetXY(), ["down"], [0.4, 0.7], seeds=2, rounds=10, across_gain=0.3)
     d = np.array([0.4, 0.7])
     np.testing.assert_allclose(aim.offsets["down"], 0.05 * d / 0.8 * (1 - 0.2**10), rtol=1e-4)
     np.testing.assert_allclose(aim.across["down"], -(0.01 + 0.01 * d) / 0.3, rtol=1e-4)
@@ -312,11 +314,11 @@ def test_mjx_fit_across_reaches_each_tasks_sideways_fixed_point(monkeypatch):
     np.testing.assert_allclose(aim.fitted["miss_m_per_round"][0], -0.05 * d, rtol=1e-5)
     np.testing.assert_allclose(aim.fitted["across_miss_m_per_round"][0], 0.01 + 0.01 * d, rtol=1e-5)
     with pytest.raises(ValueError, match="across_gain = 1.5 must be in"):
-        A.fit(ShownTargetXY(), ["down"], [0.4], seeds=2, rounds=1, across_gain=1.5)
+        AF.fit(ShownTargetXY(), ["down"], [0.4], seeds=2, rounds=1, across_gain=1.5)
 
 
 def test_cpu_fit_across_passes_both_shifts_to_eval_episodes(monkeypatch):
-    from locust_mjx import evaluation
+    from locust_mjx.evaluate import evaluation
 
     def run_episode(twin, policy, task, seed, aim_dx=0.0, aim_dy=0.0):
         return SimpleNamespace(metrics=SimpleNamespace(
@@ -324,16 +326,16 @@ def test_cpu_fit_across_passes_both_shifts_to_eval_episodes(monkeypatch):
             landing_y=0.5 * aim_dy + 0.012, target_y=0.0))
 
     monkeypatch.setattr(evaluation, "run_episode", run_episode)
-    aim = A.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=3, seed=1000, simulator="cpu",
+    aim = AF.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=3, seed=1000, simulator="cpu",
                 across_gain=0.5)
     assert aim.shift(FixedTask("over", 0.5)) == pytest.approx((0.03, -0.024))
     assert aim.fitted["miss_m_per_round"][0] == pytest.approx([-0.03])
 
 
 def test_eval_shows_the_target_moved_across_and_records_it():
-    from locust_mjx.config import EnvConfig
-    from locust_mjx.cpu_env import CpuLocustEnv
-    from locust_mjx.evaluation import run_episode
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.evaluate.evaluation import run_episode
 
     class RecorderY(Recorder):
         def __call__(self, obs):
@@ -359,15 +361,15 @@ def test_fixed_point_can_keep_the_measured_round_that_missed_least():
         s = np.asarray(s, float)
         return np.where(np.abs(s) < 1.5, s + 1.0, 10.0)
 
-    shift, misses, picked = A.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6, pick="best")
+    shift, misses, picked = AF.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6, pick="best")
     np.testing.assert_allclose([m[0] for m in misses], [1.0, 10.0, 10.0])
     assert shift[0] == 0.0 and picked.tolist() == [0]
-    last, _, picked_last = A.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6)
+    last, _, picked_last = AF.fixed_point(plant, np.zeros(1), rounds=3, gain=0.6)
     assert picked_last.tolist() == [3] and abs(last[0]) > 1.5  # extrapolated past the flip
     # two axes: the miss's length decides, per task
     two = lambda s: np.asarray(s, float) + np.array([[0.3, 0.4], [1.0, 0.0]])  # noqa: E731
-    shift, misses, picked = A.fixed_point(two, np.zeros((2, 2)), rounds=2, gain=2.0, pick="best")
+    shift, misses, picked = AF.fixed_point(two, np.zeros((2, 2)), rounds=2, gain=2.0, pick="best")
     np.testing.assert_allclose(shift, [[-0.15, -0.2], [-0.5, 0.0]])  # round 2's, half the miss
     assert picked.tolist() == [1, 1]
     with pytest.raises(ValueError, match="pick = 'first'"):
-        A.fixed_point(plant, np.zeros(1), rounds=1, pick="first")
+        AF.fixed_point(plant, np.zeros(1), rounds=1, pick="first")

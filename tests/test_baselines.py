@@ -11,16 +11,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.agents.a2c import A2C, A2CConfig, Rollout, gae
-from locust_mjx.agents.ddpg import DDPG, DDPGConfig
-from locust_mjx.agents.ppo import PPOConfig, PPOPolicy, check_num_envs
-from locust_mjx.agents.ppo import train as train_ppo
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.onpolicy import OnPolicyConfig, OnPolicyTrainer
-from locust_mjx.policy import Policy
-from locust_mjx.probes import Bandit, PointMass
-from locust_mjx.replay import Transition
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.env.probes import Bandit, PointMass
+from locust_mjx.learn.agents.a2c import A2C, A2CConfig, Rollout, gae
+from locust_mjx.learn.agents.ddpg import DDPG, DDPGConfig
+from locust_mjx.learn.agents.ppo import PPOConfig, PPOPolicy, check_num_envs
+from locust_mjx.learn.agents.ppo import train as train_ppo
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.onpolicy import OnPolicyConfig, OnPolicyTrainer
+from locust_mjx.learn.policy import Policy
+from locust_mjx.learn.replay import Transition
+from locust_mjx.learn.training import LoopConfig, Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 # the baselines' own code paths; sac runs end to end in test_train.py (CI's smoke run) and
@@ -152,7 +152,7 @@ def compared(tmp_path_factory):
     """The comparison command at a tiny size: every baseline, one seed each (each is a fresh MJX
     compile, minutes on CI's CPU; the averaging over seeds is checked by hand below)."""
     out = tmp_path_factory.mktemp("algos") / "cmp"
-    cmd = [sys.executable, "-m", "locust_mjx.compare", "--preset", "smoke", "--algos", *ALGOS,
+    cmd = [sys.executable, "-m", "locust_mjx.run.compare", "--preset", "smoke", "--algos", *ALGOS,
            "--seeds", "1", "--out", str(out), "--", *TINY]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -162,7 +162,7 @@ def compared(tmp_path_factory):
 def test_summary_averages_seeds_by_hand(tmp_path):
     """Two seeds whose evaluations fall at different env steps: each grid point averages the
     seeds whose curve covers it (interpolated), and no seed is extrapolated."""
-    from locust_mjx.compare import summarize_algo
+    from locust_mjx.run.compare import summarize_algo
 
     runs = {"a": [(0, 10.0, 5.0, 1.0), (100, 20.0, 3.0, 2.0), (200, 30.0, 1.0, 3.0)],
             "b": [(0, 0.0, 9.0, 1.5), (100, 40.0, 5.0, 2.5)]}  # seed b stops at 100 steps
@@ -190,7 +190,7 @@ def test_summary_averages_seeds_by_hand(tmp_path):
 def test_train_py_parses_every_algo():
     import tyro
 
-    from locust_mjx.train_config import PRESETS
+    from locust_mjx.run.config import PRESETS
 
     for algo in ("sac", "jca-star", *ALGOS):
         cfg = tyro.extras.overridable_config_cli(PRESETS, args=["smoke", "--algo", algo])
@@ -240,7 +240,7 @@ def test_compare_writes_summary_and_plot(compared):
 def test_every_learner_steps_loop_num_envs():
     """One home for the envs count; config.json of runs from when the on-policy loop and PPO
     had their own read it as loop.num_envs, for their learner."""
-    from locust_mjx.train_config import TrainConfig, saved_config, to_json
+    from locust_mjx.run.config import TrainConfig, saved_config, to_json
 
     assert not hasattr(OnPolicyConfig(), "num_envs") and not hasattr(PPOConfig(), "num_envs")
     for algo, field in (("a2c", "onpolicy"), ("ppo", "ppo"), ("sac", "onpolicy")):
@@ -253,9 +253,9 @@ def test_every_learner_steps_loop_num_envs():
     ("sac", "discount", 1.5), ("sac", "max_grad_norm", 0.0), ("ddpg", "tau", 0.0),
     ("ddpg", "exploration_noise", -0.1), ("a2c", "gae_lambda", 1.1), ("a2c", "entropy_cost", -1.0)])
 def test_agent_configs_name_the_bad_field(make, field, value):
-    from locust_mjx.agents.a2c import A2CConfig
-    from locust_mjx.agents.ddpg import DDPGConfig
-    from locust_mjx.agents.sac import SACConfig
+    from locust_mjx.learn.agents.a2c import A2CConfig
+    from locust_mjx.learn.agents.ddpg import DDPGConfig
+    from locust_mjx.learn.agents.sac import SACConfig
 
     cls = {"sac": SACConfig, "ddpg": DDPGConfig, "a2c": A2CConfig}[make]
     with pytest.raises(ValueError, match=rf"{cls.__name__}\.{field} = {value}"):

@@ -1,4 +1,4 @@
-"""Batches under either MJX back end (locust_mjx.batch, LocustEnv.batch_*).
+"""Batches under either MJX back end (locust_mjx.env.batch, LocustEnv.batch_*).
 
 The Warp tests need warp-lang (on a CPU with its CPU kernel compiler, warp-clang): they are
 skipped where it does not import, as on CI; docs/performance.md says how they were run.
@@ -9,12 +9,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx import batch as B
-from locust_mjx import features as F
-from locust_mjx import scene
-from locust_mjx.config import EnvConfig
-from locust_mjx.env import LocustEnv
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env import batch as B
+from locust_mjx.env import features as F
+from locust_mjx.env import scene
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.tasks import FixedTask
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +132,7 @@ def test_warp_keeps_its_overflow_warnings_but_the_solver_caps(warp):
 
 
 def test_training_on_warp_refuses_what_splits_the_batch_itself():
-    from locust_mjx.train_config import TrainConfig  # noqa: PLC0415
+    from locust_mjx.run.config import TrainConfig  # noqa: PLC0415
 
     for change in ({"algo": "ppo"}, {"devices": 2}, {"distributed": True}):
         with pytest.raises(ValueError, match="use env.impl='jax' for those"):

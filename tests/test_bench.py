@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from locust_mjx.features import OBS_SIZE
-from locust_mjx.scene import load_model
+from locust_mjx.env.features import OBS_SIZE
+from locust_mjx.env.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
@@ -218,9 +218,9 @@ def test_no_command_line_option_starts_with_xla():
     import typing
 
     from locust_mjx.bench import BenchConfig
-    from locust_mjx.eval_cli import EvalConfig
-    from locust_mjx.pick import PickConfig
-    from locust_mjx.train_config import TrainConfig
+    from locust_mjx.evaluate.cli import EvalConfig
+    from locust_mjx.run.config import TrainConfig
+    from locust_mjx.run.pick import PickConfig
 
     def names(cls, prefix=""):
         hints = typing.get_type_hints(cls)  # the field types, not the strings of annotations

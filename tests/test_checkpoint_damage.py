@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.checkpoint import Checkpointer, CheckpointError
+from locust_mjx.run.checkpoint import Checkpointer, CheckpointError
 
 
 def carry(value: float) -> dict:

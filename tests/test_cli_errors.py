@@ -44,7 +44,7 @@ def test_a_finished_run_resumed_says_so_without_warnings(smoke_run):
 
 
 def test_option_help_reads_as_prose():
-    from locust_mjx.cli_help import prose
+    from locust_mjx.core.cli_help import prose
 
     assert prose("a run directory, whose ``agent/`` every\n    checkpoint writes\n\nSecond.") == (
         "a run directory, whose 'agent/' every checkpoint writes\n\nSecond.")
@@ -64,7 +64,7 @@ def test_a_value_a_config_refuses_is_one_line_without_internal_names(tmp_path):
 def test_module_commands_print_a_refused_value_as_one_line(capsys):
     import dataclasses
 
-    from locust_mjx.cli_help import run_command
+    from locust_mjx.core.cli_help import run_command
 
     @dataclasses.dataclass
     class Options:
@@ -81,7 +81,12 @@ def test_module_commands_print_a_refused_value_as_one_line(capsys):
 
 
 def test_module_commands_are_named_as_the_user_ran_them():
-    from locust_mjx.cli_help import command_name
+    from locust_mjx.core.cli_help import command_name
 
-    assert command_name("/site/locust_mjx/curve.py") == "python -m locust_mjx.curve"
+    assert command_name("/site/locust_mjx/run/curve.py") == "python -m locust_mjx.run.curve"
     assert command_name("/repo/eval.py") == "eval.py"
+    assert command_name("/site/locust_mjx/bench/__main__.py") == "python -m locust_mjx.bench"
+    # a checkout in a folder named like the package: its scripts are scripts
+    assert command_name("/home/me/locust_mjx/eval.py") == "eval.py"
+    assert command_name("/home/locust_mjx/locust_mjx/evaluate/aim_fit.py") == \
+        "python -m locust_mjx.evaluate.aim_fit"

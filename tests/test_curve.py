@@ -1,4 +1,4 @@
-"""python -m locust_mjx.curve: a run's wall-clock snapshots replayed in CPU MuJoCo."""
+"""python -m locust_mjx.run.curve: a run's wall-clock snapshots replayed in CPU MuJoCo."""
 
 import json
 import shutil
@@ -11,7 +11,7 @@ POLICY = ROOT / "results" / "gpu_hold20_300m" / "policy-best"
 
 
 def curve(*args):
-    return subprocess.run([sys.executable, "-m", "locust_mjx.curve", *map(str, args)], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "locust_mjx.run.curve", *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600)
 
 

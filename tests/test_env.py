@@ -5,12 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx import features as F
-from locust_mjx import scene, scripted
-from locust_mjx.config import EnvConfig, InitNoise
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.env import LocustEnv
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env import features as F
+from locust_mjx.env import scene
+from locust_mjx.env.config import EnvConfig, InitNoise
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.robot import scripted
 
 N_ENVS = 8
 N_STEPS = 12

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from locust_mjx.config import EnvConfig, InitNoise, RewardWeights, walk_config
-from locust_mjx.cpu_env import CpuLocustEnv, LocustGymEnv
-from locust_mjx.env import LocustEnv
-from locust_mjx.tasks import FixedTask, TaskRanges
-from locust_mjx.wrappers import wrap_for_training
+from locust_mjx.env.config import EnvConfig, InitNoise, RewardWeights, walk_config
+from locust_mjx.env.cpu_env import CpuLocustEnv, LocustGymEnv
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.tasks import FixedTask, TaskRanges
+from locust_mjx.env.wrappers import wrap_for_training
 
 
 def test_gymnasium_env_checker_passes_on_the_twin():
@@ -45,7 +45,7 @@ def test_auto_reset_starts_a_fresh_task():
 
 
 def test_sideways_targets_leave_the_other_task_fields_as_drawn_before():
-    from locust_mjx.tasks import sample_task
+    from locust_mjx.env.tasks import sample_task
 
     keys = jax.random.split(jax.random.PRNGKey(3), 64)
     ahead = jax.vmap(lambda k: sample_task(k, TaskRanges()))(keys)
@@ -70,13 +70,13 @@ def test_sideways_targets_leave_the_other_task_fields_as_drawn_before():
 
 
 def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
-    from locust_mjx import evaluation
-    from locust_mjx import features as F
+    from locust_mjx.env import features as F
+    from locust_mjx.evaluate import evaluation
 
     twin = CpuLocustEnv(EnvConfig(episode_seconds=0.02))
     obs = twin.reset(jax.random.PRNGKey(0), FixedTask("over", 0.5, lateral=-0.08).to_task())
     assert twin.info["target_pos"][:2] == pytest.approx([0.5, -0.08])
-    from locust_mjx import scene
+    from locust_mjx.env import scene
 
     _, marker = scene.mocap_ids(twin.model)
     assert twin.data.mocap_pos[marker][:2] == pytest.approx([0.5, -0.08])  # the scene's marker
@@ -99,7 +99,7 @@ def test_a_sideways_target_is_where_the_twin_shows_and_measures_it():
 
 
 def test_eval_grid_takes_sideways_offsets_and_names_a_bad_one():
-    from locust_mjx.evaluation import grid_tasks
+    from locust_mjx.evaluate.evaluation import grid_tasks
 
     tasks = grid_tasks(["over"], [0.5], [0.06], [0.06], [0.2], [0.0, -0.1])
     assert [t.lateral for t in tasks] == [0.0, -0.1]
@@ -143,7 +143,7 @@ def test_bad_values_raise_errors_that_name_them(make, message):
 
 
 def test_to_heading_turns_a_world_vector_by_minus_the_yaw_by_hand():
-    from locust_mjx import features as F
+    from locust_mjx.env import features as F
 
     yaw, roll = 0.3, 0.2  # the roll must not matter: the heading frame turns about z only
     # turned by the yaw about z, then rolled about the body's x: q_z(yaw) * q_x(roll)
@@ -161,7 +161,7 @@ def test_target_frame_heading_shows_the_target_and_obstacle_turned_by_the_torsos
     torso's heading from MuJoCo's own rotation matrix; MJX's reset shows the same."""
     import mujoco
 
-    from locust_mjx import features as F
+    from locust_mjx.env import features as F
 
     noise = InitNoise(yaw=0.3)  # a clearly turned start
     key, task = jax.random.PRNGKey(5), FixedTask("over", 0.6, lateral=0.03).to_task()

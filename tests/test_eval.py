@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from locust_mjx import analysis
+from locust_mjx.evaluate import analysis
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -71,9 +71,10 @@ def test_eval_errors_name_the_problem(smoke_policy, tmp_path):
 
 
 def test_eval_path_loads_no_training_code():
-    code = ("import sys, eval, locust_mjx.eval_cli, locust_mjx.policy; "
-            "training = {'locust_mjx.training', 'locust_mjx.agents', 'locust_mjx.agents.sac', "
-            "'locust_mjx.replay', 'locust_mjx.run', 'locust_mjx.train_config'}; "
+    code = ("import sys, eval, locust_mjx.evaluate.cli, locust_mjx.learn.policy; "
+            "training = {'locust_mjx.learn.training', 'locust_mjx.learn.agents', "
+            "'locust_mjx.learn.agents.sac', "
+            "'locust_mjx.learn.replay', 'locust_mjx.run.run', 'locust_mjx.run.config'}; "
             "bad = sorted(training & set(sys.modules)); "
             "print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
@@ -102,8 +103,8 @@ def test_energy_saving_and_posture_tables_by_hand():
 
 
 def test_episode_names_keep_every_grid_task_apart():
-    from locust_mjx.eval_cli import episode_name
-    from locust_mjx.tasks import FixedTask
+    from locust_mjx.env.tasks import FixedTask
+    from locust_mjx.evaluate.cli import episode_name
 
     # the default obstacle keeps the names the notebooks open
     assert episode_name(FixedTask("over", 0.5), 0) == "over_d0.50_h0.06_s0"
@@ -116,7 +117,7 @@ def test_episode_names_keep_every_grid_task_apart():
 
 def test_eval_keeps_existing_plots_and_csvs(tmp_path, capsys):
     """Refused before any episode runs, and nothing there is touched."""
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     policy = ROOT / "results" / "gpu_all_120m" / "policy-best"
     csv, plots = tmp_path / "csv", tmp_path / "plots"
@@ -142,7 +143,7 @@ def test_eval_keeps_existing_plots_and_csvs(tmp_path, capsys):
 def test_first_seed_runs_the_later_starts_of_a_longer_grid(tmp_path, capsys):
     """--first-seed 2 --seeds 1 is the third episode of --seeds 3, not a new start; no seeds,
     or a negative first one, is refused by name."""
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     policy = ROOT / "results" / "gpu_all_150m" / "policy"
     grid = {"types": ("down",), "distances": (0.4,)}
@@ -164,11 +165,12 @@ def test_an_episodes_torques_are_what_the_motors_got_during_a_hold():
     state before each), then the policy's, each times the gear."""
     from types import SimpleNamespace
 
-    from locust_mjx import evaluation, scripted
-    from locust_mjx.config import EnvConfig
-    from locust_mjx.cpu_env import CpuLocustEnv
-    from locust_mjx.features import OBS_SIZE
-    from locust_mjx.tasks import FixedTask
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.env.features import OBS_SIZE
+    from locust_mjx.env.tasks import FixedTask
+    from locust_mjx.evaluate import evaluation
+    from locust_mjx.robot import scripted
 
     twin = CpuLocustEnv(EnvConfig(hold_steps=2, episode_seconds=0.04))
     fr = twin.frame
@@ -191,7 +193,7 @@ def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
     """--hold-steps N: for the first N steps the motors get the hold PD whatever the policy, so
     two different policies (trained with no hold and with a 20-step one) give the same first N
     steps to the digit, and part after; a hold as long as the episode is refused by name."""
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     grid = {"types": ("down",), "distances": (0.4,), "seeds": 1, "hold_steps": 40}
     rows = []
@@ -210,8 +212,9 @@ def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
 
 
 def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
-    from locust_mjx import aim, pick
     from locust_mjx.constants import REPORT_SEEDS
+    from locust_mjx.evaluate import aim_fit as aim
+    from locust_mjx.run import pick
 
     with pytest.raises(ValueError, match="reporting seeds"):
         aim.fit(None, ["over"], [0.5], seeds=4, rounds=2, seed=REPORT_SEEDS.start - 4,

@@ -1,4 +1,4 @@
-"""The ONNX export of a policy (python -m locust_mjx.export): onnxruntime gives the JAX policy's
+"""The ONNX export of a policy (python -m locust_mjx.learn.export): onnxruntime gives the JAX policy's
 actions on 1,000 observations recorded from CPU MuJoCo episodes."""
 
 import subprocess
@@ -9,10 +9,10 @@ import jax
 import numpy as np
 import pytest
 
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.evaluation import env_config_of
-from locust_mjx.policy import Policy
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate.evaluation import env_config_of
+from locust_mjx.learn.policy import Policy
 
 ort = pytest.importorskip("onnxruntime")
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ def recorded_observations(policy, n=1000):
 
 def test_onnx_actions_match_the_jax_policy(tmp_path):
     out = tmp_path / "policy.onnx"
-    proc = subprocess.run([sys.executable, "-m", "locust_mjx.export", str(POLICY), "--onnx",
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.learn.export", str(POLICY), "--onnx",
                            str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     import onnx
@@ -58,6 +58,6 @@ def test_onnx_actions_match_the_jax_policy(tmp_path):
     assert onnx_actions.shape == (1000, 9)
     assert np.max(np.abs(onnx_actions - jax_actions)) < ATOL
     assert np.std(jax_actions) > 0.1  # real, varied actions, not a constant
-    again = subprocess.run([sys.executable, "-m", "locust_mjx.export", str(POLICY), "--onnx",
+    again = subprocess.run([sys.executable, "-m", "locust_mjx.learn.export", str(POLICY), "--onnx",
                             str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert again.returncode == 2 and "--overwrite" in again.stderr

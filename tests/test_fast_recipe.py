@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 from brax.envs.base import Env
 
-from locust_mjx import training
-from locust_mjx.agents.sac import SAC, SACConfig, SACParams
-from locust_mjx.env import State
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.policy import Policy
-from locust_mjx.replay import NStepWindow, ReplayBuffer, Transition
-from locust_mjx.run import Run
-from locust_mjx.serialize import from_json, to_json
-from locust_mjx.train_config import GPU, PRESETS, TrainConfig
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.core.serialize import from_json, to_json
+from locust_mjx.env.locust_env import State
+from locust_mjx.evaluate import mjx as mjx_eval
+from locust_mjx.learn.agents.sac import SAC, SACConfig, SACParams
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.policy import Policy
+from locust_mjx.learn.replay import NStepWindow, ReplayBuffer, Transition
+from locust_mjx.learn.training import LoopConfig, Trainer
+from locust_mjx.run.config import GPU, PRESETS, TrainConfig
+from locust_mjx.run.run import Run
 
 GAMMA = 0.9
 
@@ -284,8 +284,8 @@ def test_evaluation_and_export_use_the_ema(ema_run, tmp_path, monkeypatch):
     learner = np.tanh(np.asarray(sac.actor.apply(state.params.actor, state.normalizer(obs))[0]))
     assert not np.allclose(want, learner, atol=1e-4)
     # the in-training evaluation: the act that it hands to the episodes
-    monkeypatch.setattr(training, "episode_ends", lambda env, act, *a: act(obs))
-    np.testing.assert_allclose(np.asarray(training.evaluate(None, sac, state, None, None, 1)),
+    monkeypatch.setattr(mjx_eval, "episode_ends", lambda env, act, *a: act(obs))
+    np.testing.assert_allclose(np.asarray(mjx_eval.greedy_episode_ends(None, sac, state, None, None, 1)),
                                want, rtol=1e-5, atol=1e-6)
     # the exported policy (Run.export on a stand-in run: a directory, network and env config)
     run = SimpleNamespace(run_dir=tmp_path, net=sac.net, cfg=SimpleNamespace(env=sac.net))

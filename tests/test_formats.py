@@ -11,12 +11,13 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
-from locust_mjx import checkpoint, policy, snapshot
-from locust_mjx.checkpoint import Checkpointer, CheckpointError
-from locust_mjx.evaluation import env_config_of
-from locust_mjx.policy import Policy, PolicyError
-from locust_mjx.serialize import Format
-from locust_mjx.snapshot import SnapshotError
+from locust_mjx.core.serialize import Format
+from locust_mjx.evaluate.evaluation import env_config_of
+from locust_mjx.learn import policy, snapshot
+from locust_mjx.learn.policy import Policy, PolicyError
+from locust_mjx.learn.snapshot import SnapshotError
+from locust_mjx.run import checkpoint
+from locust_mjx.run.checkpoint import Checkpointer, CheckpointError
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_POLICIES = sorted(p.parent for p in (ROOT / "results").rglob("policy*/policy.json"))
@@ -128,8 +129,8 @@ def test_a_checkpoint_of_a_newer_format_names_the_fix(tmp_path):
 
 def test_every_env_state_holds_hold_left_as_format_1_needs():
     """One state layout for runs with and without a hold: ``hold_left`` is 0 throughout without."""
-    from locust_mjx.config import EnvConfig
-    from locust_mjx.cpu_env import CpuLocustEnv
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
 
     twin = CpuLocustEnv(EnvConfig())
     twin.reset(jax.random.PRNGKey(0))

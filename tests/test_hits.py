@@ -7,11 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from locust_mjx import features as F
-from locust_mjx.config import EnvConfig
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.env import LocustEnv
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env import features as F
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.tasks import FixedTask
 
 BOX, TORSO, LEG, FOOT, FLOOR = 9, 1, 3, 4, 0
 

@@ -12,13 +12,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from locust_mjx import episode, scene
-from locust_mjx import features as F
-from locust_mjx.config import TRAIN_PHYSICS, EnvConfig
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.host_env import HostBatchEnv
-from locust_mjx.host_physics import STATE_SPEC, Readout
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env import episode, scene
+from locust_mjx.env import features as F
+from locust_mjx.env.config import TRAIN_PHYSICS, EnvConfig
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.host_env import HostBatchEnv
+from locust_mjx.env.host_physics import STATE_SPEC, Readout
+from locust_mjx.env.tasks import FixedTask
 
 
 def twin_state(twin: CpuLocustEnv) -> np.ndarray:
@@ -127,8 +127,8 @@ def test_time_limit_and_auto_reset_are_the_mjx_wrappers():
     """The MJX env's own test setting (tests/test_env_integration.py: a one-step hold, a
     two-step time limit): steps, truncations, keys, tasks, holds and the first observations
     of the fresh episodes are the MJX wrappers', the returns those of its physics."""
-    from locust_mjx.env import LocustEnv
-    from locust_mjx.wrappers import wrap_for_training
+    from locust_mjx.env.locust_env import LocustEnv
+    from locust_mjx.env.wrappers import wrap_for_training
 
     cfg = EnvConfig(episode_seconds=0.02, hold_steps=1)
     mjx_env = wrap_for_training(LocustEnv(cfg), episode_length=2)

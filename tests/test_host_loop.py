@@ -9,9 +9,9 @@ import sys
 
 import pytest
 
-from locust_mjx.algos import make_run, resolve_impl
-from locust_mjx.host_loop import HostRun
-from locust_mjx.train_config import PRESETS, TrainConfig
+from locust_mjx.run.algos import make_run, resolve_impl
+from locust_mjx.run.config import PRESETS, TrainConfig
+from locust_mjx.run.host_run import HostRun
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from locust_mjx import html_view
+from locust_mjx.evaluate import html_view
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY = ROOT / "results" / "gpu_hold20_300m" / "policy-best"
@@ -190,8 +190,8 @@ def robot_in(browser: Browser, path: Path, seconds: float) -> tuple[np.ndarray, 
 @pytest.fixture(scope="module")
 def episodes():
     """A 12-row evaluation of the shipped policy, one start per row."""
-    from locust_mjx.evaluation import env_config_of, grid_tasks, run_grid
-    from locust_mjx.policy import Policy
+    from locust_mjx.evaluate.evaluation import env_config_of, grid_tasks, run_grid
+    from locust_mjx.learn.policy import Policy
 
     policy = Policy(POLICY)
     tasks = grid_tasks(GRID["types"], GRID["distances"], (0.06,), (0.06,))
@@ -278,7 +278,7 @@ def test_compared_episodes_pair_by_task_and_seed(episodes):
 
 
 def test_eval_writes_and_keeps_the_html(tmp_path, capsys):
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     out = tmp_path / "jump.html"
     cfg = EvalConfig(POLICY, seeds=1, html=out, html_compare=POLICY.parent / "policy")
@@ -297,7 +297,7 @@ def test_eval_writes_and_keeps_the_html(tmp_path, capsys):
     ({"html": Path("x.html"), "html_compare": Path("no/such/run")}, "no/such/run/policy.json is missing"),
 ])
 def test_bad_html_options_are_one_line_errors(options, error, capsys):
-    from locust_mjx.eval_cli import EvalConfig, run
+    from locust_mjx.evaluate.cli import EvalConfig, run
 
     assert run(EvalConfig(POLICY, overwrite=True, **options)) == 2
     err = capsys.readouterr().err

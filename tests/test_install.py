@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from locust_mjx.train_config import SMOKE
+from locust_mjx.run.config import SMOKE
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_hold20_300m" / "policy-best"

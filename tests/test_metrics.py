@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from locust_mjx import analysis
-from locust_mjx import metrics as M
-from locust_mjx.evaluation import mean_interval
-from locust_mjx.features import LANDING, SOARING, TAKEOFF
+from locust_mjx.env.features import LANDING, SOARING, TAKEOFF
+from locust_mjx.evaluate import analysis
+from locust_mjx.evaluate import metrics as M
+from locust_mjx.evaluate.evaluation import mean_interval
 
 
 def hand_trajectory(final_x=0.52, flip=False, hit=False, final_y=0.0):
@@ -114,8 +114,8 @@ def test_known_energy():
 
 
 def test_summary_keeps_tasks_of_other_heights_apart():
-    from locust_mjx.evaluation import Episode, summarize
-    from locust_mjx.tasks import FixedTask
+    from locust_mjx.env.tasks import FixedTask
+    from locust_mjx.evaluate.evaluation import Episode, summarize
 
     def episode(height, error_cm, flipped=False):
         m = metrics_of(final_x=0.5 + error_cm / 100, flip=flipped)
@@ -134,8 +134,8 @@ def test_summary_keeps_tasks_of_other_heights_apart():
 
 
 def test_summary_splits_the_miss_along_and_across():
-    from locust_mjx.evaluation import Episode, summarize
-    from locust_mjx.tasks import FixedTask
+    from locust_mjx.env.tasks import FixedTask
+    from locust_mjx.evaluate.evaluation import Episode, summarize
 
     def episode(seed, x, y):  # a target 1 cm to the left: (0.5, 0.01)
         traj = hand_trajectory(final_x=x, final_y=y)

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.tasks import FixedTask
 
 _spec = importlib.util.spec_from_file_location(
     "miss_scatter", Path(__file__).resolve().parents[1] / "tools" / "miss_scatter.py")
@@ -76,10 +76,10 @@ def test_the_initial_state_is_the_one_the_policy_first_acts_on():
     after that many held steps), not the reset's."""
     from types import SimpleNamespace
 
-    from locust_mjx import evaluation
-    from locust_mjx.config import EnvConfig
-    from locust_mjx.cpu_env import CpuLocustEnv
-    from locust_mjx.features import OBS_SIZE
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.env.features import OBS_SIZE
+    from locust_mjx.evaluate import evaluation
 
     task = FixedTask("down", 0.5)
     seen = []

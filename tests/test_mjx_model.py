@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from locust_mjx import scene
+from locust_mjx.env import scene
 
 N_STEPS = 200
 # (type, distance, height, depth, obstacle_x): 8 different tasks in one batch

@@ -1,6 +1,6 @@
 """MJX against plain MuJoCo on the raw physics: one open-loop scripted jump, no env code.
 
-The scripted jump (``locust_mjx.scripted``: settle under the hold PD, femur push, tuck) is run
+The scripted jump (``locust_mjx.robot.scripted``: settle under the hold PD, femur push, tuck) is run
 once in CPU MuJoCo and its per-physics-step controls are recorded, rounded to float32 once.
 Those exact controls are then replayed open loop from the ``home`` keyframe through
 ``mujoco.mj_step`` (float64) and through ``mjx.step`` (float32, one jitted ``lax.scan``), and
@@ -53,7 +53,8 @@ import pytest
 from mujoco import mjx
 
 from locust_mjx import constants as C
-from locust_mjx import scene, scripted
+from locust_mjx.env import scene
+from locust_mjx.robot import scripted
 
 # Largest differences allowed per phase (phases on the CPU replay's own timeline): body
 # positions (m, over every robot body), hinge angles (rad), torso attitude (rad). Measured

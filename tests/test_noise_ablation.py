@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from locust_mjx import evaluation
-from locust_mjx.config import InitNoise
-from locust_mjx.policy import Policy
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.config import InitNoise
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import evaluation
+from locust_mjx.learn.policy import Policy
 
 _spec = importlib.util.spec_from_file_location(
     "noise_ablation", Path(__file__).resolve().parents[1] / "tools" / "noise_ablation.py")

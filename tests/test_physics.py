@@ -1,4 +1,4 @@
-"""Domain randomisation (locust_mjx.physics): per-episode draws on device, the same physics in
+"""Domain randomisation (locust_mjx.env.physics): per-episode draws on device, the same physics in
 the MJX env and the CPU twin, and the latency."""
 
 import jax
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from locust_mjx import constants as C
-from locust_mjx import physics
-from locust_mjx.config import TRAIN_PHYSICS, EnvConfig, PhysicsRanges
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.env import LocustEnv
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env import physics
+from locust_mjx.env.config import TRAIN_PHYSICS, EnvConfig, PhysicsRanges
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.tasks import FixedTask
 
 fixed = PhysicsRanges.fixed
 

@@ -1,12 +1,12 @@
-"""locust_mjx.pick's ranking and its candidates, on hand-made rows and directories (the replay
+"""locust_mjx.run.pick's ranking and its candidates, on hand-made rows and directories (the replay
 itself is checked against the shipped tables in test_shipped_policy.py)."""
 
 from pathlib import Path
 
 import pytest
 
-from locust_mjx.pick import Candidate, candidates, ranked
-from locust_mjx.policy import PolicyError
+from locust_mjx.learn.policy import PolicyError
+from locust_mjx.run.pick import Candidate, candidates, ranked
 
 
 def cand(name: str, *rows: tuple[bool, float]) -> Candidate:
@@ -40,7 +40,7 @@ def test_a_run_directory_offers_its_kept_policies(tmp_path):
 
 
 def test_bad_input_is_refused_by_name_before_any_replay(tmp_path, capsys):
-    from locust_mjx.pick import PickConfig, run
+    from locust_mjx.run.pick import PickConfig, run
 
     shipped = Path(__file__).resolve().parents[1] / "results" / "gpu_hold20_300m"
     mine = tmp_path / "pick.json"
@@ -60,7 +60,7 @@ def test_bad_input_is_refused_by_name_before_any_replay(tmp_path, capsys):
 
 
 def test_policies_with_the_same_parameters_are_one_candidate(tmp_path):
-    from locust_mjx.pick import distinct
+    from locust_mjx.run.pick import distinct
 
     paths = []
     for name, params in (("a", b"1"), ("b", b"2"), ("c", b"1")):

@@ -1,7 +1,7 @@
 """The Chain probe: every learner must bootstrap its one reward back over 10 steps.
 
 The Bandit and PointMass probes are solved by a one-step greedy policy; the Chain is not
-(:class:`locust_mjx.probes.Chain`): SAC with discount 0 or with a frozen target network must fail
+(:class:`locust_mjx.env.probes.Chain`): SAC with discount 0 or with a frozen target network must fail
 it, with everything else as in the run that solves it, and so must DDPG with discount 0 (its
 config keeps tau > 0). jca-star is SAC on an env without the SIM, so on a probe it is the SAC
 run below. Also here: the transitions the off-policy trainer stores, checked against a hand
@@ -16,15 +16,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.agents.a2c import A2C, A2CConfig
-from locust_mjx.agents.ddpg import DDPG, DDPGConfig
-from locust_mjx.agents.ppo import PPOConfig, PPOPolicy
-from locust_mjx.agents.ppo import train as train_ppo
-from locust_mjx.agents.sac import SAC, SACConfig
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.onpolicy import OnPolicyConfig, OnPolicyTrainer
-from locust_mjx.probes import Chain
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.env.probes import Chain
+from locust_mjx.learn.agents.a2c import A2C, A2CConfig
+from locust_mjx.learn.agents.ddpg import DDPG, DDPGConfig
+from locust_mjx.learn.agents.ppo import PPOConfig, PPOPolicy
+from locust_mjx.learn.agents.ppo import train as train_ppo
+from locust_mjx.learn.agents.sac import SAC, SACConfig
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.onpolicy import OnPolicyConfig, OnPolicyTrainer
+from locust_mjx.learn.training import LoopConfig, Trainer
 
 GAMMA = 0.9  # every learner's discount: the optimum (full speed) is worth 5.1, standing 0
 EPISODE = 20  # training episodes end here (a truncation): twice the optimal 10 steps

@@ -10,7 +10,7 @@ import pytest
 
 @pytest.mark.skipif(importlib.util.find_spec("warp") is not None, reason="warp-lang is installed")
 def test_no_warp_import_message():
-    proc = subprocess.run([sys.executable, "-c", "import locust_mjx.env, locust_mjx.cpu_env"],
+    proc = subprocess.run([sys.executable, "-c", "import locust_mjx.env.locust_env, locust_mjx.env.cpu_env"],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Failed to import" not in proc.stdout + proc.stderr

@@ -8,9 +8,9 @@ import json
 import jax
 import pytest
 
-from locust_mjx.agents.sac import SAC
-from locust_mjx.learners import REGISTRY, Learner, learner, loops, names, register
-from locust_mjx.train_config import SMOKE, TrainConfig
+from locust_mjx.learn.agents.sac import SAC
+from locust_mjx.learn.learners import REGISTRY, Learner, learner, loops, names, register
+from locust_mjx.run.config import SMOKE, TrainConfig
 
 
 class GreedySAC(SAC):
@@ -59,7 +59,7 @@ def test_epoch_sizes_are_each_learners_own():
 
 @pytest.mark.timeout(900)
 def test_a_toy_learner_registers_and_trains_one_smoke_epoch(toy, tmp_path):
-    from locust_mjx.algos import make_run
+    from locust_mjx.run.algos import make_run
 
     steps = SMOKE.loop.num_envs * (SMOKE.loop.prefill_steps + SMOKE.loop.steps_per_epoch)
     cfg = dataclasses.replace(SMOKE, algo=toy.name, run_dir=tmp_path / "toy",
@@ -75,3 +75,18 @@ def test_a_toy_learner_registers_and_trains_one_smoke_epoch(toy, tmp_path):
     with pytest.raises(ValueError, match="has no learner snapshot"):
         dataclasses.replace(cfg, warm_start=run_dir)
     assert jax.tree.leaves(run.agent.init(jax.random.PRNGKey(0)).params.actor)
+
+
+@pytest.mark.parametrize("algo", ["sac", "ddpg"])
+def test_a_data_parallel_size_error_names_the_learners_own_option(algo):
+    """Checked before any device is used: three stand-in devices, a batch of 64."""
+    from locust_mjx.env.probes import PointMass
+    from locust_mjx.learn.networks import NetworkConfig
+
+    env, entry = PointMass(), learner(algo)
+    cfg = dataclasses.replace(SMOKE, algo=algo, loop=dataclasses.replace(
+        SMOKE.loop, num_envs=6, replay_capacity=600))
+    net = NetworkConfig(env.observation_size, env.action_size, (8,), (8,))
+    agent = entry.make_agent(net, getattr(cfg, entry.settings))
+    with pytest.raises(ValueError, match=rf"^{algo}\.batch_size = 64 is not divisible by the 3"):
+        entry.make_trainer(env, 10, agent, cfg, [jax.devices()[0]] * 3)

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from locust_mjx import features as F
-from locust_mjx import rewards
-from locust_mjx.config import EnvConfig, RewardWeights
+from locust_mjx.env import features as F
+from locust_mjx.env import rewards
+from locust_mjx.env.config import EnvConfig, RewardWeights
 
 
 def frame():

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 
 from locust_mjx import constants as C
-from locust_mjx import robot, scene, scripted
-from locust_mjx.linkage import straightness
+from locust_mjx.env import scene
+from locust_mjx.robot import model as robot
+from locust_mjx.robot import scripted
+from locust_mjx.robot.linkage import straightness
 
 TARGET_SIZE = np.array([0.177, 0.079, 0.082])
 

@@ -1,12 +1,12 @@
-"""The robustness grid (python -m locust_mjx.robustness) at a tiny size, and its conditions."""
+"""The robustness grid (python -m locust_mjx.evaluate.robustness) at a tiny size, and its conditions."""
 
 import json
 import subprocess
 import sys
 from pathlib import Path
 
-from locust_mjx import robustness
-from locust_mjx.config import PhysicsRanges
+from locust_mjx.env.config import PhysicsRanges
+from locust_mjx.evaluate import robustness
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICY = ROOT / "results" / "gpu_hold20_300m" / "policy-best"
@@ -25,7 +25,7 @@ def test_conditions_set_one_factor_at_each_end():
 
 def test_the_grid_writes_its_table_plot_and_json(tmp_path):
     out = tmp_path / "rob"
-    args = [sys.executable, "-m", "locust_mjx.robustness", str(POLICY), "--types", "over",
+    args = [sys.executable, "-m", "locust_mjx.evaluate.robustness", str(POLICY), "--types", "over",
             "--distances", "0.5", "--seeds", "1", "--out", str(out)]
     proc = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]

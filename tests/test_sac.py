@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.agents.sac import SAC, SACConfig
-from locust_mjx.networks import NetworkConfig, sample_action
-from locust_mjx.probes import Bandit, PointMass
-from locust_mjx.replay import ReplayBuffer, Transition
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.env.probes import Bandit, PointMass
+from locust_mjx.learn.agents.sac import SAC, SACConfig
+from locust_mjx.learn.networks import NetworkConfig, sample_action
+from locust_mjx.learn.replay import ReplayBuffer, Transition
+from locust_mjx.learn.training import LoopConfig, Trainer
 
 
 def tiny_sac(obs=3, act=2, **kw):

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from locust_mjx import constants as C
-from locust_mjx import scene, scripted
+from locust_mjx.env import scene
+from locust_mjx.robot import scripted
 
 TASKS = {  # type, distance, height, depth, obstacle_x
     "flat": (scene.FLAT, 0.5, 0.0, 0.06, 0.2),

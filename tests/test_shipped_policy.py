@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from locust_mjx import analysis
 from locust_mjx.constants import REPORT_SEEDS
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import analysis
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "gpu_hold20_300m"
@@ -130,12 +130,12 @@ def test_meets_target_by_hand():
 
 @pytest.mark.timeout(600)
 def test_pick_ranks_the_shipped_runs_policies_by_what_eval_measures(tmp_path):
-    """python -m locust_mjx.pick on the shipped run's two policies (the last one given first):
+    """python -m locust_mjx.run.pick on the shipped run's two policies (the last one given first):
     each row's mean error is what eval.py measures on the same starts, and the ranking is by
     rows at the target, then mean error."""
     out = tmp_path / "pick.json"
     args = ["--types", "over", "up", "--distances", "0.7", "--seeds", "2", "--first-seed", "0"]
-    proc = subprocess.run([sys.executable, "-m", "locust_mjx.pick", str(SHIPPED / "policy"),
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.run.pick", str(SHIPPED / "policy"),
                            str(POLICY), *args, "--json", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]

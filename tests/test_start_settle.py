@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from locust_mjx import constants as C
-from locust_mjx.config import EnvConfig, InitNoise
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.tasks import FixedTask
+from locust_mjx.env.config import EnvConfig, InitNoise
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
 
 _spec = importlib.util.spec_from_file_location(
     "start_settle", Path(__file__).resolve().parents[1] / "tools" / "start_settle.py")

@@ -12,12 +12,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.agents.sac import SAC, SACConfig
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.probes import Bandit
-from locust_mjx.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, split_values
-from locust_mjx.train_config import SMOKE
-from locust_mjx.training import LoopConfig, Trainer
+from locust_mjx.env.probes import Bandit
+from locust_mjx.learn.agents.sac import SAC, SACConfig
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.training import LoopConfig, Trainer
+from locust_mjx.run.config import SMOKE
+from locust_mjx.run.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,10 +10,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from locust_mjx.checkpoint import Checkpointer
-from locust_mjx.policy import Policy, PolicyError
-from locust_mjx.run import BEST_KEYS, Run, eval_score, prepare_run_dir, read_top
-from locust_mjx.train_config import SMOKE, TrainConfig, from_json, to_json
+from locust_mjx.learn.policy import Policy, PolicyError
+from locust_mjx.run.checkpoint import Checkpointer
+from locust_mjx.run.config import SMOKE, TrainConfig, from_json, to_json
+from locust_mjx.run.layout import prepare_run_dir
+from locust_mjx.run.ranking import BEST_KEYS, eval_score, read_top
+from locust_mjx.run.run import Run
 
 
 def tiny(run_dir, epochs, **kw):
@@ -92,7 +94,7 @@ def check_policy_top_keeps_the_best_evaluations(run: Run, evals: list[dict]):
     top = run.run_dir / "policy-top"
 
     def kept():
-        assert run._top == read_top(run.run_dir)  # what the run holds is what is on disk
+        assert run.kept.top == read_top(run.run_dir)  # what the run holds is what is on disk
         return sorted(p.name for p in top.iterdir())
 
     # keep_top 2: both evaluations, one from before the resume (read back from disk)
@@ -102,7 +104,7 @@ def check_policy_top_keeps_the_best_evaluations(run: Run, evals: list[dict]):
 
     def offer(steps: int, worst_cm: float, **more) -> list[str]:
         """An evaluation of 12 tasks at the target, ``10**9 + steps`` env steps in."""
-        run.keep_if_top(carry, {**fake, "env_steps": 10**9 + steps, "eval/tasks_at_target": 12.0,
+        run.kept.keep_if_top(carry, {**fake, "env_steps": 10**9 + steps, "eval/tasks_at_target": 12.0,
                                 "eval/worst_task_error_cm": worst_cm, **more})
         return kept()
 
@@ -135,12 +137,12 @@ def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: 
     carry = run.trainer.init(jax.random.PRNGKey(0))
     before = best_json.read_text()
     fake = {k: 0.0 for k in BEST_KEYS}
-    run.keep_if_best(carry, {**fake, "epoch": 98, "eval/worst_task_error_cm": 1e9})  # worse
+    run.kept.keep_if_best(carry, {**fake, "epoch": 98, "eval/worst_task_error_cm": 1e9})  # worse
     # every task at target, but an episode diverged (its zeroed metrics look like a landing)
-    run.keep_if_best(carry, {**fake, "epoch": 97, "eval/tasks_at_target": 12.0,
+    run.kept.keep_if_best(carry, {**fake, "epoch": 97, "eval/tasks_at_target": 12.0,
                              "eval/nonfinite": 1.0})
     assert best_json.read_text() == before
-    run.keep_if_best(carry, {**fake, "epoch": 99, "eval/tasks_at_target": 12.0,
+    run.kept.keep_if_best(carry, {**fake, "epoch": 99, "eval/tasks_at_target": 12.0,
                              "eval/worst_task_error_cm": 0.5})
     assert json.loads(best_json.read_text())["selected"]["epoch"] == 99
     assert sorted(p.name for p in best_json.parents[1].glob("policy-best*")) == ["policy-best"]
@@ -152,7 +154,7 @@ def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: 
 
 
 def test_a_checkpoint_of_another_training_state_is_named(tmp_path):
-    from locust_mjx.checkpoint import CheckpointError
+    from locust_mjx.run.checkpoint import CheckpointError
 
     saved = Checkpointer(tmp_path / "c")
     saved.save(3, {"a": jnp.zeros(4), "b": jnp.ones((4, 3))})
@@ -212,8 +214,8 @@ def test_bad_policy_directories_are_named(tmp_path, smoke_run):
 
 @pytest.mark.timeout(900)
 def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
-    from locust_mjx.networks import LOG_STD_MIN
-    from locust_mjx.snapshot import load_snapshot, read_meta, save_snapshot
+    from locust_mjx.learn.networks import LOG_STD_MIN
+    from locust_mjx.learn.snapshot import load_snapshot, read_meta, save_snapshot
 
     first = Run(tiny(tmp_path / "a", 2))
     first.train()
@@ -257,10 +259,10 @@ def test_warm_start_continues_the_learner_with_a_new_replay(tmp_path):
 
 
 def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
-    from locust_mjx.agents.sac import SAC
-    from locust_mjx.networks import NetworkConfig
-    from locust_mjx.run import check_warm_start
-    from locust_mjx.snapshot import SnapshotError, load_snapshot, read_meta, save_snapshot
+    from locust_mjx.learn.agents.sac import SAC
+    from locust_mjx.learn.networks import NetworkConfig
+    from locust_mjx.learn.snapshot import SnapshotError, load_snapshot, read_meta, save_snapshot
+    from locust_mjx.run.run import check_warm_start
 
     cfg = tiny(tmp_path / "new", 1)
     env_net = NetworkConfig(62, 9, cfg.actor_hidden, cfg.critic_hidden)
@@ -309,7 +311,7 @@ def test_eval_score_ranks_tasks_at_target_before_the_worst_error():
 
 
 def test_eta_counts_only_the_steady_epochs():
-    from locust_mjx.run import eta_text
+    from locust_mjx.run.run import eta_text
 
     assert eta_text([], 10) == "?"  # the first epoch compiles: no estimate from it
     assert eta_text([2.0, 3.0, 100.0], 1800) == "1:30:00"  # the median, 3 s, x 1800 epochs

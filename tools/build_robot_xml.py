@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from locust_mjx.linkage import solve
-from locust_mjx.robot_design import DESIGN, design_leg
+from locust_mjx.robot.design import DESIGN, design_leg
+from locust_mjx.robot.linkage import solve
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "xml" / "locust.xml"

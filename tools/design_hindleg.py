@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from locust_mjx.linkage import SixBar, solve, straightness
+from locust_mjx.robot.linkage import SixBar, solve, straightness
 
 DESIGN_JSON = Path(__file__).resolve().parents[1] / "xml" / "hindleg_design.json"
 CHORD_ANGLE = np.deg2rad(-120.0)  # backward and down, 60 deg below horizontal

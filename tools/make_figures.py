@@ -14,7 +14,9 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from locust_mjx import constants as C  # noqa: E402
-from locust_mjx import render, robot, scene  # noqa: E402
+from locust_mjx.env import scene  # noqa: E402
+from locust_mjx.robot import model as robot
+from locust_mjx.robot import render
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
 

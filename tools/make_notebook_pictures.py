@@ -1,11 +1,11 @@
-"""Save one picture per analysis notebook (made by the same locust_mjx.analysis calls, on the
+"""Save one picture per analysis notebook (made by the same locust_mjx.evaluate.analysis calls, on the
 results shipped in results/) for the README: ``python tools/make_notebook_pictures.py``."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from locust_mjx import analysis
+from locust_mjx.evaluate import analysis
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS, OUT = ROOT / "results" / "smoke", ROOT / "docs" / "img"

@@ -14,7 +14,7 @@ OUT = Path(__file__).resolve().parents[1] / "notebooks"
 
 COMMON = """%matplotlib inline
 from pathlib import Path
-from locust_mjx import analysis"""
+from locust_mjx.evaluate import analysis"""
 
 NOTEBOOKS = {
     "training": ("# Training curves\n\nLearning curves of one or more runs (their `metrics.jsonl`)."

@@ -28,13 +28,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from locust_mjx import evaluation
-from locust_mjx import features as F
-from locust_mjx.aim import Aim
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.policy import Policy
-from locust_mjx.runtime import configure_cpu_runtime
-from locust_mjx.tasks import FixedTask
+from locust_mjx.core.runtime import configure_cpu_runtime
+from locust_mjx.env import features as F
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import evaluation
+from locust_mjx.evaluate.aim import Aim
+from locust_mjx.learn.policy import Policy
 
 OBS_HEAD = ("position", "quat", "lin_vel", "ang_vel", "joint_pos", "joint_vel")
 N_OBS_HEAD = sum(size for name, size, _ in F.OBS_SLOTS if name in OBS_HEAD)

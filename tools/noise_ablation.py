@@ -24,13 +24,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from locust_mjx import evaluation
-from locust_mjx import features as F
-from locust_mjx.config import InitNoise
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.policy import Policy
-from locust_mjx.runtime import configure_cpu_runtime
-from locust_mjx.tasks import FixedTask
+from locust_mjx.core.runtime import configure_cpu_runtime
+from locust_mjx.env import features as F
+from locust_mjx.env.config import InitNoise
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import evaluation
+from locust_mjx.learn.policy import Policy
 
 
 def settings(noise: InitNoise) -> dict[str, InitNoise]:

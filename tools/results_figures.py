@@ -29,7 +29,7 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 
-from locust_mjx import analysis  # noqa: E402
+from locust_mjx.evaluate import analysis  # noqa: E402
 
 
 def markdown(rows: list[dict]) -> str:

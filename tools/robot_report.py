@@ -9,9 +9,11 @@ import mujoco
 import numpy as np
 
 from locust_mjx import constants as C
-from locust_mjx import robot, scene, scripted
-from locust_mjx.linkage import solve, straightness
-from locust_mjx.robot_design import DESIGN, design_leg
+from locust_mjx.env import scene
+from locust_mjx.robot import model as robot
+from locust_mjx.robot import scripted
+from locust_mjx.robot.design import DESIGN, design_leg
+from locust_mjx.robot.linkage import solve, straightness
 
 
 def jump_at_timestep(dt: float) -> dict:

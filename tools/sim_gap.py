@@ -17,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from locust_mjx.runtime import configure_cpu_runtime
+from locust_mjx.core.runtime import configure_cpu_runtime
 
 configure_cpu_runtime()
 
@@ -25,9 +25,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from locust_mjx.aim import mjx_episodes  # noqa: E402
-from locust_mjx.policy import Policy  # noqa: E402
-from locust_mjx.tasks import FixedTask  # noqa: E402
+from locust_mjx.env.tasks import FixedTask  # noqa: E402
+from locust_mjx.evaluate.aim_fit import mjx_episodes  # noqa: E402
+from locust_mjx.learn.policy import Policy  # noqa: E402
 
 
 def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:

@@ -23,12 +23,12 @@ import mujoco
 import numpy as np
 
 from locust_mjx import constants as C
-from locust_mjx import evaluation
-from locust_mjx.config import EnvConfig
-from locust_mjx.cpu_env import CpuLocustEnv
-from locust_mjx.policy import Policy
-from locust_mjx.runtime import configure_cpu_runtime
-from locust_mjx.tasks import FixedTask
+from locust_mjx.core.runtime import configure_cpu_runtime
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import evaluation
+from locust_mjx.learn.policy import Policy
 
 REACH_M = 0.05  # clearances are measured up to this far
 

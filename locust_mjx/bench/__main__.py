@@ -1,6 +1,6 @@
 """``python -m locust_mjx.bench``: the XLA:CPU flag and cache settings come before any JAX work."""
 
-from locust_mjx.runtime import configure_cpu_runtime
+from locust_mjx.core.runtime import configure_cpu_runtime
 
 configure_cpu_runtime()
 

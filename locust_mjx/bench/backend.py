@@ -23,11 +23,11 @@ import numpy as np
 from mujoco import mjx
 
 from locust_mjx import constants as C
-from locust_mjx import scene
-from locust_mjx.batch import make_one, put_model, shared_leaves, vmap_over
 from locust_mjx.bench.common import aot_compile, best_seconds, impl_rows
-from locust_mjx.robot import loop_gaps
-from locust_mjx.scripted import run_scripted_jump
+from locust_mjx.env import scene
+from locust_mjx.env.batch import make_one, put_model, shared_leaves, vmap_over
+from locust_mjx.robot.model import loop_gaps
+from locust_mjx.robot.scripted import run_scripted_jump
 
 QVEL_NOISE = 0.01  # rad/s or m/s: enough that the batch's envs do not step in lockstep
 

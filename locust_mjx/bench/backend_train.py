@@ -15,8 +15,8 @@ import dataclasses
 from locust_mjx.bench.common import impl_rows
 from locust_mjx.bench.env_rates import mjx_row
 from locust_mjx.bench.sac_rates import sac_section
-from locust_mjx.env import LocustEnv
-from locust_mjx.train_config import TrainConfig
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.run.config import TrainConfig
 
 
 def impl_row(train: TrainConfig, impl: str, env_steps: int, repeats: int, sac_repeats: int) -> dict:

@@ -14,7 +14,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from locust_mjx.host_physics import usable_cores
+from locust_mjx.env.host_physics import usable_cores
 
 CACHE_HIT_EVENT = "/jax/compilation_cache/cache_hits"
 _cache_hits = [0]

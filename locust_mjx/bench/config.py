@@ -34,7 +34,7 @@ class SacBench:
     (None keeps the preset's value); both trainers get the same envs, batch and replay ratio."""
 
     preset: str = "gpu"
-    """a train.py preset (locust_mjx.train_config.PRESETS)"""
+    """a train.py preset (locust_mjx.run.config.PRESETS)"""
     num_envs: int | None = None
     """parallel envs"""
     steps_per_epoch: int | None = None

@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from locust_mjx.config import EnvConfig
-from locust_mjx.cpu_env import CpuLocustEnv
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.cpu_env import CpuLocustEnv
 
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value | mujoco.mjtState.mjSTATE_MOCAP_POS.value
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value

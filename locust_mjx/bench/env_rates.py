@@ -10,8 +10,8 @@ import jax
 import numpy as np
 
 from locust_mjx.bench.common import aot_compile, best_seconds, bytes_in_use
-from locust_mjx.env import LocustEnv
-from locust_mjx.wrappers import wrap_for_training
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.wrappers import wrap_for_training
 
 
 def random_rollout(wrapped, n_envs: int, action_size: int, steps: int):

@@ -4,7 +4,7 @@ Per core count of ``--host-cores`` (default: 2, and every core) and per back end
 ``--host-impls``: our SAC's training env steps/s and gradient steps/s at the ``--host-preset``'s
 size (the cpu preset; ``--sac.*`` overrides apply), and for CPU MuJoCo the batch's collection
 rate alone (random actions, no learning). MJX's row is :func:`sac_rates.sac_section`, the
-``sac`` section's measurement; CPU MuJoCo's times :class:`locust_mjx.host_loop.HostTrainer`'s
+``sac`` section's measurement; CPU MuJoCo's times :class:`locust_mjx.learn.host_loop.HostTrainer`'s
 epoch the same way (an untimed first epoch, which compiles, then the best of ``--sac.repeats``).
 
 Each row runs in a child process pinned to its cores (``os.sched_setaffinity`` before JAX starts,
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from locust_mjx.bench import common
 from locust_mjx.bench.config import SacBench
-from locust_mjx.serialize import from_json, to_json
+from locust_mjx.core.serialize import from_json, to_json
 
 HOST_IMPLS = ("jax", "mujoco")
 
@@ -42,10 +42,10 @@ def host_rates(train, threads: int, repeats: int, collect_seconds: float) -> dic
     import jax  # noqa: PLC0415  (the child imports JAX after pinning its cores)
     import numpy as np  # noqa: PLC0415
 
-    from locust_mjx.agents.sac import SAC  # noqa: PLC0415
-    from locust_mjx.host_env import HostBatchEnv  # noqa: PLC0415
-    from locust_mjx.host_loop import HostTrainer  # noqa: PLC0415
-    from locust_mjx.networks import NetworkConfig  # noqa: PLC0415
+    from locust_mjx.env.host_env import HostBatchEnv  # noqa: PLC0415
+    from locust_mjx.learn.agents.sac import SAC  # noqa: PLC0415
+    from locust_mjx.learn.host_loop import HostTrainer  # noqa: PLC0415
+    from locust_mjx.learn.networks import NetworkConfig  # noqa: PLC0415
 
     loop = train.loop
     env = HostBatchEnv(train.env, loop.num_envs, threads)
@@ -114,7 +114,7 @@ def _child(spec_path: str, out_path: str) -> None:
     spec = json.loads(Path(spec_path).read_text())
     cores = sorted(os.sched_getaffinity(0))[:spec["cores"]]
     os.sched_setaffinity(0, cores)  # before JAX starts its thread pools
-    from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
+    from locust_mjx.core.runtime import configure_cpu_runtime  # noqa: PLC0415
 
     configure_cpu_runtime()
     import jax  # noqa: PLC0415

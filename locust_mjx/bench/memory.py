@@ -1,7 +1,7 @@
 """(f) device memory per env and per replay transition.
 
 Estimates come from array shapes (``jax.eval_shape``, nothing is allocated): the batched env
-state the training wrappers carry, one :class:`~locust_mjx.replay.Transition`, and the SAC state.
+state the training wrappers carry, one :class:`~locust_mjx.learn.replay.Transition`, and the SAC state.
 Where the backend reports ``memory_stats()`` (GPU; not XLA:CPU) a replay buffer of the preset's
 capacity is allocated and measured too; the env state is measured in the mjx section, around its
 reset.
@@ -14,8 +14,8 @@ import jax.numpy as jnp
 
 from locust_mjx.bench.common import bytes_in_use, tree_bytes
 from locust_mjx.bench.sac_rates import make_trainer
-from locust_mjx.replay import ReplayBuffer, Transition
-from locust_mjx.train_config import TrainConfig
+from locust_mjx.learn.replay import ReplayBuffer, Transition
+from locust_mjx.run.config import TrainConfig
 
 
 def env_state_bytes(trainer, n_envs: int) -> int:

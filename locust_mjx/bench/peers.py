@@ -13,10 +13,10 @@ import functools
 import time
 
 from locust_mjx.bench.config import Sb3Bench
-from locust_mjx.config import EnvConfig
-from locust_mjx.env import LocustEnv
-from locust_mjx.train_config import TrainConfig
-from locust_mjx.wrappers import wrap_for_training
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.env.wrappers import wrap_for_training
+from locust_mjx.run.config import TrainConfig
 
 
 def brax_sac_section(train: TrainConfig, repeats: int, eval_envs: int) -> dict:
@@ -57,7 +57,7 @@ def sb3_sac_section(cfg: Sb3Bench) -> dict:
         from stable_baselines3 import SAC  # noqa: PLC0415
     except ImportError as err:
         return {"skipped": f"stable_baselines3 does not import ({err})"}
-    from locust_mjx.cpu_env import LocustGymEnv  # noqa: PLC0415
+    from locust_mjx.env.cpu_env import LocustGymEnv  # noqa: PLC0415
 
     model = SAC("MlpPolicy", LocustGymEnv(EnvConfig()), learning_starts=cfg.learning_starts,
                 batch_size=cfg.batch_size, buffer_size=cfg.learning_starts + cfg.warmup_steps + cfg.steps,

@@ -1,4 +1,4 @@
-"""(c) our SAC's training throughput through :class:`locust_mjx.training.Trainer`, and (e) the
+"""(c) our SAC's training throughput through :class:`locust_mjx.learn.training.Trainer`, and (e) the
 compile time of its init, prefill and epoch.
 
 Each jitted function is compiled ahead of time (``lower().compile()``), so compile time and run
@@ -11,14 +11,14 @@ import dataclasses
 
 import jax
 
-from locust_mjx.agents.sac import SAC
 from locust_mjx.bench.common import aot_compile, best_seconds, cache_hits
 from locust_mjx.bench.config import SacBench
-from locust_mjx.config import PhysicsRanges
-from locust_mjx.env import LocustEnv
-from locust_mjx.networks import NetworkConfig
-from locust_mjx.train_config import PRESETS, TrainConfig
-from locust_mjx.training import Trainer
+from locust_mjx.env.config import PhysicsRanges
+from locust_mjx.env.locust_env import LocustEnv
+from locust_mjx.learn.agents.sac import SAC
+from locust_mjx.learn.networks import NetworkConfig
+from locust_mjx.learn.training import Trainer
+from locust_mjx.run.config import PRESETS, TrainConfig
 
 LOOP_FIELDS = ("num_envs", "steps_per_epoch", "updates_per_step", "prefill_steps", "replay_capacity")
 

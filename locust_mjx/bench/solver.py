@@ -14,11 +14,11 @@ from __future__ import annotations
 import mujoco
 from mujoco import mjx
 
-from locust_mjx import scene
 from locust_mjx.bench.env_rates import mjx_row
-from locust_mjx.config import EnvConfig
-from locust_mjx.env import LocustEnv, substeps
-from locust_mjx.scripted import run_scripted_jump
+from locust_mjx.env import scene
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.env.locust_env import LocustEnv, substeps
+from locust_mjx.robot.scripted import run_scripted_jump
 
 ENUMS = {"solver": ("mjtSolver", "mjSOL_"), "jacobian": ("mjtJacobian", "mjJAC_"),
          "cone": ("mjtCone", "mjCONE_"), "integrator": ("mjtIntegrator", "mjINT_")}

@@ -10,7 +10,7 @@ import mujoco
 from locust_mjx.bench import report
 from locust_mjx.bench.common import cpu_name, peak_bytes_in_use, usable_cores
 from locust_mjx.bench.config import BenchConfig
-from locust_mjx.config import EnvConfig
+from locust_mjx.env.config import EnvConfig
 
 
 def machine() -> dict:
@@ -33,7 +33,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
     from locust_mjx.bench.sac_variants import sac_variants_section  # noqa: PLC0415
     from locust_mjx.bench.solver import solver_section  # noqa: PLC0415
     from locust_mjx.bench.xla_flags import xla_flags_section  # noqa: PLC0415
-    from locust_mjx.env import LocustEnv  # noqa: PLC0415
+    from locust_mjx.env.locust_env import LocustEnv  # noqa: PLC0415
 
     train = resolve(cfg.sac)
     threads = cfg.threads or usable_cores()

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from locust_mjx.bench import common
 from locust_mjx.bench.config import SacBench
-from locust_mjx.serialize import from_json, to_json
+from locust_mjx.core.serialize import from_json, to_json
 
 
 def variant_flags(variant: str) -> str:
@@ -63,7 +63,7 @@ def xla_flags_section(sac: SacBench, variants: list[str], compile_cache: bool,
 
 
 def _child(spec_path: str, out_path: str) -> None:
-    from locust_mjx.runtime import configure_cpu_runtime  # noqa: PLC0415
+    from locust_mjx.core.runtime import configure_cpu_runtime  # noqa: PLC0415
 
     configure_cpu_runtime()  # before JAX starts, as `python -m locust_mjx.bench` does
     import jax  # noqa: PLC0415

@@ -1,0 +1,276 @@
+"""Loading and plotting what runs and evaluations wrote; the notebooks call only this."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from locust_mjx.constants import METRICS_NAME
+from locust_mjx.evaluate.metrics import SUCCESS_ERROR, at_target
+
+
+def load_metrics(run_dir) -> dict[str, np.ndarray]:
+    """A run's metrics.jsonl as arrays (NaN where an epoch lacks a key, e.g. eval/*)."""
+    rows = [json.loads(line) for line in (Path(run_dir) / METRICS_NAME).read_text().splitlines()]
+    keys = sorted({k for r in rows for k in r})
+    return {k: np.array([r.get(k, np.nan) for r in rows], dtype=float) for k in keys}
+
+
+def plot_learning_curves(runs: dict[str, str | Path], keys=("episode/return", "episode/distance"),
+                         x: str = "env_steps"):
+    """One panel per metric, one line per run (label -> run directory)."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.5), squeeze=False)
+    for label, run_dir in runs.items():
+        m = load_metrics(run_dir)
+        for ax, key in zip(axes[0], keys, strict=True):
+            ok = np.isfinite(m.get(key, np.array([])))
+            ax.plot(m[x][ok], m[key][ok], label=label)
+            ax.set(xlabel=x, ylabel=key)
+    axes[0, 0].legend()
+    fig.tight_layout()
+    return fig
+
+
+def load_eval(eval_json) -> dict:
+    return json.loads(Path(eval_json).read_text())
+
+
+def load_trajectory(csv_path) -> dict[str, np.ndarray]:
+    """A trajectory CSV written by ``eval.py --csv`` as named columns."""
+    data = np.genfromtxt(csv_path, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+def plot_trajectories(csv_paths, ax=None):
+    """x-z torso paths of several episodes."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3))
+    for path in csv_paths:
+        tr = load_trajectory(path)
+        ax.plot(tr["x"], tr["z"], label=Path(path).stem)
+    ax.set(xlabel="x (m)", ylabel="z (m)", aspect="equal")
+    ax.legend(fontsize=7)
+    return ax.figure
+
+
+def plot_takeoff_torques(csv_path, window: float = 0.15):
+    """Fore- and hind-limb torques in the first ``window`` seconds after the start."""
+    tr = load_trajectory(csv_path)
+    keep = tr["t"] <= window
+    fig, ax = plt.subplots(figsize=(7, 3))
+    fore = np.stack([tr[f"torque_{i}"] for i in range(8)], axis=1)
+    ax.plot(tr["t"][keep], fore[keep], color="tab:orange", lw=0.8)
+    ax.plot(tr["t"][keep], tr["torque_8"][keep], color="tab:red", lw=2, label="femur")
+    ax.set(xlabel="t (s)", ylabel="torque (N m)", title="take-off torques (orange: forelimbs)")
+    ax.legend()
+    return fig
+
+
+def plot_landing_errors(summary: list[dict]):
+    """Mean (bar) and max (tick) landing error per (type, distance), with the 3% line."""
+    fig, ax = plt.subplots(figsize=(max(5, 0.8 * len(summary)), 3.5))
+    # the height goes into the label only where it varies (older eval files have no height)
+    heights = len({r.get("height_m") for r in summary}) > 1
+    labels = [f"{r['type']}\n{100 * r['distance_m']:.0f} cm"
+              + (f"\nh {100 * r['height_m']:.0f} cm" if heights else "") for r in summary]
+    x = np.arange(len(summary))
+    ax.bar(x, [r["mean_error_cm"] for r in summary], color="tab:blue", label="mean")
+    ax.plot(x, [r["max_error_cm"] for r in summary], "k_", ms=20, label="max")
+    ax.plot(x, [100 * SUCCESS_ERROR * r["distance_m"] for r in summary], "r--", label="3% of distance")
+    ax.set_xticks(x, labels)
+    ax.set(ylabel="landing error (cm)")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def plot_roll(csv_by_label: dict[str, str | Path]):
+    """Roll angle over the jump, one line per policy (e.g. JCA and JCA*)."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    for label, path in csv_by_label.items():
+        tr = load_trajectory(path)
+        ax.plot(tr["t"], np.degrees(tr["roll"]), label=label)
+    ax.set(xlabel="t (s)", ylabel="roll (deg)")
+    ax.legend()
+    return fig
+
+
+def energy_table(evals: dict[str, dict]) -> list[dict]:
+    """Mean energy total and per 10 cm travelled for each evaluation (label -> eval JSON data)."""
+    rows = []
+    for label, report in evals.items():
+        eps = report["episodes"]
+        rows.append({"policy": label, "episodes": len(eps),
+                     "energy_j": float(np.mean([e["energy_j"] for e in eps])),
+                     "travelled_m": float(np.mean([e["travelled_m"] for e in eps])),
+                     "energy_per_10cm_j": float(np.nanmean([e["energy_per_10cm_j"] for e in eps]))})
+    return rows
+
+
+def energy_saving_pct(jump: dict, walk: dict) -> float:
+    """How much less energy per 10 cm the jump uses than the walk (rows of energy_table), %."""
+    return 100.0 * (1.0 - jump["energy_per_10cm_j"] / walk["energy_per_10cm_j"])
+
+
+def energy_saving_text(jump: dict, walk: dict) -> str:
+    saving = energy_saving_pct(jump, walk)
+    return (f"jumping uses {abs(saving):.1f}% {'less' if saving >= 0 else 'more'} energy per 10 cm "
+            "than walking")
+
+
+def posture_table(evals: dict[str, dict]) -> list[dict]:
+    """Roll, pitch and flips per evaluation (label -> eval JSON data): the flip problem."""
+    rows = []
+    for label, report in evals.items():
+        eps = report["episodes"]
+        roll = np.array([e["max_roll_deg"] for e in eps])
+        pitch = np.array([e["max_pitch_deg"] for e in eps])
+        rows.append({"policy": label, "episodes": len(eps),
+                     "max_roll_deg_mean": float(np.mean(roll)), "max_roll_deg_max": float(
+                         np.max(roll)), "max_pitch_deg_mean": float(np.mean(pitch)),
+                     "flips": int(sum(bool(e["flipped"]) for e in eps))})
+    return rows
+
+
+def plot_energy(rows: list[dict]):
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3))
+    names = [r["policy"] for r in rows]
+    a.bar(names, [r["energy_j"] for r in rows])
+    a.set(ylabel="energy per episode (J)")
+    b.bar(names, [r["energy_per_10cm_j"] for r in rows], color="tab:green")
+    b.set(ylabel="energy per 10 cm (J)")
+    fig.tight_layout()
+    return fig
+
+
+def meets_target(row: dict) -> bool:
+    """A summary row (evaluation.summarize) at the accuracy target (metrics.at_target)."""
+    # a diverged episode is no landing: it fails its row as a flip does
+    return bool(at_target(row["mean_error_pct"] / 100, row["max_error_cm"] / 100,
+                          row["flips"] + row.get("diverged", 0), row["hits"]))
+
+
+def _opt(value, spec: str) -> str:
+    """A cell of a field that older eval files lack (None, or nan where it was not measured)."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return spec.format(value)
+
+
+def _cm(value, spec: str = ".0f") -> str:
+    return "-" if value is None else f"{100 * value:{spec}} cm"
+
+
+# the task fields of a summary row, beside type and distance, with their column names
+TASK_COLUMNS = (("height_m", "height"), ("depth_m", "depth"), ("obstacle_x_m", "obstacle x"),
+                ("lateral_m", "sideways target"))
+
+
+def _task_field(row: dict, key: str):
+    """A task field of a summary row; a file from before sideways targets had every target
+    straight ahead, and older ones lack other fields (None)."""
+    return row.get(key, 0.0 if key == "lateral_m" else None)
+
+
+# columns of summary fields that eval files from before link contacts lack: a table of such a
+# file leaves them out, so that it reads as it did when it was written
+NEWER_COLUMNS = (("mean_error_ci95_cm", "95% interval"), ("mean_touchdown_error_cm", "touch-down error"),
+                 ("leg_hits", "leg hits"), ("diverged", "diverged"))
+
+
+def accuracy_table_markdown(summary: list[dict]) -> str:
+    """The evaluation summary as the markdown table of the README and docs/results.md. An
+    obstacle's depth and position get columns where they vary; fields that older eval files
+    lack (height, overshoot) show as "-", and the columns of :data:`NEWER_COLUMNS` appear
+    where the file has them."""
+    extra = [(key, name) for key, name in TASK_COLUMNS[1:]  # height always has its column
+             if len({_task_field(r, key) for r in summary}) > 1]
+    newer = {key for key, _ in NEWER_COLUMNS if any(key in r for r in summary)}
+    head = (["type", "distance", "height"] + [name for _, name in extra]
+            + ["episodes", "mean error"] + (["95% interval"] if "mean_error_ci95_cm" in newer else [])
+            + ["max error", "mean error / distance", "mean overshoot"]
+            + (["touch-down error"] if "mean_touchdown_error_cm" in newer else [])
+            + ["successful episodes", "flips", "torso hits"]
+            + (["leg hits"] if "leg_hits" in newer else [])
+            + (["diverged"] if "diverged" in newer else []) + ["at target"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in summary:
+        over = r.get("mean_overshoot_cm")
+        cells = ([r["type"], _cm(r["distance_m"]), _cm(r.get("height_m"))]
+                 + [_cm(_task_field(r, key)) for key, _ in extra]
+                 + [str(r["episodes"]), f"{r['mean_error_cm']:.2f} cm"]
+                 + ([_opt(r.get("mean_error_ci95_cm"), "+-{:.2f} cm")]
+                    if "mean_error_ci95_cm" in newer else [])
+                 + [f"{r['max_error_cm']:.2f} cm", f"{r['mean_error_pct']:.1f}%",
+                    "-" if over is None else f"{over:+.2f} cm"]
+                 + ([_opt(r.get("mean_touchdown_error_cm"), "{:.2f} cm")]
+                    if "mean_touchdown_error_cm" in newer else [])
+                 + [f"{round(100 * r['success_rate'])}%", str(r["flips"]),
+                    # files from before link contacts counted the torso's hits alone
+                    str(r.get("torso_hits", r["hits"]))]
+                 + ([_opt(r.get("leg_hits"), "{}")] if "leg_hits" in newer else [])
+                 + ([_opt(r.get("diverged"), "{}")] if "diverged" in newer else [])
+                 + ["yes" if meets_target(r) else "no"])
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _task_key(row: dict) -> tuple:
+    return (row["type"], row["distance_m"], *(_task_field(row, key) for key, _ in TASK_COLUMNS))
+
+
+def miss_components_markdown(summaries: dict[str, list[dict]]) -> str:
+    """Per task, for each labelled eval summary: the mean landing error and the miss split along
+    x (mean overshoot, standard deviation) and across it (mean sideways miss, standard
+    deviation); a task a file lacks shows as "-". Needs summaries written since eval.py splits
+    the miss (a ValueError names an older one)."""
+    for label, rows in summaries.items():
+        if any("lateral_sd_cm" not in r for r in rows):
+            raise ValueError(f"{label}: this eval summary predates the split of the miss; rerun "
+                             "eval.py --json")
+    keyed = [{_task_key(r): r for r in rows} for rows in summaries.values()]
+    tasks = list(dict.fromkeys(k for rows in keyed for k in rows))
+    varying = [i for i in range(len(TASK_COLUMNS)) if len({k[2 + i] for k in tasks}) > 1]
+    head = ["type", "distance"] + [TASK_COLUMNS[i][1] for i in varying]
+    for label in summaries:
+        head += [f"{label}: mean error", "along x: mean", "along x: sd", "across: mean",
+                 "across: sd"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for key in tasks:
+        cells = [key[0], _cm(key[1])] + [_cm(key[2 + i]) for i in varying]
+        for rows in keyed:
+            r = rows.get(key)
+            cells += (["-"] * 5 if r is None else
+                      [f"{r['mean_error_cm']:.2f} cm", f"{r['mean_overshoot_cm']:+.2f} cm",
+                       f"{r['along_sd_cm']:.2f} cm", f"{r['lateral_mean_cm']:+.2f} cm",
+                       f"{r['lateral_sd_cm']:.2f} cm"])
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def episode_shift(a: dict, b: dict) -> dict:
+    """How two evaluations of the same grid and seeds (eval.py --json files, loaded) differ: the
+    per-episode change of the landing error (median, 90th percentile, largest, how many
+    episodes are identical), the episodes whose success or flip verdict changes, the largest
+    change of a row's mean error, and the rows whose at-target verdict changes."""
+    def key(e):
+        return e["task"]["kind"], e["task"]["distance"], e["seed"]
+
+    eps_a, eps_b = ({key(e): e for e in x["episodes"]} for x in (a, b))
+    if eps_a.keys() != eps_b.keys():
+        raise ValueError("the two evaluations hold different episodes (grid or seeds)")
+    diff = np.array([abs(eps_a[k]["error_cm"] - eps_b[k]["error_cm"]) for k in eps_a])
+    rows_a, rows_b = ({(r["type"], r["distance_m"]): r for r in x["summary"]} for x in (a, b))
+    return {"episodes": len(diff), "identical": int(np.sum(diff == 0)),
+            "median_cm": float(np.median(diff)), "p90_cm": float(np.percentile(diff, 90)),
+            "max_cm": float(diff.max()),
+            "success_changed": sum(eps_a[k]["success"] != eps_b[k]["success"] for k in eps_a),
+            "flip_changed": sum(eps_a[k]["flipped"] != eps_b[k]["flipped"] for k in eps_a),
+            "row_mean_max_cm": max(abs(rows_a[k]["mean_error_cm"] - rows_b[k]["mean_error_cm"])
+                                   for k in rows_a),
+            "rows_at_target_changed": sum(meets_target(rows_a[k]) != meets_target(rows_b[k])
+                                          for k in rows_a)}

@@ -1,0 +1,184 @@
+"""Replay a policy deterministically in the CPU MuJoCo twin, on one task or a grid."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+from scipy import stats
+
+from locust_mjx import constants as C
+from locust_mjx.core.serialize import from_json
+from locust_mjx.env import features as F
+from locust_mjx.env import scene
+from locust_mjx.env.config import EnvConfig, PhysicsRanges
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
+from locust_mjx.evaluate.aim import Aim, shift_target
+from locust_mjx.evaluate.metrics import JumpMetrics, jump_metrics
+
+
+@dataclass
+class Episode:
+    task: FixedTask
+    seed: int
+    metrics: JumpMetrics
+    trajectory: dict  # per control step: t, pos, rpy, stage, energy, obstacle_hit, torso_hit,
+    # leg_hit, nonfinite, torque, joint_pos, qpos
+    layout: scene.Layout  # the obstacle and target of the episode
+    aim_dx: float = 0.0  # m: the aim correction the policy was shown along x (0: none)
+    aim_dy: float = 0.0  # m: and across (0: none)
+
+    def to_dict(self) -> dict:
+        return {"task": dataclasses.asdict(self.task), "seed": self.seed,
+                "aim_dx_m": self.aim_dx, "aim_dy_m": self.aim_dy, **self.metrics.to_dict()}
+
+
+def env_config_of(policy, physics: PhysicsRanges | None = None) -> EnvConfig:
+    """The env config a policy was trained with, at the given fixed ``physics`` (default: the
+    model as compiled): a policy trained with randomised physics is measured on a known one."""
+    cfg = from_json(EnvConfig, policy.env_config)
+    return dataclasses.replace(cfg, physics=physics or PhysicsRanges())
+
+
+def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
+                aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
+    """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
+    shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), while the landing is
+    measured from the real one."""
+    obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
+    if obs.shape[-1] != policy.net.obs_size:
+        from locust_mjx.learn.policy import PolicyError
+
+        raise PolicyError(f"the environment gives observations of size {obs.shape[-1]}, the "
+                          f"policy expects {policy.net.obs_size}")
+    info = twin.info
+    rows = []
+    for step in range(twin.cfg.episode_steps()):
+        action = policy(shift_target(obs, aim_dx, aim_dy) if (aim_dx or aim_dy) else obs)
+        obs, _, terminated, truncated, m = twin.step(action)
+        rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
+                     "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
+                     "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
+                     "torso_hit": m["torso_hit"], "leg_hit": m["leg_hit"],
+                     "nonfinite": m["nonfinite"],
+                     "env_flipped": m["flipped"],
+                     # what the motors got: the hold PD's action while a hold lasts
+                     "torque": twin.applied * twin.frame.gear,
+                     "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
+                     "qpos": twin.data.qpos.copy()})
+        if terminated or truncated:
+            break
+    traj = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
+                           traj["obstacle_hit"], info["target_pos"], info["start_pos"],
+                           float(info["start_pos"][2]), traj["env_flipped"],
+                           torso_hit=traj["torso_hit"], leg_hit=traj["leg_hit"],
+                           nonfinite=traj["nonfinite"], distance=task.distance)
+    lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
+                       target_pos=info["target_pos"], start_z=info["start_pos"][2])
+    return Episode(task, seed, metrics, traj, lay, aim_dx, aim_dy)
+
+
+def grid_tasks(types, distances, heights, depths, obstacle_xs=None,
+               laterals=(0.0,)) -> list[FixedTask]:
+    """Every combination; a combination that is not a valid task (an obstacle that does not fit
+    before the target, say) is skipped, and a grid with none left is refused. ``obstacle_xs``
+    None: each type's place in the published layout (``tasks.GRID_OBSTACLE_X``)."""
+    unknown = [k for k in types if k not in scene.TASK_TYPES]
+    if unknown:
+        raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
+    # an offset out of range fails every task it is in: name it rather than skip them all
+    for y in laterals:
+        if not abs(y) <= MAX_LATERAL:
+            raise ValueError(f"sideways target offset {y} m is outside +-{MAX_LATERAL} m")
+    tasks = []
+    for kind, d, h, depth, x, y in itertools.product(types, distances, heights, depths,
+                                                     obstacle_xs or (None,), laterals):
+        x = GRID_OBSTACLE_X[kind] if x is None else x
+        try:
+            tasks.append(FixedTask(kind, d, 0.0 if kind == "flat" else h, depth, x, y))
+        except ValueError:
+            continue
+    if not tasks:
+        raise ValueError("no valid task in the grid (see the task rules in docs/env.md)")
+    return list(dict.fromkeys(tasks))
+
+
+def check_seeds(seeds: int, first_seed: int) -> None:
+    """Refuse a grid of no starts, or one starting at a negative seed, by name."""
+    if seeds < 1 or first_seed < 0:
+        raise ValueError(f"--seeds {seeds} --first-seed {first_seed}: give at least one seed, the "
+                         "first one 0 or more")
+
+
+def refuse_reporting_seeds(first_seed: int, count: int, who: str) -> None:
+    """Stop a fit or a selection that would use the reporting seeds (``C.REPORT_SEEDS``)."""
+    mine = range(first_seed, first_seed + count)
+    if mine.start < C.REPORT_SEEDS.stop and C.REPORT_SEEDS.start < mine.stop:
+        raise ValueError(f"{who}: seeds {mine.start}-{mine.stop - 1} overlap the reporting seeds "
+                         f"{C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1}, which only eval.py's "
+                         "reported tables use: choose seeds outside them")
+
+
+def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | None = None,
+             aim: Aim | None = None, first_seed: int = 0):
+    # every shift first, so that a type the aim lacks stops the grid before its first episode
+    shifts = [aim.shift(task) if aim else (0.0, 0.0) for task in tasks]
+    twin = CpuLocustEnv(env_cfg or env_config_of(policy))
+    return [run_episode(twin, policy, task, seed, dx, dy)
+            for task, (dx, dy) in zip(tasks, shifts, strict=True)
+            for seed in range(first_seed, first_seed + seeds)]
+
+
+def mean_interval(values, level: float = 0.95) -> float:
+    """Half-width of the Student-t interval of the mean of ``values`` (nan for fewer than 2)."""
+    values = np.asarray(values, float)
+    if values.size < 2:
+        return float("nan")
+    t = stats.t.ppf(0.5 + level / 2, values.size - 1)
+    return float(t * values.std(ddof=1) / np.sqrt(values.size))
+
+
+def _count(eps: list[Episode], flag: str) -> int:
+    return int(sum(getattr(e.metrics, flag) for e in eps))
+
+
+def summarize(episodes: list[Episode]) -> list[dict]:
+    """Per task (type, distance, obstacle height, depth and position, sideways target offset):
+    mean and max landing error, with the 95% interval of the mean; the miss split along x (mean
+    overshoot, its spread from one start to the next) and across it (mean sideways miss, its
+    spread); the touch-down point's error; success rate, flips, hits (torso and links) and
+    diverged episodes."""
+    groups: dict[FixedTask, list[Episode]] = {}
+    for ep in episodes:
+        groups.setdefault(ep.task, []).append(ep)
+    rows = []
+    for task in sorted(groups, key=dataclasses.astuple):  # kind, distance, height, depth, x, lateral
+        eps = groups[task]
+        err = np.array([e.metrics.error_cm for e in eps])
+        along = np.array([100 * (e.metrics.landing_x - e.metrics.target_x) for e in eps])
+        across = np.array([100 * (e.metrics.landing_y - e.metrics.target_y) for e in eps])
+        rows.append({"type": task.kind, "distance_m": task.distance, "height_m": task.height,
+                     "depth_m": task.depth, "obstacle_x_m": task.obstacle_x,
+                     "lateral_m": task.lateral, "episodes": len(eps),
+                     "mean_error_cm": float(err.mean()), "max_error_cm": float(err.max()),
+                     "mean_error_ci95_cm": mean_interval(err),
+                     # of the nominal distance, as the target is stated
+                     "mean_error_pct": float(err.mean() / task.distance),
+                     # signed, along x: negative where the jumps fall short of the target
+                     "mean_overshoot_cm": float(along.mean()), "along_sd_cm": float(along.std()),
+                     # signed, across: positive to the robot's left (+y)
+                     "lateral_mean_cm": float(across.mean()),
+                     "lateral_sd_cm": float(across.std()),
+                     "mean_touchdown_error_cm": float(np.nanmean(
+                         [e.metrics.touchdown_error_cm for e in eps]))
+                     if any(np.isfinite(e.metrics.touchdown_error_cm) for e in eps) else None,
+                     "success_rate": float(np.mean([e.metrics.success for e in eps])),
+                     "flips": _count(eps, "flipped"), "hits": _count(eps, "obstacle_hit"),
+                     "torso_hits": _count(eps, "torso_hit"), "leg_hits": _count(eps, "leg_hit"),
+                     "diverged": _count(eps, "diverged")})
+    return rows

@@ -1,0 +1,211 @@
+"""Compare learners: every algorithm x seed of one preset, then a JSON summary and a plot.
+
+    python -m locust_mjx.run.compare --preset smoke --algos sac jca-star ddpg a2c ppo --seeds 3 \\
+        --out results/compare_smoke [--overwrite | --resume] [-- TRAIN.PY OPTIONS]
+
+Options after ``--`` override the preset as on ``train.py`` (for example ``-- --total-env-steps
+2000``). Runs go to ``OUT/<algo>/seed<k>/`` (ordinary run directories); ``OUT/summary.json``
+holds, per algorithm, the deterministic evaluation's return and landing error against env steps
+and against wall-clock seconds (mean, standard deviation and count over seeds) and at the end;
+``OUT/comparison.png`` plots them; ``OUT/table.md`` tabulates the final values. Evaluation runs
+every ``--eval-every`` epochs (default 1) so that every algorithm has a curve; PPO evaluates at
+its ``ppo.num_evals`` points.
+
+``--resume`` continues a comparison that was stopped (a time limit, a killed job): finished runs
+are kept, a stopped run continues from its latest checkpoint (``train.py --resume``), missing
+runs start. Give it the same options as the first call; ``--time-limit-min`` after ``--`` then
+bounds each run of this call, which is how a long comparison fits into short jobs. A PPO run
+cannot resume: it is kept when it exported its policy, and otherwise named in an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+CURVE_POINTS = 25
+METRICS = {"return": "eval/return", "landing_error_cm": "eval/landing_error_cm"}
+
+
+def read_rows(run_dir: Path) -> list[dict]:
+    """The metrics rows of a run that carry an evaluation."""
+    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
+    return [row for row in map(json.loads, lines) if METRICS["return"] in row]
+
+
+def finished(run_dir: Path, total_env_steps: int) -> bool:
+    """Whether a run exported its policy after logging ``total_env_steps`` or more."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not (Path(run_dir) / "policy").is_dir() or not path.is_file():
+        return False
+    lines = path.read_text().splitlines()
+    return bool(lines) and json.loads(lines[-1])["env_steps"] >= total_env_steps
+
+
+def on_grid(xs: list[np.ndarray], ys: list[np.ndarray], grid: np.ndarray) -> dict:
+    """Mean, standard deviation and count over runs of each run's curve interpolated onto
+    ``grid``; a run counts only inside the range it covers (no extrapolation)."""
+    table = np.full((len(xs), grid.size), np.nan)
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        inside = (grid >= x[0]) & (grid <= x[-1])
+        table[i, inside] = np.interp(grid[inside], x, y)
+    count = np.sum(np.isfinite(table), axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a column no run covers is NaN
+        mean, std = np.nanmean(table, axis=0), np.nanstd(table, axis=0)
+    return {"mean": _list(mean), "std": _list(std), "n": count.tolist()}
+
+
+def _list(a: np.ndarray) -> list:
+    return [None if not np.isfinite(v) else float(v) for v in a]  # JSON has no NaN
+
+
+def summarize_algo(run_dirs: list[Path]) -> dict:
+    rows = [read_rows(d) for d in run_dirs]
+    if any(not r for r in rows):
+        empty = [str(d) for d, r in zip(run_dirs, rows, strict=True) if not r]
+        raise ValueError(f"no evaluation rows in {empty}: was eval_every 0?")
+    out: dict = {"runs": [str(d) for d in run_dirs]}
+    for axis in ("env_steps", "wall_s"):
+        xs = [np.array([row[axis] for row in r], float) for r in rows]
+        grid = np.unique(np.concatenate(xs)) if axis == "env_steps" else np.linspace(
+            min(x[0] for x in xs), max(x[-1] for x in xs), CURVE_POINTS)
+        if grid.size > CURVE_POINTS:
+            grid = np.linspace(grid[0], grid[-1], CURVE_POINTS)
+        curves = {axis: grid.tolist()}
+        for name, key in METRICS.items():
+            curves[name] = on_grid(xs, [np.array([row[key] for row in r], float) for r in rows],
+                                   grid)
+        out[f"vs_{axis}"] = curves
+    final = {name: np.array([r[-1][key] for r in rows]) for name, key in METRICS.items()}
+    out["final"] = {**{f"{name}_{stat}": float(fn(v)) for name, v in final.items()
+                       for stat, fn in (("mean", np.mean), ("std", np.std))},
+                    "env_steps": float(np.mean([r[-1]["env_steps"] for r in rows])),
+                    "wall_s_mean": float(np.mean([r[-1]["wall_s"] for r in rows])),
+                    "seeds": len(rows)}
+    return out
+
+
+def plot(summary: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex="col")
+    for algo, s in summary["algos"].items():
+        for col, axis in enumerate(("env_steps", "wall_s")):
+            curves = s[f"vs_{axis}"]
+            x = np.array(curves[axis])
+            for row, name in enumerate(METRICS):
+                mean = np.array([np.nan if v is None else v for v in curves[name]["mean"]])
+                std = np.array([np.nan if v is None else v for v in curves[name]["std"]])
+                ax = axes[row, col]
+                (line,) = ax.plot(x, mean, label=algo if row == col == 0 else None)
+                ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    for col, label in enumerate(("env steps", "wall-clock (s)")):
+        axes[1, col].set_xlabel(label)
+    for row, label in enumerate(("eval return", "eval landing error (cm)")):
+        axes[row, 0].set_ylabel(label)
+    axes[0, 0].legend()
+    seeds = {s["final"]["seeds"] for s in summary["algos"].values()}
+    fig.suptitle(f"preset {summary['preset']}: mean +- std over {'/'.join(map(str, sorted(seeds)))} "
+                 "seeds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def table(summary: dict) -> str:
+    lines = ["| algo | seeds | env steps | wall (s) | eval return | landing error (cm) |",
+             "|---|---|---|---|---|---|"]
+    for algo, s in summary["algos"].items():
+        f = s["final"]
+        lines.append(f"| {algo} | {f['seeds']} | {f['env_steps']:.0f} | {f['wall_s_mean']:.0f} | "
+                     f"{f['return_mean']:.2f} +- {f['return_std']:.2f} | "
+                     f"{f['landing_error_cm_mean']:.1f} +- {f['landing_error_cm_std']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
+    own, overrides = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (
+        argv, [])
+    p = argparse.ArgumentParser(prog="python -m locust_mjx.run.compare", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", default="smoke", help="train.py preset (default smoke)")
+    p.add_argument("--algos", nargs="+", default=None,
+                   help="learners to compare (default: every registered one)")
+    p.add_argument("--seeds", type=int, default=3, help="seeds 0 .. N-1 per algorithm")
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    mode.add_argument("--resume", action="store_true",
+                      help="keep the finished runs in --out, continue the stopped ones")
+    p.add_argument("--eval-every", type=int, default=1, help="epochs between evaluations")
+    return p.parse_args(own), overrides
+
+
+def main(argv: list[str] | None = None) -> Path:
+    from locust_mjx.core.runtime import configure_cpu_runtime
+
+    configure_cpu_runtime()
+    import tyro
+
+    from locust_mjx.constants import CONFIG_NAME
+    from locust_mjx.learn.learners import learner, names
+    from locust_mjx.run.algos import make_run
+    from locust_mjx.run.config import PRESETS
+
+    args, overrides = parse(sys.argv[1:] if argv is None else argv)
+    args.algos = args.algos or list(names())
+    unknown = [a for a in args.algos if a not in names()]
+    if unknown or args.preset not in PRESETS or args.seeds < 1:
+        raise SystemExit(f"compare: unknown algos {unknown} (choose from {list(names())}), preset "
+                         f"{args.preset!r} (choose from {list(PRESETS)}) or --seeds {args.seeds}")
+    out = args.out
+    if out.exists() and any(out.iterdir()) and not args.resume:
+        if not args.overwrite:
+            raise FileExistsError(f"{out} exists and is not empty: pass --overwrite to replace it "
+                                  "or --resume to continue it")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = tyro.extras.overridable_config_cli(PRESETS, args=[args.preset, *overrides])
+    runs: dict[str, list[Path]] = {}
+    for algo in args.algos:
+        for seed in range(args.seeds):
+            run_dir = out / algo / f"seed{seed}"
+            cfg = dataclasses.replace(base, algo=algo, seed=seed, run_dir=run_dir,
+                                      eval_every=args.eval_every, progress=False, overwrite=False,
+                                      resume=None)
+            runs.setdefault(algo, []).append(run_dir)
+            if not (run_dir / CONFIG_NAME).is_file():
+                print(f"compare: {algo} seed {seed} -> {run_dir}", flush=True)
+                make_run(cfg, args.preset).train()
+            elif finished(run_dir, base.total_env_steps):
+                print(f"compare: {algo} seed {seed}: finished, kept", flush=True)
+            elif not learner(algo).resume:
+                raise FileExistsError(f"{run_dir}: a {algo} run that stopped before it ended "
+                                      "cannot resume; delete it to run it again")
+            else:
+                print(f"compare: {algo} seed {seed}: resuming {run_dir}", flush=True)
+                make_run(dataclasses.replace(cfg, resume=run_dir), args.preset).train()
+    summary = {"preset": args.preset, "overrides": overrides, "seeds": args.seeds,
+               "eval_every": args.eval_every,
+               "metrics": {name: key for name, key in METRICS.items()},
+               "algos": {algo: summarize_algo(dirs) for algo, dirs in runs.items()}}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "table.md").write_text(table(summary))
+    plot(summary, out / "comparison.png")
+    print(table(summary) + f"compare: {out / 'summary.json'}, {out / 'comparison.png'}")
+    return out
+
+
+if __name__ == "__main__":
+    main()
