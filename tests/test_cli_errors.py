@@ -90,3 +90,17 @@ def test_module_commands_are_named_as_the_user_ran_them():
     assert command_name("/home/me/locust_mjx/eval.py") == "eval.py"
     assert command_name("/home/locust_mjx/locust_mjx/evaluate/aim_fit.py") == \
         "python -m locust_mjx.evaluate.aim_fit"
+
+
+def test_bench_merge_refuses_a_file_that_is_no_benchmark_in_one_line(tmp_path):
+    bad, broken = tmp_path / "eval.json", tmp_path / "broken.json"
+    bad.write_text('{"summary": []}')
+    broken.write_text("{")
+    for path, words in ((bad, ("is not a benchmark file",)), (broken, ("is not JSON",)),
+                        (tmp_path / "none.json", ("no such benchmark file",))):
+        proc = subprocess.run([sys.executable, "-m", "locust_mjx.bench.merge", str(path)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=300)
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert proc.returncode == 1 and len(lines) == 1, proc.stderr[-2000:]
+        assert lines[0].startswith("python -m locust_mjx.bench.merge: "), lines
+        assert all(w in lines[0] for w in (path.name, *words)), lines[0]

@@ -10,14 +10,29 @@ two cards.
 
 from __future__ import annotations
 
+import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import tyro
 
 from locust_mjx.bench import report
+from locust_mjx.core.cli_help import run_command
 
 SAME_MACHINE_KEYS = ("device", "device_count", "cpu", "cores", "jax", "mujoco")
+
+
+def read_result(path: Path) -> dict:
+    """A benchmark file's result; a file that is not one is a ValueError naming it."""
+    try:
+        result = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path} is not JSON ({err})") from err
+    if not isinstance(result, dict) or not {"machine", "config"} <= set(result):
+        raise ValueError(f"{path} is not a benchmark file (written by python -m locust_mjx.bench "
+                         "--json): it has no 'machine' and 'config'")
+    return result
 
 
 def merge(results: list[dict]) -> dict:
@@ -55,19 +70,30 @@ class MergeArgs:
 
 
 def main(args: MergeArgs) -> dict:
-    import json  # noqa: PLC0415
+
 
     missing = [str(f) for f in args.files if not Path(f).is_file()]
     if missing:
         raise FileNotFoundError(f"no such benchmark file(s): {missing}")
     if args.json is not None and args.json.exists() and not args.overwrite:
         raise FileExistsError(f"{args.json} exists: pass --overwrite to replace it")
-    merged = merge([json.loads(Path(f).read_text()) for f in args.files])
+    merged = merge([read_result(Path(f)) for f in args.files])
     report.print_report(merged)
     if args.json is not None:
         report.write_json(merged, args.json)
     return merged
 
 
+def cli(args: MergeArgs) -> int:
+    """The command: a file that is missing, not a benchmark's, or from another machine is one
+    line on stderr and exit code 1."""
+    try:
+        main(args)
+    except (OSError, ValueError, KeyError) as err:
+        print(f"python -m locust_mjx.bench.merge: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
 if __name__ == "__main__":
-    main(tyro.cli(MergeArgs))
+    sys.exit(run_command(MergeArgs, cli))

@@ -220,9 +220,10 @@ def print_fit(aim: Aim) -> None:
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
+    from locust_mjx.core.cli_help import command_name
     from locust_mjx.core.runtime import configure_cpu_runtime
 
-    top = argparse.ArgumentParser(description=__doc__,
+    top = argparse.ArgumentParser(prog=command_name(sys.argv[0]), description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
     top.add_argument("policy", type=Path, help="an exported policy directory")
     top.add_argument("--types", nargs="+", default=["over", "down", "up"])
