@@ -1,4 +1,5 @@
-"""Flax MLPs of the agents: a tanh-squashed Gaussian actor, twin Q, a single Q, and V.
+"""Flax MLPs of the agents: a tanh-squashed Gaussian actor, twin Q, a single Q, and V (SAC's
+twin Q and V optionally categorical: logits over a fixed support).
 
 Loaded by training and by exported-policy code alike, so it imports nothing from training.
 """
@@ -68,15 +69,21 @@ class Actor(nn.Module):
 
 
 class TwinQ(nn.Module):
-    """Two independent Q networks; returns shape (..., 2)."""
+    """Two independent Q networks; returns shape (..., 2), or with ``atoms`` the logits of each
+    over that many atoms of a categorical critic, shape (..., 2, atoms)."""
 
     hidden: Sequence[int]
     layer_norm: bool = False
     """a LayerNorm after each hidden layer (:class:`MLP`)"""
+    atoms: int | None = None
+    """None: scalar heads (the parameters of every earlier run); else logits over this many atoms"""
 
     @nn.compact
     def __call__(self, obs, action):
         x = jnp.concatenate([obs, action], axis=-1)
+        if self.atoms is not None:
+            return jnp.stack([MLP(self.hidden, self.atoms, self.layer_norm)(x),
+                              MLP(self.hidden, self.atoms, self.layer_norm)(x)], axis=-2)
         return jnp.concatenate([MLP(self.hidden, 1, self.layer_norm)(x),
                                 MLP(self.hidden, 1, self.layer_norm)(x)], axis=-1)
 
@@ -92,12 +99,18 @@ class QNet(nn.Module):
 
 
 class VNet(nn.Module):
+    """V(s), shape (...); with ``atoms`` the logits of a categorical V, shape (..., atoms)."""
+
     hidden: Sequence[int]
     layer_norm: bool = False
     """a LayerNorm after each hidden layer (:class:`MLP`)"""
+    atoms: int | None = None
+    """None: a scalar V (the parameters of every earlier run); else logits over this many atoms"""
 
     @nn.compact
     def __call__(self, obs):
+        if self.atoms is not None:
+            return MLP(self.hidden, self.atoms, self.layer_norm)(obs)
         return MLP(self.hidden, 1, self.layer_norm)(obs)[..., 0]
 
 
