@@ -110,7 +110,7 @@ def test_eval_grid_takes_sideways_offsets_and_names_a_bad_one():
 def test_walking_task_runs_on_flat_ground():
     twin = CpuLocustEnv(walk_config(noise=InitNoise(0, 0, 0, 0, 0, 0, 0)))
     twin.reset(jax.random.PRNGKey(0))
-    assert int(twin.info["task"].kind) == 0 and twin.cfg.episode_steps() == 600
+    assert int(twin.info["task"].kind) == 0 and twin.cfg.episode_steps() == 800
     _, reward, *_, metrics = twin.step(np.zeros(9))
     assert metrics["reward/flight"] == 0.0 and np.isfinite(reward)
     _, _, _, _, metrics = twin.step(np.r_[np.zeros(8), 1.0])  # a hind push is penalised energy

@@ -40,10 +40,27 @@ class RewardWeights:
     flight: float = 0.0
     """per step: penalty while no foot touches the ground (the walking task: no jumping)"""
     progress: float = 0.0
-    """per step: reward per metre of progress toward the target (the walking task)"""
+    """per step: reward per metre of progress toward the target (uncapped; the walking task
+    used it before ``pace``)"""
+    pace: float = 0.0
+    """walking, per step: progress toward the target over what ``walk_speed`` covers in one
+    step, clipped to [-1, 1], so that going faster than a walk (a tumble, a lunge) earns no more"""
+    upright: float = 0.0
+    """walking, per step: -(1 - z of the torso's up vector): 0 level, -0.13 at 30 degrees of tilt"""
+    body_height: float = 0.0
+    """walking, per step: exp(-(torso height - standing height)^2 / ``height_scale``^2) - 1, in
+    [-1, 0]: the body carried at its standing height, neither crouched onto its belly nor raised
+    in a hop"""
+    stride: float = 0.0
+    """walking, per step: each foot's touch-down after a swing (credit 0 for an air time under
+    ``min_swing_s``, rising to 1 at ``full_swing_s``), counted only while another foot held the
+    body up the step before (no hop landings), times the step's ``pace`` clipped to [0, 1]
+    (no stepping in place)"""
 
 
 SIM_TERMS = ("cooperation", "posture", "recontract")
+# the walking task's own terms: logged, and added to the reward, only with EnvConfig.mode 'walk'
+WALK_TERMS = ("pace", "upright", "body_height", "stride")
 
 
 @dataclass(frozen=True)
@@ -163,6 +180,15 @@ class EnvConfig:
     before this field), or 'heading', turned about z into the torso's heading, so that a start
     that settles turned by a few degrees reads as a target off to the side (docs/results.md, "A
     third set of starts")"""
+    walk_speed: float = 0.15
+    """m/s: the walking pace at which the ``pace`` term is full (walking)"""
+    height_scale: float = 0.02
+    """m: length scale of the ``body_height`` term (walking)"""
+    min_swing_s: float = 0.04
+    """s: a foot's air time below this earns no ``stride`` credit at its touch-down, so that
+    contact flicker is not a step (walking)"""
+    full_swing_s: float = 0.12
+    """s: a foot's air time that earns the full ``stride`` credit (walking)"""
     bounds: tuple[float, float, float] = (-0.3, 1.6, 0.6)
     """out of bounds: x below bounds[0] or above bounds[1], or |y| above bounds[2] (m)"""
     impl: str = "jax"
@@ -190,9 +216,18 @@ class EnvConfig:
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"EnvConfig.{f.name} = {value} is not finite")
         for name in ("control_dt", "episode_seconds", "track_scale", "settle_scale",
-                     "fore_rate_scale", "hind_rate_scale", "settle_speed"):
+                     "fore_rate_scale", "hind_rate_scale", "settle_speed", "walk_speed",
+                     "height_scale"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"EnvConfig.{name} = {getattr(self, name)} must be positive")
+        if not 0 <= self.min_swing_s < self.full_swing_s:
+            raise ValueError(f"EnvConfig.min_swing_s = {self.min_swing_s} and full_swing_s = "
+                             f"{self.full_swing_s} must satisfy 0 <= min_swing_s < full_swing_s")
+        if self.mode != "walk":
+            for name in WALK_TERMS:
+                if getattr(self.weights, name) != 0:
+                    raise ValueError(f"RewardWeights.{name} = {getattr(self.weights, name)} is a "
+                                     "walking term: set EnvConfig.mode = 'walk', or the weight to 0")
         if self.settle_steps < 1:
             raise ValueError(f"EnvConfig.settle_steps = {self.settle_steps} must be >= 1")
         if not 0 <= self.hold_steps < self.episode_steps():
@@ -211,9 +246,21 @@ class EnvConfig:
         return int(round(self.episode_seconds / self.control_dt))
 
 
+# The walking task's weights (docs/walking.md says why each): pace, not tracking or uncapped
+# progress, pulls toward the target, so that arriving sooner than a walk does pays nothing; the
+# jump's take-off terms are off (cooperation asks the forelimbs to move with the femur); the
+# posture terms are penalties that are 0 when walking well, so that a flip's early end never
+# saves the robot anything, and the flip's penalty outweighs what a tumble could gain
+WALK_WEIGHTS = RewardWeights(track=0.0, cooperation=0.0, recontract=0.0, settle=50.0, flip=50.0,
+                             energy=2.0, flight=1.0, progress=0.0, pace=1.0, upright=2.0,
+                             body_height=1.0, stride=1.0)
+
+
 def walk_config(**overrides) -> EnvConfig:
-    """The walking task: flat ground, 3x longer episodes, no flight, energy and progress terms."""
-    base = dict(mode="walk", episode_seconds=6.0, tasks=TaskRanges(types=("flat",)),
-                weights=RewardWeights(settle=50.0, flight=1.0, energy=0.5, progress=20.0))
+    """The walking task (docs/walking.md): flat ground, 8 s episodes after a 20-step hold, the
+    target in the heading frame, a tilt past 60 degrees ends the episode as a flip, and the
+    walking reward (``WALK_WEIGHTS``)."""
+    base = dict(mode="walk", episode_seconds=8.0, tasks=TaskRanges(types=("flat",)),
+                weights=WALK_WEIGHTS, hold_steps=20, target_frame="heading", flip_up_z=0.5)
     base.update(overrides)
     return EnvConfig(**base)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from locust_mjx import constants as C
 from locust_mjx.env import features as F
 from locust_mjx.env import physics, rewards, scene
 from locust_mjx.env.config import EnvConfig, PhysicsRanges
@@ -57,9 +58,11 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
 
 
 def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
-                 ranges: PhysicsRanges | None = None) -> dict:
+                 ranges: PhysicsRanges | None = None, walk: bool = False) -> dict:
     """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` counts the
-    hold's steps down (0 throughout without a hold). ``physics`` (the episode's draw,
+    hold's steps down (0 throughout without a hold). ``air_steps`` (per foot, the control steps
+    it has been in the air; the walking task's ``stride`` term reads it) is there only with
+    ``walk``, so that the jump's state is as it was. ``physics`` (the episode's draw,
     :func:`locust_mjx.env.physics.draw`) and ``pending`` (the action a latency holds back) are there
     only with randomised ``ranges``: without them every env steps the one compiled model, not a
     model of its own."""
@@ -69,6 +72,8 @@ def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
         # that the other draws stay as they are without randomisation
         randomised = {"physics": physics.draw(jax.random.fold_in(key, PHYSICS_FOLD), ranges),
                       "pending": jnp.zeros(9, jnp.float32)}
+    if walk:  # the episode starts at rest on every foot
+        randomised["air_steps"] = jnp.zeros(len(C.FOOT_GEOMS), jnp.float32)
     return {
         **randomised, "hold_left": jnp.int32(hold_steps),
         "rng": key, "task": task, "box_pos": lay.box_pos, "box_half": lay.box_half,
@@ -84,7 +89,8 @@ def start(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
     (JAX; the CPU back ends evaluate it jitted and copy it into MuJoCo)."""
     k_init, k_next = jax.random.split(key)
     qpos, qvel, lay = initial_state(k_init, task, cfg, frame, home_qpos, nv)
-    return qpos, qvel, lay, initial_info(k_next, task, lay, qpos, cfg.hold_steps, cfg.physics)
+    return qpos, qvel, lay, initial_info(k_next, task, lay, qpos, cfg.hold_steps, cfg.physics,
+                                         walk=cfg.mode == "walk")
 
 
 def sampled_start(key, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
@@ -144,7 +150,8 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
     settled = ((still_steps >= cfg.settle_steps) & (flipped == 0)).astype(xp.float32)
     terms = rewards.weighted_terms(snap, stage, frame, cfg, target_pos=target, start_z=start_z,
                                    settled=settled, flipped=flipped, step_energy=step_energy,
-                                   prev_dist=info["prev_dist"], xp=xp)
+                                   prev_dist=info["prev_dist"], xp=xp,
+                                   air_steps=info.get("air_steps"))
     reward = sum(terms.values())
     terminated = ((flipped > 0) | out | (settled > 0)).astype(xp.float32)
     rpy = F.roll_pitch_yaw(snap.quat, xp)
@@ -160,4 +167,6 @@ def transition(snap: F.Snapshot, info: dict, action, step_energy, frame: F.Frame
     info = {**info, "stage": stage, "prev_action": xp.asarray(action, dtype=xp.float32),
             "still_steps": still_steps, "prev_dist": dist,
             "hold_left": xp.maximum(info["hold_left"] - 1, 0)}
+    if "air_steps" in info:
+        info["air_steps"] = xp.where(snap.feet > 0, 0.0, info["air_steps"] + 1.0).astype(xp.float32)
     return reward, terminated, metrics, info

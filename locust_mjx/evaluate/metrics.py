@@ -1,4 +1,4 @@
-"""Jump metrics from a recorded trajectory: pure functions of NumPy arrays.
+"""Jump (and walking) metrics from a recorded trajectory: pure functions of NumPy arrays.
 
 A trajectory is sampled once per control step: ``t`` (s), torso ``pos`` (T, 3), ``rpy`` (T, 3)
 roll/pitch/yaw (rad), ``stage`` (T,), ``energy`` (T,) J per step, ``obstacle_hit`` (T,), and
@@ -119,3 +119,112 @@ def jump_metrics(t, pos, rpy, stage, energy, obstacle_hit, target, start, start_
         torso_hit=torso, leg_hit=leg, diverged=diverged, touchdown_x=float(down_xy[0]),
         touchdown_y=float(down_xy[1]),
         touchdown_error_cm=100 * landing_error(down_xy, target[:2]))
+
+
+# --- walking -------------------------------------------------------------------------------------
+# A walk (docs/walking.md) reaches the target without flipping, a foot always on the ground, the
+# body near its standing height, and the feet taking turns.
+WALK_REACH_M = 0.05  # m: ends this close to the target (the walking task's settle radius)
+WALK_MIN_SUPPORT = 0.98  # of the steps with at least one foot on the ground
+WALK_MIN_HEIGHT = 0.6  # the torso's lowest height, of its standing height
+WALK_MIN_ALTERNATIONS = 4  # touch-downs that change which feet land (a gait, not a shuffle)
+
+
+@dataclass(frozen=True)
+class WalkMetrics:
+    error_cm: float  # horizontal distance from the last sample to the target
+    travelled_m: float  # start to the last sample, horizontally
+    flipped: bool
+    max_roll_deg: float
+    max_pitch_deg: float
+    mean_height: float  # torso height above the start surface, of the standing height: mean
+    min_height: float  # and lowest
+    support: float  # fraction of the steps with at least one foot on the ground
+    touchdowns: int  # feet that touched down, each counted
+    alternations: int  # :func:`touchdown_alternations`
+    energy_j: float
+    energy_per_10cm_j: float
+    walked: bool  # :func:`walked`
+    diverged: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _feet(feet) -> np.ndarray:
+    feet = np.asarray(feet) > 0
+    if feet.ndim != 2 or feet.shape[0] == 0:
+        raise ValueError(f"feet must be (steps, feet) contact flags, got shape {feet.shape}")
+    return feet
+
+
+def touchdown_flags(feet) -> np.ndarray:
+    """(T, feet) booleans: the foot touches in step t and did not in the step before (an episode
+    starts at rest on every foot)."""
+    feet = _feet(feet)
+    before = np.vstack([np.ones((1, feet.shape[1]), bool), feet[:-1]])
+    return feet & ~before
+
+
+def support_fraction(feet) -> float:
+    """The fraction of steps with at least one foot on the ground."""
+    return float(np.mean(np.any(_feet(feet), axis=1)))
+
+
+def touchdown_alternations(feet) -> int:
+    """Touch-downs made from support (some foot on the ground the step before) whose set of
+    landing feet differs from that of the previous such touch-down: feet taking turns count, one
+    foot tapping and landings from a hop do not."""
+    feet = _feet(feet)
+    down = touchdown_flags(feet)
+    supported = np.r_[True, np.any(feet[:-1], axis=1)]
+    count, last = 0, None
+    for t in np.flatnonzero(np.any(down, axis=1) & supported):
+        landing = tuple(np.flatnonzero(down[t]))
+        if last is not None and landing != last:
+            count += 1
+        last = landing
+    return count
+
+
+def height_ratio(z, start_z: float, stand_z: float) -> np.ndarray:
+    """Torso height above the start surface over its standing height ``stand_z`` (m)."""
+    if not stand_z > 0:
+        raise ValueError(f"standing height {stand_z} m must be positive")
+    return (np.asarray(z, float) - start_z) / stand_z
+
+
+def walked(error_m, flip, support, min_height, alternations) -> bool:
+    """The walking verdict of one episode (thresholds ``WALK_*`` above)."""
+    return bool(error_m < WALK_REACH_M and not flip and support >= WALK_MIN_SUPPORT
+                and min_height >= WALK_MIN_HEIGHT and alternations >= WALK_MIN_ALTERNATIONS)
+
+
+def walk_metrics(pos, rpy, feet, energy, target, start, start_z: float, stand_z: float,
+                 env_flipped=None, nonfinite=None) -> WalkMetrics:
+    """Every walking metric of one episode from its per-step samples: torso ``pos`` (T, 3),
+    ``rpy`` (T, 3), foot contacts ``feet`` (T, 6), ``energy`` (T,) J; ``stand_z`` the torso's
+    standing height above the ground (m). ``env_flipped`` and ``nonfinite`` as for
+    :func:`jump_metrics`."""
+    pos, rpy = np.asarray(pos, float), np.asarray(rpy, float)
+    feet = _feet(feet)
+    if not len(pos) == len(rpy) == len(feet) == len(np.asarray(energy)):
+        raise ValueError(f"pos, rpy, feet and energy must have one row per step, got "
+                         f"{len(pos)}, {len(rpy)}, {len(feet)}, {len(np.asarray(energy))}")
+    target, start = np.asarray(target, float), np.asarray(start, float)
+    error = landing_error(pos[-1, :2], target[:2])
+    travelled = float(np.linalg.norm(pos[-1, :2] - start[:2]))
+    flip = flipped(rpy) or (env_flipped is not None and bool(np.any(np.asarray(env_flipped) > 0)))
+    diverged = nonfinite is not None and bool(np.any(np.asarray(nonfinite) > 0))
+    ratio = height_ratio(pos[:, 2], start_z, stand_z)
+    support, alternations = support_fraction(feet), touchdown_alternations(feet)
+    total = float(np.sum(energy))
+    return WalkMetrics(
+        error_cm=100 * error, travelled_m=travelled, flipped=flip,
+        max_roll_deg=float(np.degrees(np.max(np.abs(rpy[:, 0])))),
+        max_pitch_deg=float(np.degrees(np.max(np.abs(rpy[:, 1])))),
+        mean_height=float(ratio.mean()), min_height=float(ratio.min()), support=support,
+        touchdowns=int(touchdown_flags(feet).sum()), alternations=alternations, energy_j=total,
+        energy_per_10cm_j=energy_per_10cm(total, travelled),
+        walked=walked(error, flip or diverged, support, float(ratio.min()), alternations),
+        diverged=diverged)
