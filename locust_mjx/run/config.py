@@ -169,6 +169,9 @@ def saved_config(data: dict) -> TrainConfig:
     return from_json(TrainConfig, data)
 
 
+# the walks the issue asks for (docs/walking.md): flat ground to 50 cm and to 70 cm
+WALK_EVAL_TASKS = (FixedTask("flat", 0.5), FixedTask("flat", 0.7))
+
 # the training presets randomise the robot's physics (docs/robustness.md)
 JUMP = EnvConfig(physics=TRAIN_PHYSICS)
 
@@ -233,14 +236,13 @@ FAST = dataclasses.replace(
 PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
-        SMOKE, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=(FixedTask("flat", 0.5),))),
+        SMOKE, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=WALK_EVAL_TASKS[:1])),
     "cpu": ("128 envs, a laptop-sized run; CPU MuJoCo on a machine without an accelerator", CPU),
     "cpu-over": ("cpu, jump-over tasks only", dataclasses.replace(
         CPU, env=dataclasses.replace(_jump(("over",)), impl=AUTO_IMPL),
         eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "cpu-walk": ("cpu, the walking task", dataclasses.replace(
-        CPU, env=walk_config(physics=TRAIN_PHYSICS, impl=AUTO_IMPL),
-        eval_tasks=(FixedTask("flat", 0.5),))),
+        CPU, env=walk_config(physics=TRAIN_PHYSICS, impl=AUTO_IMPL), eval_tasks=WALK_EVAL_TASKS)),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
              "actor for evaluation and export, batch 16384 and 16 updates per step, 8 minutes; "
@@ -253,6 +255,6 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
         GPU, env=_jump(("up",)), eval_tasks=DEFAULT_EVAL_TASKS[2:3])),
     "all": ("gpu, every type including flat", dataclasses.replace(GPU, env=_jump(
         ("over", "down", "up", "flat")))),
-    "walk": ("gpu, the walking task", dataclasses.replace(GPU, env=walk_config(physics=TRAIN_PHYSICS),
-                                                          eval_tasks=(FixedTask("flat", 0.5),))),
+    "walk": ("gpu, the walking task (docs/walking.md)", dataclasses.replace(
+        GPU, env=walk_config(physics=TRAIN_PHYSICS), eval_tasks=WALK_EVAL_TASKS)),
 }
