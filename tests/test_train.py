@@ -287,6 +287,13 @@ def test_warm_start_refuses_what_it_cannot_continue(tmp_path):
         dataclasses.replace(cfg, warm_start=snap, algo="a2c")
     with pytest.raises(SnapshotError, match="differs"):
         Run(dataclasses.replace(cfg, warm_start=snap, actor_hidden=(64, 64)))
+    # settings that change the agent's state (a categorical critic, an actor EMA): refused
+    # before anything compiles, the leaf or the learner named
+    categorical = dataclasses.replace(cfg.sac, distributional=True, num_atoms=5)
+    with pytest.raises(SnapshotError, match=r"has shape \(1,\), this run needs \(5,\)"):
+        Run(dataclasses.replace(cfg, warm_start=snap, sac=categorical))
+    with pytest.raises(SnapshotError, match="not this learner's state"):
+        Run(dataclasses.replace(cfg, warm_start=snap, sac=dataclasses.replace(cfg.sac, ema_decay=0.9)))
     assert not (tmp_path / "new").exists()  # nothing was made for the refused runs
     with pytest.raises(ValueError, match="raise it"):
         check_warm_start(dataclasses.replace(cfg, warm_start=snap))

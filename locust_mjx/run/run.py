@@ -40,7 +40,14 @@ def check_warm_start(cfg: TrainConfig) -> None:
     """Refuse a warm start that cannot run before its run directory is made."""
     env = LocustEnv(cfg.env)
     net = NetworkConfig(env.observation_size, env.action_size, cfg.actor_hidden, cfg.critic_hidden)
-    meta = read_meta(cfg.warm_start, algo=cfg.algo, network=net.to_json())
+    read_meta(cfg.warm_start, algo=cfg.algo, network=net.to_json())
+    # the agent's settings can change its state's shapes (a categorical critic, an actor EMA):
+    # restored into the shapes of this run's agent (not computed, only traced), so that a
+    # mismatch is refused here, with the leaf it concerns, and not after the compiles
+    entry = learner(cfg.algo)
+    agent = entry.make_agent(net, getattr(cfg, entry.settings))
+    like = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
+    _, meta = load_snapshot(cfg.warm_start, like, algo=cfg.algo, network=net.to_json())
     if int(meta["env_steps"]) >= cfg.total_env_steps:
         raise ValueError(f"--warm-start {cfg.warm_start}: the snapshot has already trained "
                          f"{meta['env_steps']} env steps ({meta['epoch']} epochs), as many as "
