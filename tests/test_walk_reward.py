@@ -213,7 +213,7 @@ def test_the_tumble_ends_as_a_flip_at_60_degrees():
                                               frame(), WALK, np)
         if done:
             break
-    assert m["flipped"] == 1.0 and m["reward/flip"] == -50.0
+    assert m["flipped"] == 1.0 and m["reward/flip"] == -100.0
     assert 3.0 * DT * t == pytest.approx(math.pi / 3, abs=0.03)
 
 

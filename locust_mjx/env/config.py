@@ -249,9 +249,10 @@ class EnvConfig:
 # The walking task's weights (docs/walking.md says why each): pace, not tracking or uncapped
 # progress, pulls toward the target, so that arriving sooner than a walk does pays nothing; the
 # jump's take-off terms are off (cooperation asks the forelimbs to move with the femur); the
-# posture terms are penalties that are 0 when walking well, so that a flip's early end never
-# saves the robot anything, and the flip's penalty outweighs what a tumble could gain
-WALK_WEIGHTS = RewardWeights(track=0.0, cooperation=0.0, recontract=0.0, settle=50.0, flip=50.0,
+# posture terms are penalties that are 0 when walking well, and the flip's penalty outweighs
+# both what a tumble could gain and what lying on the belly costs over the discount's horizon
+# (about 0.9 a step, 90 at 0.99), so that ending an episode by a flip never pays
+WALK_WEIGHTS = RewardWeights(track=0.0, cooperation=0.0, recontract=0.0, settle=50.0, flip=100.0,
                              energy=2.0, flight=1.0, progress=0.0, pace=1.0, upright=2.0,
                              body_height=1.0, stride=1.0)
 
