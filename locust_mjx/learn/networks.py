@@ -143,5 +143,7 @@ def sample_action(mean, log_std, key, axis_name: str | None = None):
     return action, jnp.sum(gauss - correction, axis=-1)
 
 
-def deterministic_action(mean):
-    return jnp.tanh(mean)
+def deterministic_action(actor: Actor, params, obs):
+    """The squashed mean of ``actor`` on (normalised) ``obs``: the action every learner
+    evaluates, exports and replays (each learner's greedy act, and an exported policy's)."""
+    return jnp.tanh(actor.apply(params, obs)[0])

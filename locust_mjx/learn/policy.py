@@ -22,7 +22,7 @@ import numpy as np
 from flax import serialization
 
 from locust_mjx.core.serialize import Format, read_format_json
-from locust_mjx.learn.networks import Actor, NetworkConfig
+from locust_mjx.learn.networks import Actor, NetworkConfig, deterministic_action
 
 FORMAT = Format("locust-mjx-policy", 1)
 JSON_NAME, PARAMS_NAME = "policy.json", "policy.msgpack"
@@ -77,8 +77,7 @@ class Policy:
     def apply(self, params, obs):
         """Actions from raw observations: a pure function of the parameters, to jit or vmap."""
         norm = jnp.clip((obs - params["obs_mean"]) / jnp.sqrt(params["obs_var"] + 1e-6), -10, 10)
-        mean, _ = self.actor.apply(params["actor"], norm)
-        return jnp.tanh(mean)
+        return deterministic_action(self.actor, params["actor"], norm)
 
     def __call__(self, obs) -> np.ndarray:
         obs = np.asarray(obs, np.float32)

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from locust_mjx.learn.agents.common import apply_gradients, check_fields, clipped_adam, pmean
-from locust_mjx.learn.networks import Actor, NetworkConfig, VNet
+from locust_mjx.learn.networks import Actor, NetworkConfig, VNet, deterministic_action
 from locust_mjx.learn.normalizer import Normalizer
 
 
@@ -115,7 +115,7 @@ class A2C:
 
     def act(self, state: A2CState, obs, key, deterministic: bool = False):
         if deterministic:
-            return jnp.tanh(self.actor.apply(state.params.actor, state.normalizer(obs))[0])
+            return deterministic_action(self.actor, state.params.actor, state.normalizer(obs))
         return self.sample(state, obs, key)[0]
 
     # --- losses: pure functions of parameters and a (normalised) rollout ------------------------

@@ -18,7 +18,7 @@ import optax
 from flax import struct
 
 from locust_mjx.learn.agents.common import apply_gradients, check_fields, clipped_adam, pmean
-from locust_mjx.learn.networks import Actor, NetworkConfig, QNet
+from locust_mjx.learn.networks import Actor, NetworkConfig, QNet, deterministic_action
 from locust_mjx.learn.normalizer import Normalizer
 from locust_mjx.learn.replay import Transition
 
@@ -90,7 +90,7 @@ class DDPG:
 
     def policy(self, actor_params, obs):
         """The deterministic action of (normalised) observations."""
-        return jnp.tanh(self.actor.apply(actor_params, obs)[0])
+        return deterministic_action(self.actor, actor_params, obs)
 
     # --- losses: pure functions of parameters and a (normalised) batch ---------------------------
     def q_loss(self, q_params, params: DDPGParams, batch: Transition):

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from locust_mjx.env.wrappers import wrap_for_training
-from locust_mjx.learn.networks import Actor, NetworkConfig
+from locust_mjx.learn.networks import Actor, NetworkConfig, deterministic_action
 from locust_mjx.learn.normalizer import Normalizer
 
 
@@ -101,9 +101,9 @@ class PPOPolicy:
         self.actor = Actor(net.actor_hidden, net.action_size)
 
     def act(self, state: PolicyState, obs, key, deterministic: bool = False):
-        mean, log_std = self.actor.apply(state.params.actor, state.normalizer(obs))
         if deterministic:
-            return jnp.tanh(mean)
+            return deterministic_action(self.actor, state.params.actor, state.normalizer(obs))
+        mean, log_std = self.actor.apply(state.params.actor, state.normalizer(obs))
         return jnp.tanh(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape))
 
 

@@ -19,7 +19,7 @@ import optax
 from flax import struct
 
 from locust_mjx.learn.agents.common import apply_gradients, check_fields, clipped_adam, pmean
-from locust_mjx.learn.networks import Actor, NetworkConfig, TwinQ, VNet, sample_action
+from locust_mjx.learn.networks import Actor, NetworkConfig, TwinQ, VNet, deterministic_action, sample_action
 from locust_mjx.learn.normalizer import Normalizer
 from locust_mjx.learn.replay import Transition
 
@@ -310,7 +310,7 @@ class SAC:
         return optax.incremental_update(v, target, self.cfg.tau)
 
     def act(self, state: SACState, obs, key, deterministic: bool = False):
-        mean, log_std = self.actor.apply(state.params.actor, state.normalizer(obs))
         if deterministic:
-            return jnp.tanh(mean)
+            return deterministic_action(self.actor, state.params.actor, state.normalizer(obs))
+        mean, log_std = self.actor.apply(state.params.actor, state.normalizer(obs))
         return sample_action(mean, log_std, key)[0]
