@@ -48,6 +48,7 @@ def main() -> None:
 
     from locust_mjx.core.cli_help import readable_help, refusals_as_errors
     from locust_mjx.run.algos import make_run
+    from locust_mjx.run.checkpoint import CheckpointError
     from locust_mjx.run.config import PRESETS
     from locust_mjx.run.sweep import Sweep, is_sweep
 
@@ -69,7 +70,12 @@ def main() -> None:
         # bury it (errors while training keep theirs)
         print(f"train.py: {err}", file=sys.stderr)
         sys.exit(2)
-    run_dir = run.train()
+    try:
+        run_dir = run.train()
+    except CheckpointError as err:
+        # a resume whose checkpoints this version cannot restore, found before any training
+        print(f"train.py: {err}", file=sys.stderr)
+        sys.exit(2)
     if isinstance(run, Sweep):
         print(f"sweep directory: {run_dir}  (each variant's exported policy in its policy/)")
     else:

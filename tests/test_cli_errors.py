@@ -1,6 +1,8 @@
 """A newcomer's mistakes with train.py end in one clear line and exit 2, never a traceback; a
 finished run resumed says so; a normal resume prints no spurious warning."""
 
+import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -41,6 +43,18 @@ def test_a_finished_run_resumed_says_so_without_warnings(smoke_run):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "nothing to do" in proc.stdout and "--total-env-steps" in proc.stdout
     assert "Metadata file does not exist" not in proc.stderr + proc.stdout
+
+
+def test_a_resume_whose_checkpoints_do_not_restore_is_one_line(smoke_run, tmp_path):
+    """Checkpoints of another training state (here: a config.json edited to other critic
+    widths, as a run of another version would read) are refused before anything trains."""
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    config = json.loads((run / "config.json").read_text())
+    config["critic_hidden"] = [16, 16]
+    (run / "config.json").write_text(json.dumps(config))
+    proc = train("smoke", "--resume", run, "--no-progress", "--total-env-steps", 10_000)
+    assert_one_line_error(proc, "does not fit this run's training state", "--warm-start")
 
 
 def test_option_help_reads_as_prose():
