@@ -14,6 +14,7 @@ import jax
 import numpy as np
 import tyro
 
+from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.core.cli_help import run_command
 from locust_mjx.env import features as F
 from locust_mjx.env.cpu_env import CpuLocustEnv
@@ -31,8 +32,8 @@ class WalkEvalConfig:
     """target distances on flat ground, m"""
     seeds: int = 10
     """noisy initial states per distance"""
-    first_seed: int = 0
-    """seed of the first noisy start"""
+    first_seed: int = REPORT_SEEDS.start
+    """seed of the first noisy start (default: the seeds kept for reporting, docs/eval.md)"""
     json: Path | None = None
     """write every episode and the summary here"""
     overwrite: bool = False
