@@ -27,6 +27,7 @@ from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.core.cli_help import run_command
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import metrics as M
 from locust_mjx.evaluate.evaluation import check_seeds, env_config_of, grid_tasks, mean_interval, run_episode
 from locust_mjx.evaluate.metrics import SUCCESS_ERROR, energy_per_10cm
 from locust_mjx.evaluate.walking import run_walk_episode
@@ -40,8 +41,9 @@ CRITERIA = {
     "jump reached": f"eval.py's success: the rest point within {100 * SUCCESS_ERROR:.0f}% of the "
                     "nominal distance from the target, no flip, no hit, not diverged",
     "walk reached": "the walking verdict 'walked' (locust_mjx.evaluate.metrics.walked: ends "
-                    "within 5 cm of the target, no flip, support >= 0.98, lowest height >= 0.6 "
-                    "of standing, >= 4 alternations)",
+                    f"within {100 * M.WALK_REACH_M:.0f} cm of the target, no flip, support >= "
+                    f"{M.WALK_MIN_SUPPORT}, lowest height >= {M.WALK_MIN_HEIGHT} of standing, >= "
+                    f"{M.WALK_MIN_ALTERNATIONS} alternations)",
     "meaningful": "both sides of a saving have no flipped or diverged episode and every episode "
                   "covered at least min_cover of the nominal distance (start to rest)",
     "interval": "95% Student-t interval of the mean over the episodes; the saving's is the "
