@@ -20,7 +20,6 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from locust_mjx.constants import REPORT_SEEDS
@@ -28,7 +27,14 @@ from locust_mjx.core.cli_help import run_command
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import metrics as M
-from locust_mjx.evaluate.evaluation import check_seeds, env_config_of, grid_tasks, mean_interval, run_episode
+from locust_mjx.evaluate.evaluation import (
+    check_mode,
+    check_seeds,
+    env_config_of,
+    grid_tasks,
+    mean_interval,
+    run_episode,
+)
 from locust_mjx.evaluate.metrics import SUCCESS_ERROR, energy_per_10cm
 from locust_mjx.evaluate.walking import run_walk_episode
 from locust_mjx.learn.policy import Policy, PolicyError
@@ -232,12 +238,6 @@ def tables_markdown(rows: list[dict], saves: list[dict], min_cover: float) -> st
     return "\n".join(lines)
 
 
-def _check_mode(policy: Policy, path: Path, option: str, mode: str) -> None:
-    have = env_config_of(policy).mode
-    if have != mode:
-        raise ValueError(f"{option} {path} was trained on the {have!r} task, not {mode!r}")
-
-
 def jump_records(policy: Policy, distances, seeds: range) -> list[EnergyRecord]:
     twin = CpuLocustEnv(env_config_of(policy))
     out = []
@@ -254,12 +254,7 @@ def walk_records(policy: Policy, distances, seeds: range) -> list[EnergyRecord]:
     out = []
     for d in distances:
         task = FixedTask("flat", d)
-        if seeds:  # run_walk_episode does not compare the sizes; a mismatch fails inside jit
-            size = twin.reset(jax.random.PRNGKey(seeds[0]), task.to_task()).shape[-1]
-            if size != policy.net.obs_size:
-                raise PolicyError(f"the walking environment gives observations of size {size}, "
-                                  f"the policy expects {policy.net.obs_size}")
-        for seed in seeds:
+        for seed in seeds:  # Policy(obs) refuses observations of another size
             m = run_walk_episode(twin, policy, task, seed)
             out.append(EnergyRecord("walk", "flat", d, seed, m.energy_j, m.travelled_m, m.walked,
                                     m.flipped, m.diverged))
@@ -294,7 +289,7 @@ def run(cfg: EnergyConfig) -> int:
                 policies[mode] = Policy(path)
             except PolicyError as err:
                 raise PolicyError(f"{option}: {err}") from err
-            _check_mode(policies[mode], path, option, mode)
+            check_mode(policies[mode], path, mode, option)
         seeds = range(cfg.first_seed, cfg.first_seed + cfg.seeds)
         records = (jump_records(policies["jump"], cfg.distances, seeds)
                    + walk_records(policies["walk"], cfg.distances, seeds))

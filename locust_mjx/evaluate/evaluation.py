@@ -44,6 +44,15 @@ def env_config_of(policy, physics: PhysicsRanges | None = None) -> EnvConfig:
     return dataclasses.replace(cfg, physics=physics or PhysicsRanges())
 
 
+def check_mode(policy, path, mode: str, option: str = "") -> None:
+    """Refuse a policy trained on another task than ``mode`` ('jump' or 'walk'), naming its
+    ``path`` (and the command-line ``option`` that gave it)."""
+    have = from_json(EnvConfig, policy.env_config).mode
+    if have != mode:
+        raise ValueError(f"{option + ' ' if option else ''}{path} was trained on the {have!r} "
+                         f"task, not {mode!r}")
+
+
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
                 aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
     """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is

@@ -19,7 +19,7 @@ from locust_mjx.core.cli_help import run_command
 from locust_mjx.env import features as F
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
-from locust_mjx.evaluate.evaluation import check_seeds, env_config_of
+from locust_mjx.evaluate.evaluation import check_mode, check_seeds, env_config_of
 from locust_mjx.evaluate.metrics import WalkMetrics, walk_metrics
 from locust_mjx.learn.policy import Policy, PolicyError
 
@@ -100,9 +100,8 @@ def run(cfg: WalkEvalConfig) -> int:
     try:
         check_seeds(cfg.seeds, cfg.first_seed)
         policy = Policy(cfg.path)
+        check_mode(policy, cfg.path, "walk")
         env_cfg = env_config_of(policy)
-        if env_cfg.mode != "walk":
-            raise ValueError(f"{cfg.path} was trained on the {env_cfg.mode!r} task, not 'walk'")
         tasks = [FixedTask("flat", d) for d in cfg.distances]
         twin = CpuLocustEnv(env_cfg)
         episodes = [(task.distance, seed, run_walk_episode(twin, policy, task, seed))
