@@ -304,8 +304,9 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
     assert (fast.sac.critic_layer_norm, fast.loop.n_step, fast.sac.ema_decay) == (True, 3, 0.999)
     assert fast.sac.batch_size > GPU.sac.batch_size
     assert fast.loop.updates_per_step > GPU.loop.updates_per_step
-    assert (fast.env, fast.eval_tasks, fast.loop.num_envs) == (GPU.env, GPU.eval_tasks,
-                                                               GPU.loop.num_envs)
+    assert (fast.env.hold_steps, GPU.env.hold_steps) == (20, 0)
+    assert (dataclasses.replace(fast.env, hold_steps=0), fast.eval_tasks, fast.loop.num_envs) == (
+        GPU.env, GPU.eval_tasks, GPU.loop.num_envs)
     assert from_json(TrainConfig, to_json(fast)) == fast
     default = SACConfig()
     assert (default.critic_layer_norm, default.ema_decay, LoopConfig().n_step) == (False, 0.0, 1)

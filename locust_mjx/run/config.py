@@ -211,8 +211,8 @@ GPU = TrainConfig(
     ppo=PPOConfig(batch_size=1024, num_minibatches=32, num_updates_per_batch=4))
 # The fast from-scratch recipe (FastTD3 / Parallel Q-Learning style): the gpu preset with
 # LayerNorm critics, 3-step returns, an EMA of the actor for evaluation and export, and 4x the
-# batch and 2x the updates per vectorised step. A starting point to be measured on a GPU, not a
-# tuned recipe; the reasons for each value:
+# batch and 2x the updates per vectorised step, and a 20-step hold. Not yet tuned one change at
+# a time; the reasons for each value:
 # - batch 16384, 16 updates per step: replay ratio 16 * 16384 / 4096 = 64 samples per collected
 #   transition (the gpu preset's 8), FastTD3's MuJoCo Playground ratio (1024 envs, batch 32768, 2
 #   updates). At the gpu preset the env step dominates an epoch: halving the batch gained only
@@ -226,10 +226,13 @@ GPU = TrainConfig(
 # - EMA 0.999: an average over about 1000 actor steps, under one epoch (1600 of them) and
 #   about an eighth of the 8000 between evaluations, so the evaluated policy lags the learner
 #   by under an epoch while the step-to-step jitter of the greedy policy is averaged out;
+# - a 20-step hold (0.2 s) before the policy acts, as the shipped policy's: the noisy start
+#   settles onto its feet under the hold PD first;
 # - a time limit of 8 minutes, so that compiles, the final evaluation and the export fit in
 #   10 minutes of wall clock (``--time-limit-min`` overrides it).
+# Measured on one H100: results/gpu_fast_h100 (docs/training.md, "Time to target").
 FAST = dataclasses.replace(
-    GPU, time_limit_min=8.0,
+    GPU, time_limit_min=8.0, env=dataclasses.replace(JUMP, hold_steps=20),
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
     sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))
 
@@ -245,8 +248,8 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
         CPU, env=walk_config(physics=TRAIN_PHYSICS, impl=AUTO_IMPL), eval_tasks=WALK_EVAL_TASKS)),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
-             "actor for evaluation and export, batch 16384 and 16 updates per step, 8 minutes; "
-             "a starting point to measure on a GPU", FAST),
+             "actor for evaluation and export, batch 16384 and 16 updates per step, a 20-step "
+             "hold, 8 minutes", FAST),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
         GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "down": ("gpu, jump-down tasks only", dataclasses.replace(

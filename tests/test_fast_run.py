@@ -1,0 +1,72 @@
+"""The `fast` preset's from-scratch run (results/gpu_fast_h100): eval.py on a fresh clone
+reproduces episodes of its reported table, its README and docs/training.md show that table and
+its time-to-target curve as the files hold them, and the preset is the recipe the run used."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, user_env
+
+from locust_mjx.constants import REPORT_SEEDS
+from locust_mjx.evaluate import analysis
+from locust_mjx.run import config as run_config
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "results" / "gpu_fast_h100"
+
+
+def report() -> dict:
+    return json.loads((RUN / "eval" / "report.json").read_text())
+
+
+@pytest.mark.timeout(600)
+def test_eval_reproduces_episodes_of_the_report(tmp_path):
+    out = tmp_path / "eval.json"
+    proc = subprocess.run(
+        [sys.executable, "eval.py", str(RUN / "policy"), "--types", "over", "up", "--distances",
+         "0.5", "--seeds", "2", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    shipped = {episode_key(e): e for e in report()["episodes"]}
+    fresh = json.loads(out.read_text())["episodes"]
+    assert len(fresh) == 4
+    for ep in fresh:
+        ref = shipped[episode_key(ep)]
+        assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=ERROR_TOLERANCE_CM), episode_key(ep)
+        for flag in ("flipped", "torso_hit", "leg_hit", "diverged"):
+            assert ep[flag] == ref[flag], (episode_key(ep), flag)
+
+
+def test_the_report_is_the_reporting_grid_at_nominal_physics():
+    rep = report()
+    assert {e["seed"] for e in rep["episodes"]} == set(range(REPORT_SEEDS.start,
+                                                            REPORT_SEEDS.start + 30))
+    assert {(r["type"], r["distance_m"]) for r in rep["summary"]} == {
+        (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
+    assert all(lo == hi for lo, hi in rep["physics"].values() if isinstance(lo, (int, float)))
+    assert rep["aim"] is None and rep["hold_steps"] == 20
+
+
+def test_readme_shows_the_report_table_and_the_curve():
+    readme = (RUN / "README.md").read_text()
+    assert analysis.accuracy_table_markdown(report()["summary"]) in readme
+    for p in json.loads((RUN / "curve" / "curve.json").read_text())["points"]:
+        line = (f"| {p['wall_s']:.0f} s | {p['env_steps'] / 1e6:.1f} M | {p['rows_at_target']} / 12 "
+                f"| {p['mean_error_cm']:.2f} cm |")
+        assert line in readme, line
+    at_target = sum(analysis.meets_target(r) for r in report()["summary"])
+    assert f"{at_target} of 12 rows at the target" in readme
+
+
+def test_the_run_used_the_fast_preset_and_docs_name_it():
+    saved = run_config.saved_config(json.loads((RUN / "config.json").read_text()))
+    fast = run_config.PRESETS["fast"][1]
+    assert saved.env.hold_steps == fast.env.hold_steps == 20
+    assert saved.loop == fast.loop and saved.sac == fast.sac
+    assert saved.env.physics == fast.env.physics
+    docs = (ROOT / "docs" / "training.md").read_text()
+    assert "results/gpu_fast_h100/curve/curve.png" in docs
+    assert "H100" in (RUN / "card.txt").read_text()
