@@ -42,6 +42,8 @@ def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
                 "peak_height", "energy_j", "energy_per_10cm_j", "success"):
         assert key in report["episodes"][0]
     assert (out / "jump.gif").stat().st_size > 10_000
+    import imageio.v3 as iio  # noqa: PLC0415
+    assert iio.immeta(out / "jump.gif")["duration"] == 30  # 3 control steps a frame: real time
     assert len(list((out / "plots").glob("*.png"))) == 6
     assert len(list((out / "csv").glob("*.csv"))) == 2
     # an existing output is not overwritten without --overwrite
@@ -52,6 +54,9 @@ def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
 def test_eval_errors_name_the_problem(smoke_policy, tmp_path):
     missing = run_eval(tmp_path / "nope")
     assert missing.returncode == 2 and "is missing" in missing.stderr
+    stride = run_eval(smoke_policy, "--video", tmp_path / "a.gif", "--video-stride", "0")
+    assert stride.returncode == 2 and "--video-stride must be at least 1" in stride.stderr
+    assert len(stride.stderr.strip().splitlines()) == 1 and not (tmp_path / "a.gif").exists()
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
     (corrupt / "policy.json").write_text((smoke_policy / "policy.json").read_text())

@@ -44,3 +44,35 @@ def test_the_grid_writes_its_table_plot_and_json(tmp_path):
                    check=True, capture_output=True, timeout=600)
     nominal = report["conditions"]["nominal"][0]["mean_error_cm"]
     assert nominal == json.loads(ev.read_text())["summary"][0]["mean_error_cm"]
+
+
+def test_comparison_by_hand_and_its_refusal():
+    def row(err, at, flips):
+        return {"mean_error_cm": err, "at_target": at, "flips": flips}
+
+    a = {"nominal": [row(1.0, True, 0), row(3.0, False, 2)], "friction 0.5": [row(10.0, False, 5)] * 2}
+    b = {"nominal": [row(2.0, False, 0)] * 2, "friction 0.5": [row(4.0, True, 1)] * 2}
+    table = robustness.comparison_markdown({"A": a, "B": b})
+    assert "| nominal | 2.00 cm, 1 / 2, 2 flips | 2.00 cm, 0 / 2, 0 flips |" in table
+    assert "| friction 0.5 | 10.00 cm, 0 / 2, 10 flips | 4.00 cm, 2 / 2, 2 flips |" in table
+    assert table.endswith("Cells that miss the target: A: 3 of 4; B: 2 of 4.")
+    try:
+        robustness.comparison_markdown({"A": a, "C": {"nominal": a["nominal"]}})
+    except ValueError as err:
+        assert "different conditions" in str(err)
+    else:
+        raise AssertionError("grids with different conditions were compared")
+
+
+def test_docs_show_the_comparison_of_the_shipped_files():
+    runs = {"shipped (gpu_hold20_300m)": "gpu_hold20_300m", "gpu_dr_340m": "gpu_dr_340m",
+            "gpu_fast_h100": "gpu_fast_h100"}
+    named = {name: json.loads((ROOT / "results" / run / "robustness" / "robustness.json")
+                              .read_text())["conditions"] for name, run in runs.items()}
+    assert robustness.comparison_markdown(named) in (ROOT / "docs" / "robustness.md").read_text()
+    for run in ("gpu_dr_340m", "gpu_fast_h100"):
+        table = (ROOT / "results" / run / "robustness" / "robustness.md").read_text().strip()
+        assert table in (ROOT / "results" / run / "README.md").read_text(), run
+    proc = subprocess.run([sys.executable, "tools/robustness_compare.py", "x=nope.json"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "nope.json" in proc.stderr

@@ -74,6 +74,9 @@ class EvalConfig:
     grid's plots and CSVs)"""
     video: Path | None = None
     """write a GIF of the first episode here (rendered offscreen)"""
+    video_stride: int = 3
+    """control steps (10 ms each) per GIF frame; the GIF plays in real time at any stride (3:
+    a jump of 1.5 s in 50 frames; 10 keeps an 8 s walk to 80)"""
     plots: Path | None = None
     """write PNGs of each task's first episode here: x-z path, torques, roll and pitch"""
     csv: Path | None = None
@@ -108,6 +111,8 @@ def run(cfg: EvalConfig) -> int:
     try:
         check_seeds(cfg.seeds, cfg.first_seed)
         check_html_options(cfg)
+        if cfg.video_stride < 1:
+            raise ValueError(f"--video-stride must be at least 1 control step, not {cfg.video_stride}")
         policy = Policy(cfg.path)
         other = Policy(cfg.html_compare) if cfg.html_compare is not None else None
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
@@ -266,10 +271,11 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
         if cfg.video is not None:
             import imageio.v3 as iio
 
-            frames = render.render_sequence(model, ep.trajectory["qpos"][::3], "side",
+            stride = cfg.video_stride
+            frames = render.render_sequence(model, ep.trajectory["qpos"][::stride], "side",
                                             mocap_pos=data_mocap)
             cfg.video.parent.mkdir(parents=True, exist_ok=True)
-            iio.imwrite(cfg.video, frames, duration=30, loop=0)
+            iio.imwrite(cfg.video, frames, duration=10 * stride, loop=0)
         if cfg.viewer:
             render.view_sequence(model, ep.trajectory["qpos"], data_mocap, dt=0.01)
 

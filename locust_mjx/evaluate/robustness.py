@@ -109,6 +109,30 @@ def table_markdown(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines) + f"\n\n{missed} of {cells} cells miss the target."
 
 
+def comparison_markdown(named: dict[str, dict[str, list[dict]]]) -> str:
+    """Several policies' grids side by side (each ``conditions`` of a robustness.json, by a name
+    of the caller's): per condition and policy, the mean error over the grid, the rows at the
+    target and the flips; then each policy's cells that miss."""
+    names = list(named)
+    first = named[names[0]]
+    for name in names[1:]:
+        if list(named[name]) != list(first):
+            raise ValueError(f"the robustness grids of {names[0]} and {name} have different "
+                             "conditions: run both with the same version of this command")
+    lines = ["| physics | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for cond in first:
+        cells = []
+        for name in names:
+            rows = named[name][cond]
+            met = sum(bool(r["at_target"]) for r in rows)
+            cells.append(f"{np.mean([r['mean_error_cm'] for r in rows]):.2f} cm, {met} / "
+                         f"{len(rows)}, {sum(r['flips'] for r in rows)} flips")
+        lines.append(f"| {cond} | " + " | ".join(cells) + " |")
+    missed = [f"{name}: {sum(not r['at_target'] for rows in named[name].values() for r in rows)}"
+              f" of {sum(len(rows) for rows in named[name].values())}" for name in names]
+    return "\n".join(lines) + "\n\nCells that miss the target: " + "; ".join(missed) + "."
+
+
 def plot(results: dict[str, list[dict]]):
     """Mean landing error against each factor, nominal included, one line per task type."""
     import matplotlib.pyplot as plt
