@@ -53,35 +53,49 @@ def check_mode(policy, path, mode: str, option: str = "") -> None:
                          f"task, not {mode!r}")
 
 
-def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
-                aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
-    """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
-    shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), while the landing is
-    measured from the real one."""
+def record_episode(twin: CpuLocustEnv, act, task: FixedTask, seed: int,
+                   obs_size: int | None = None) -> tuple[dict, dict]:
+    """Replay one deterministic episode of ``act`` (observation -> action) in ``twin`` from the
+    seed's noisy start: its trajectory (one array per column, a row per control step) and the
+    env's ``info`` at the reset (start, target and obstacle). A policy's ``obs_size`` is checked
+    against the env's observation before the first step."""
     obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
-    if obs.shape[-1] != policy.net.obs_size:
+    if obs_size is not None and obs.shape[-1] != obs_size:
         from locust_mjx.learn.policy import PolicyError
 
         raise PolicyError(f"the environment gives observations of size {obs.shape[-1]}, the "
-                          f"policy expects {policy.net.obs_size}")
-    info = twin.info
+                          f"policy expects {obs_size}")
+    info, frame = twin.info, twin.frame
     rows = []
     for step in range(twin.cfg.episode_steps()):
-        action = policy(shift_target(obs, aim_dx, aim_dy) if (aim_dx or aim_dy) else obs)
-        obs, _, terminated, truncated, m = twin.step(action)
-        rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": twin.data.qpos[:3].copy(),
-                     "rpy": F.roll_pitch_yaw(twin.data.qpos[3:7], np),
+        obs, _, terminated, truncated, m = twin.step(act(obs))
+        d = twin.data
+        rows.append({"t": (step + 1) * twin.cfg.control_dt, "pos": d.qpos[:3].copy(),
+                     "rpy": F.roll_pitch_yaw(d.qpos[3:7], np),
                      "stage": m["stage"], "energy": m["energy"], "obstacle_hit": m["obstacle_hit"],
                      "torso_hit": m["torso_hit"], "leg_hit": m["leg_hit"],
                      "nonfinite": m["nonfinite"],
                      "env_flipped": m["flipped"],
                      # what the motors got: the hold PD's action while a hold lasts
-                     "torque": twin.applied * twin.frame.gear,
-                     "joint_pos": twin.data.qpos[twin.frame.act_qadr].copy(),
-                     "qpos": twin.data.qpos.copy()})
+                     "torque": twin.applied * frame.gear,
+                     "joint_pos": d.qpos[frame.act_qadr].copy(),
+                     "feet": F.touching(d.contact.geom, d.contact.dist, frame,
+                                        np)[:len(frame.foot_geoms)],
+                     "qpos": d.qpos.copy()})
         if terminated or truncated:
             break
-    traj = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]}, info
+
+
+def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
+                aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
+    """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
+    shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), while the landing is
+    measured from the real one."""
+    def act(obs):
+        return policy(shift_target(obs, aim_dx, aim_dy) if (aim_dx or aim_dy) else obs)
+
+    traj, info = record_episode(twin, act, task, seed, policy.net.obs_size)
     metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
                            traj["obstacle_hit"], info["target_pos"], info["start_pos"],
                            float(info["start_pos"][2]), traj["env_flipped"],

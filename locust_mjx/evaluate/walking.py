@@ -10,16 +10,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated
 
-import jax
 import numpy as np
 import tyro
 
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.core.cli_help import run_command
-from locust_mjx.env import features as F
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
-from locust_mjx.evaluate.evaluation import check_mode, check_seeds, env_config_of
+from locust_mjx.evaluate.evaluation import check_mode, check_seeds, env_config_of, record_episode
 from locust_mjx.evaluate.metrics import WalkMetrics, walk_metrics
 from locust_mjx.learn.policy import Policy, PolicyError
 
@@ -42,21 +40,11 @@ class WalkEvalConfig:
 
 def run_walk_episode(twin: CpuLocustEnv, act, task: FixedTask, seed: int) -> WalkMetrics:
     """One deterministic episode of ``act`` (observation -> action) in ``twin``, judged as a walk."""
-    obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
-    info, frame = twin.info, twin.frame
-    rows = []
-    for _ in range(twin.cfg.episode_steps()):
-        obs, _, terminated, truncated, m = twin.step(act(obs))
-        d = twin.data
-        rows.append((d.qpos[:3].copy(), F.roll_pitch_yaw(d.qpos[3:7], np),
-                     F.touching(d.contact.geom, d.contact.dist, frame, np)[:len(frame.foot_geoms)],
-                     m["energy"], m["flipped"], m["nonfinite"]))
-        if terminated or truncated:
-            break
-    pos, rpy, feet, energy, flips, bad = (np.array(col) for col in zip(*rows, strict=True))
+    traj, info = record_episode(twin, act, task, seed)
     start = info["start_pos"]
-    return walk_metrics(pos, rpy, feet, energy, info["target_pos"], start, float(start[2]),
-                        frame.home_z, env_flipped=flips, nonfinite=bad)
+    return walk_metrics(traj["pos"], traj["rpy"], traj["feet"], traj["energy"], info["target_pos"],
+                        start, float(start[2]), twin.frame.home_z, env_flipped=traj["env_flipped"],
+                        nonfinite=traj["nonfinite"])
 
 
 def summarize_walks(episodes: list[tuple[float, int, WalkMetrics]]) -> list[dict]:
