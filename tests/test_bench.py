@@ -20,7 +20,7 @@ from locust_mjx.env.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
-        "backend", "backend_train", "--backend-envs", "4", "--backend-steps", "5",
+        "backend", "backend_train", "randomisation", "--backend-envs", "4", "--backend-steps", "5",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -131,6 +131,15 @@ def test_backend_train_times_the_env_and_training_per_impl(bench):
         assert "backend_train warp   failed" in stdout
     else:
         assert positive(warp_row["env_speed_vs_first"]) and positive(warp_row["train_speed_vs_first"])
+
+
+def test_randomisation_is_timed_beside_the_model_as_compiled(bench):
+    result, stdout = bench
+    (row,) = result["randomisation"]
+    assert row["envs"] == 8
+    assert positive(row["fixed_env_steps_per_s"]) and positive(row["randomised_env_steps_per_s"])
+    assert row["randomised_vs_fixed"] == row["randomised_env_steps_per_s"] / row["fixed_env_steps_per_s"]
+    assert "randomised physics, envs" in stdout
 
 
 def test_backend_names_an_unknown_impl():

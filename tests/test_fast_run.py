@@ -59,6 +59,9 @@ def test_readme_shows_the_report_table_and_the_curve():
         assert line in readme, line
     at_target = sum(analysis.meets_target(r) for r in report()["summary"])
     assert f"{at_target} of 12 rows at the target" in readme
+    aimed = json.loads((RUN / "eval" / "report_aim_cpu_xy.json").read_text())
+    assert aimed["aim"]["fitted"]["simulator"] == "cpu"
+    assert analysis.accuracy_table_markdown(aimed["summary"]) in readme
 
 
 def test_the_run_used_the_fast_preset_and_docs_name_it():

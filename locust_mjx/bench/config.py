@@ -9,14 +9,14 @@ from typing import Literal
 from locust_mjx.constants import MJX_IMPLS
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
-                  "xla_flags", "backend", "backend_train", "host_train"]
+                  "xla_flags", "backend", "backend_train", "host_train", "randomisation"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
                                  "sac_variants", "xla_flags", "backend", "backend_train",
-                                 "host_train")
+                                 "host_train", "randomisation")
 # sac_variants and xla_flags compile a training epoch per variant, the backend sections' Warp
-# needs an NVIDIA GPU and warp-lang, and host_train trains in a child process per back end and
-# core count: asked for by name only
-DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-5]
+# needs an NVIDIA GPU and warp-lang, host_train trains in a child process per back end and core
+# count, and randomisation compiles the env twice per batch size: asked for by name only
+DEFAULT_SECTIONS: tuple[Section, ...] = SECTIONS[:-6]
 IMPLS = MJX_IMPLS
 DEFAULT_SAC_VARIANTS = ["baseline", "hidden=128x128", "batch_size=2048", "updates_per_step=4",
                         "precision=highest", "precision=bf16", "num_envs=8192"]
@@ -87,7 +87,8 @@ class BenchConfig:
     when named), backend_train (the env's control steps and our SAC's epoch under each of
     --backend-impls, at the --sac preset's size; only when named), host_train (our SAC's training
     with the envs in CPU MuJoCo against MJX, on the CPU, at each of --host-cores; only when
-    named)"""
+    named), randomisation (the MJX env at each of --envs with the presets' randomised physics
+    and with the model as compiled, side by side; only when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])

@@ -1,4 +1,6 @@
-"""(a) the batched MJX env as training steps it, and (e) the compile times of its reset and step.
+"""(a) the batched MJX env as training steps it, (e) the compile times of its reset and step, and
+the cost of the training presets' physics randomisation (per-env model fields) beside the model
+as compiled.
 
 An env step is one control step (``control_dt``, 10 physics steps by default) with the training
 wrappers (time limit, fresh-task auto-reset) and uniform random actions in [-0.3, 0.3].
@@ -10,6 +12,7 @@ import jax
 import numpy as np
 
 from locust_mjx.bench.common import aot_compile, best_seconds, bytes_in_use
+from locust_mjx.env.config import TRAIN_PHYSICS, EnvConfig
 from locust_mjx.env.locust_env import LocustEnv
 from locust_mjx.env.wrappers import wrap_for_training
 
@@ -58,4 +61,23 @@ def mjx_section(env: LocustEnv, envs: list[int], steps: int, repeats: int) -> li
     for n in envs:
         rows.append(mjx_row(env, n, steps, repeats))
         print(f"  mjx {n:>6} envs: {rows[-1]['physics_steps_per_s']:,.0f} physics steps/s", flush=True)
+    return rows
+
+
+def randomisation_section(envs: list[int], steps: int, repeats: int) -> list[dict]:
+    """At each batch size, the env with the presets' randomised physics (``TRAIN_PHYSICS``: each
+    env its own masses, friction, gains, damping, armature and latency) and with the model as
+    compiled, one after the other in this process: the ratio is the randomisation's cost."""
+    rows = []
+    for n in envs:
+        fixed = mjx_row(LocustEnv(EnvConfig()), n, steps, repeats)
+        randomised = mjx_row(LocustEnv(EnvConfig(physics=TRAIN_PHYSICS)), n, steps, repeats)
+        rows.append({"envs": n, "fixed_env_steps_per_s": fixed["env_steps_per_s"],
+                     "randomised_env_steps_per_s": randomised["env_steps_per_s"],
+                     "randomised_vs_fixed": randomised["env_steps_per_s"] / fixed["env_steps_per_s"],
+                     "fixed_step_compile_s": fixed["step_compile_s"],
+                     "randomised_step_compile_s": randomised["step_compile_s"]})
+        print(f"  randomisation {n:>6} envs: {rows[-1]['randomised_env_steps_per_s']:,.0f} env "
+              f"steps/s randomised, {rows[-1]['fixed_env_steps_per_s']:,.0f} fixed "
+              f"(x {rows[-1]['randomised_vs_fixed']:.2f})", flush=True)
     return rows

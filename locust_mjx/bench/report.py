@@ -143,6 +143,15 @@ def print_sac_variants(result: dict, section: str = "sac_variants",
                    + f" {r['epoch_compile_s']:>9.1f}"))
 
 
+def print_randomisation(result: dict) -> None:
+    if not result.get("randomisation"):
+        return
+    print(f"{'randomised physics, envs':>24} {'randomised/s':>13} {'fixed/s':>13} {'ratio':>6}")
+    for r in result["randomisation"]:
+        print(f"{r['envs']:>24} {r['randomised_env_steps_per_s']:>13,.0f} "
+              f"{r['fixed_env_steps_per_s']:>13,.0f} {r['randomised_vs_fixed']:>6.2f}")
+
+
 def print_rates(result: dict) -> None:
     rows = [("CPU MuJoCo rollout, 1 thread", _get(result, "cpu", "rollout_one_thread")),
             (f"CPU MuJoCo rollout, {_get(result, 'cpu', 'rollout_all_cores', 'threads')} threads",
@@ -170,6 +179,7 @@ def print_report(result: dict) -> None:
     print_backend(result)
     print_backend_train(result)
     print_host_train(result)
+    print_randomisation(result)
     print_sac_variants(result)
     print_sac_variants(result, "xla_flags", "SAC under XLA flags")
     print_rates(result)

@@ -25,7 +25,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
     from locust_mjx.bench.backend import backend_section  # noqa: PLC0415
     from locust_mjx.bench.backend_train import backend_train_section  # noqa: PLC0415
     from locust_mjx.bench.cpu_rates import cpu_section  # noqa: PLC0415
-    from locust_mjx.bench.env_rates import mjx_section  # noqa: PLC0415
+    from locust_mjx.bench.env_rates import mjx_section, randomisation_section  # noqa: PLC0415
     from locust_mjx.bench.host_train import core_counts, host_train_section  # noqa: PLC0415
     from locust_mjx.bench.memory import memory_section  # noqa: PLC0415
     from locust_mjx.bench.peers import brax_sac_section, sb3_sac_section  # noqa: PLC0415
@@ -57,10 +57,11 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
         "host_train": lambda: host_train_section(
             dataclasses.replace(cfg.sac, preset=cfg.host_preset), cfg.host_impls,
             core_counts(cfg.host_cores, threads), cfg.host_collect_seconds, cfg.compile_cache),
+        "randomisation": lambda: randomisation_section(cfg.envs, cfg.steps, cfg.repeats),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
     for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",
-                    "xla_flags", "backend", "backend_train", "host_train"):
+                    "xla_flags", "backend", "backend_train", "host_train", "randomisation"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             # JAX's in-memory trace caches make a program's HLO depend on what this process

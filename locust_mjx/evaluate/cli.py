@@ -77,6 +77,8 @@ class EvalConfig:
     video_stride: int = 3
     """control steps (10 ms each) per GIF frame; the GIF plays in real time at any stride (3:
     a jump of 1.5 s in 50 frames; 10 keeps an 8 s walk to 80)"""
+    video_size: tuple[int, int] = (480, 320)
+    """width and height of the GIF's frames, pixels"""
     plots: Path | None = None
     """write PNGs of each task's first episode here: x-z path, torques, roll and pitch"""
     csv: Path | None = None
@@ -113,6 +115,9 @@ def run(cfg: EvalConfig) -> int:
         check_html_options(cfg)
         if cfg.video_stride < 1:
             raise ValueError(f"--video-stride must be at least 1 control step, not {cfg.video_stride}")
+        if min(cfg.video_size) < 16:
+            raise ValueError(f"--video-size {cfg.video_size[0]} {cfg.video_size[1]}: each side must "
+                             "be at least 16 pixels")
         policy = Policy(cfg.path)
         other = Policy(cfg.html_compare) if cfg.html_compare is not None else None
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
@@ -272,8 +277,9 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
             import imageio.v3 as iio
 
             stride = cfg.video_stride
+            width, height = cfg.video_size
             frames = render.render_sequence(model, ep.trajectory["qpos"][::stride], "side",
-                                            mocap_pos=data_mocap)
+                                            width=width, height=height, mocap_pos=data_mocap)
             cfg.video.parent.mkdir(parents=True, exist_ok=True)
             iio.imwrite(cfg.video, frames, duration=10 * stride, loop=0)
         if cfg.viewer:
