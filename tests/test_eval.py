@@ -59,6 +59,8 @@ def test_eval_errors_name_the_problem(smoke_policy, tmp_path):
     assert len(stride.stderr.strip().splitlines()) == 1 and not (tmp_path / "a.gif").exists()
     size = run_eval(smoke_policy, "--video", tmp_path / "a.gif", "--video-size", "8", "240")
     assert size.returncode == 2 and "at least 16 pixels" in size.stderr
+    big = run_eval(smoke_policy, "--video", tmp_path / "a.gif", "--video-size", "2000", "240")
+    assert big.returncode == 2 and "1280 x 720" in big.stderr
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
     (corrupt / "policy.json").write_text((smoke_policy / "policy.json").read_text())

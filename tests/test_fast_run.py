@@ -2,6 +2,7 @@
 reproduces episodes of its reported table, its README and docs/training.md show that table and
 its time-to-target curve as the files hold them, and the preset is the recipe the run used."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import pytest
 from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, user_env
 
 from locust_mjx.constants import REPORT_SEEDS
+from locust_mjx.env.config import PhysicsRanges
 from locust_mjx.evaluate import analysis
 from locust_mjx.run import config as run_config
 
@@ -46,7 +48,8 @@ def test_the_report_is_the_reporting_grid_at_nominal_physics():
                                                             REPORT_SEEDS.start + 30))
     assert {(r["type"], r["distance_m"]) for r in rep["summary"]} == {
         (t, d) for t in ("over", "down", "up") for d in (0.4, 0.5, 0.6, 0.7)}
-    assert all(lo == hi for lo, hi in rep["physics"].values() if isinstance(lo, (int, float)))
+    nominal = dataclasses.asdict(PhysicsRanges())
+    assert {k: list(v) for k, v in rep["physics"].items()} == {k: list(v) for k, v in nominal.items()}
     assert rep["aim"] is None and rep["hold_steps"] == 20
 
 

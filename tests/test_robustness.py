@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from locust_mjx.env.config import PhysicsRanges
 from locust_mjx.evaluate import robustness
 
@@ -47,8 +49,9 @@ def test_the_grid_writes_its_table_plot_and_json(tmp_path):
 
 
 def test_comparison_by_hand_and_its_refusal():
-    def row(err, at, flips):
-        return {"mean_error_cm": err, "at_target": at, "flips": flips}
+    def row(err, at, flips, kind="over"):
+        return {"mean_error_cm": err, "at_target": at, "flips": flips, "type": kind,
+                "distance_m": 0.5}
 
     a = {"nominal": [row(1.0, True, 0), row(3.0, False, 2)], "friction 0.5": [row(10.0, False, 5)] * 2}
     b = {"nominal": [row(2.0, False, 0)] * 2, "friction 0.5": [row(4.0, True, 1)] * 2}
@@ -62,6 +65,13 @@ def test_comparison_by_hand_and_its_refusal():
         assert "different conditions" in str(err)
     else:
         raise AssertionError("grids with different conditions were compared")
+    other_rows = {cond: [row(1.0, True, 0, "up")] * 2 for cond in a}
+    try:
+        robustness.comparison_markdown({"A": a, "D": other_rows})
+    except ValueError as err:
+        assert "different rows" in str(err)
+    else:
+        raise AssertionError("grids with different rows were compared")
 
 
 def test_docs_show_the_comparison_of_the_shipped_files():
@@ -76,3 +86,24 @@ def test_docs_show_the_comparison_of_the_shipped_files():
     proc = subprocess.run([sys.executable, "tools/robustness_compare.py", "x=nope.json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "nope.json" in proc.stderr
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("run", ("gpu_dr_340m", "gpu_fast_h100"))
+def test_a_shipped_grid_is_its_policys(run, tmp_path):
+    """The nominal over-50 cm row of a randomised run's robustness.json, replayed afresh by
+    eval.py on its 10 starts: the grid belongs to the policy beside it."""
+    report = json.loads((ROOT / "results" / run / "robustness" / "robustness.json").read_text())
+    assert report["policy"] == f"results/{run}/policy"
+    (row,) = [r for r in report["conditions"]["nominal"]
+              if (r["type"], r["distance_m"]) == ("over", 0.5)]
+    first, last = report["seeds"]
+    out = tmp_path / "eval.json"
+    proc = subprocess.run([sys.executable, "eval.py", report["policy"], "--types", "over",
+                           "--distances", "0.5", "--first-seed", str(first), "--seeds",
+                           str(last - first + 1), "--json", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (fresh,) = json.loads(out.read_text())["summary"]
+    assert fresh["mean_error_cm"] == pytest.approx(row["mean_error_cm"], abs=0.5)
+    assert fresh["flips"] == row["flips"]

@@ -20,9 +20,14 @@ def main(argv: list[str]) -> int:
     named = {}
     for arg in argv:
         name, path = arg.split("=", 1)
+        if name in named:
+            print(f"robustness_compare: the name {name!r} is given twice", file=sys.stderr)
+            return 2
         try:
             named[name] = json.loads(Path(path).read_text())["conditions"]
-        except (OSError, ValueError, KeyError) as err:
+            if not isinstance(named[name], dict):
+                raise ValueError("its conditions are not a table")
+        except (OSError, ValueError, KeyError, TypeError) as err:
             print(f"robustness_compare: {path} is not a robustness.json ({err})", file=sys.stderr)
             return 2
     try:

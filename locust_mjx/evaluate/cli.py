@@ -75,10 +75,12 @@ class EvalConfig:
     video: Path | None = None
     """write a GIF of the first episode here (rendered offscreen)"""
     video_stride: int = 3
-    """control steps (10 ms each) per GIF frame; the GIF plays in real time at any stride (3:
-    a jump of 1.5 s in 50 frames; 10 keeps an 8 s walk to 80)"""
+    """control steps per GIF frame, each frame shown for as long as its steps last (3: a jump
+    of 1.5 s in 50 frames of 30 ms; 10 keeps an 8 s walk to 80; browsers show frames under 20
+    ms slower than real time)"""
     video_size: tuple[int, int] = (480, 320)
-    """width and height of the GIF's frames, pixels"""
+    """width and height of the GIF's frames, pixels (at most the scene's offscreen buffer,
+    1280 x 720)"""
     plots: Path | None = None
     """write PNGs of each task's first episode here: x-z path, torques, roll and pitch"""
     csv: Path | None = None
@@ -115,9 +117,8 @@ def run(cfg: EvalConfig) -> int:
         check_html_options(cfg)
         if cfg.video_stride < 1:
             raise ValueError(f"--video-stride must be at least 1 control step, not {cfg.video_stride}")
-        if min(cfg.video_size) < 16:
-            raise ValueError(f"--video-size {cfg.video_size[0]} {cfg.video_size[1]}: each side must "
-                             "be at least 16 pixels")
+        if cfg.video is not None:
+            check_video_size(cfg.video_size)
         policy = Policy(cfg.path)
         other = Policy(cfg.html_compare) if cfg.html_compare is not None else None
         tasks = grid_tasks(cfg.types, cfg.distances, cfg.heights, cfg.depths, cfg.obstacle_xs,
@@ -152,7 +153,7 @@ def run(cfg: EvalConfig) -> int:
         return 2
     summary = summarize(episodes)
     print(accuracy_table_markdown(summary))
-    write_outputs(cfg, episodes)
+    write_outputs(cfg, episodes, env_cfg.control_dt)
     if cfg.html is not None and save_html(cfg, episodes, other_episodes) != 0:
         return 2
     for what, where in (("plots (x-z path, torques, roll and pitch of each task's first episode)",
@@ -169,6 +170,15 @@ def run(cfg: EvalConfig) -> int:
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
     return 0
+
+
+def check_video_size(size: tuple[int, int]) -> None:
+    """Refuse a GIF frame size the scene's offscreen buffer cannot render, before any episode."""
+    vis = scene.load_model().vis.global_
+    width, height = size
+    if min(size) < 16 or width > vis.offwidth or height > vis.offheight:
+        raise ValueError(f"--video-size {width} {height}: each side must be at least 16 pixels and "
+                         f"at most the scene's offscreen buffer, {vis.offwidth} x {vis.offheight}")
 
 
 def check_html_options(cfg: EvalConfig) -> None:
@@ -255,7 +265,7 @@ def existing_outputs(cfg: EvalConfig, tasks: list[FixedTask]) -> list[Path]:
     return found
 
 
-def write_outputs(cfg: EvalConfig, episodes) -> None:
+def write_outputs(cfg: EvalConfig, episodes, control_dt: float) -> None:
     if cfg.plots is not None:
         seen = set()
         for ep in episodes:
@@ -281,7 +291,7 @@ def write_outputs(cfg: EvalConfig, episodes) -> None:
             frames = render.render_sequence(model, ep.trajectory["qpos"][::stride], "side",
                                             width=width, height=height, mocap_pos=data_mocap)
             cfg.video.parent.mkdir(parents=True, exist_ok=True)
-            iio.imwrite(cfg.video, frames, duration=10 * stride, loop=0)
+            iio.imwrite(cfg.video, frames, duration=1000 * control_dt * stride, loop=0)
         if cfg.viewer:
             render.view_sequence(model, ep.trajectory["qpos"], data_mocap, dt=0.01)
 

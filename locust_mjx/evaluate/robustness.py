@@ -115,10 +115,16 @@ def comparison_markdown(named: dict[str, dict[str, list[dict]]]) -> str:
     target and the flips; then each policy's cells that miss."""
     names = list(named)
     first = named[names[0]]
+    def tasks(grid):
+        return {cond: [(r["type"], r["distance_m"]) for r in rows] for cond, rows in grid.items()}
+
     for name in names[1:]:
         if list(named[name]) != list(first):
             raise ValueError(f"the robustness grids of {names[0]} and {name} have different "
                              "conditions: run both with the same version of this command")
+        if tasks(named[name]) != tasks(first):
+            raise ValueError(f"the robustness grids of {names[0]} and {name} have different "
+                             "rows: run both with the same --types and --distances")
     lines = ["| physics | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for cond in first:
         cells = []
