@@ -59,19 +59,11 @@ def test_comparison_by_hand_and_its_refusal():
     assert "| nominal | 2.00 cm, 1 / 2, 2 flips | 2.00 cm, 0 / 2, 0 flips |" in table
     assert "| friction 0.5 | 10.00 cm, 0 / 2, 10 flips | 4.00 cm, 2 / 2, 2 flips |" in table
     assert table.endswith("Cells that miss the target: A: 3 of 4; B: 2 of 4.")
-    try:
+    with pytest.raises(ValueError, match="different conditions"):
         robustness.comparison_markdown({"A": a, "C": {"nominal": a["nominal"]}})
-    except ValueError as err:
-        assert "different conditions" in str(err)
-    else:
-        raise AssertionError("grids with different conditions were compared")
     other_rows = {cond: [row(1.0, True, 0, "up")] * 2 for cond in a}
-    try:
+    with pytest.raises(ValueError, match="different rows"):
         robustness.comparison_markdown({"A": a, "D": other_rows})
-    except ValueError as err:
-        assert "different rows" in str(err)
-    else:
-        raise AssertionError("grids with different rows were compared")
 
 
 def test_docs_show_the_comparison_of_the_shipped_files():

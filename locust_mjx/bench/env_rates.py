@@ -68,10 +68,11 @@ def randomisation_section(envs: list[int], steps: int, repeats: int) -> list[dic
     """At each batch size, the env with the presets' randomised physics (``TRAIN_PHYSICS``: each
     env its own masses, friction, gains, damping, armature and latency) and with the model as
     compiled, one after the other in this process: the ratio is the randomisation's cost."""
+    fixed_env, randomised_env = LocustEnv(EnvConfig()), LocustEnv(EnvConfig(physics=TRAIN_PHYSICS))
     rows = []
     for n in envs:
-        fixed = mjx_row(LocustEnv(EnvConfig()), n, steps, repeats)
-        randomised = mjx_row(LocustEnv(EnvConfig(physics=TRAIN_PHYSICS)), n, steps, repeats)
+        fixed = mjx_row(fixed_env, n, steps, repeats)
+        randomised = mjx_row(randomised_env, n, steps, repeats)
         rows.append({"envs": n, "fixed_env_steps_per_s": fixed["env_steps_per_s"],
                      "randomised_env_steps_per_s": randomised["env_steps_per_s"],
                      "randomised_vs_fixed": randomised["env_steps_per_s"] / fixed["env_steps_per_s"],

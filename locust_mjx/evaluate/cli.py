@@ -293,7 +293,7 @@ def write_outputs(cfg: EvalConfig, episodes, control_dt: float) -> None:
             cfg.video.parent.mkdir(parents=True, exist_ok=True)
             iio.imwrite(cfg.video, frames, duration=1000 * control_dt * stride, loop=0)
         if cfg.viewer:
-            render.view_sequence(model, ep.trajectory["qpos"], data_mocap, dt=0.01)
+            render.view_sequence(model, ep.trajectory["qpos"], data_mocap, dt=control_dt)
 
 
 def _mocap(model, lay):

@@ -115,6 +115,7 @@ def comparison_markdown(named: dict[str, dict[str, list[dict]]]) -> str:
     target and the flips; then each policy's cells that miss."""
     names = list(named)
     first = named[names[0]]
+
     def tasks(grid):
         return {cond: [(r["type"], r["distance_m"]) for r in rows] for cond, rows in grid.items()}
 
