@@ -68,6 +68,15 @@ def test_terminal_terms():
     assert terms(snap(hit=1.0), F.TAKEOFF)["reward/hit"] == -1.0
 
 
+def test_landing_precision_pays_every_landing_step_only():
+    cfg = EnvConfig(weights=RewardWeights(landing=2.0))
+    s = snap(pos=(0.47, 0.04, 0.06))  # 5 cm from the target at (0.5, 0)
+    assert terms(s, F.LANDING, cfg=cfg)["reward/landing"] == pytest.approx(2.0 * math.exp(-0.05 / 0.03))
+    assert terms(s, F.SOARING, cfg=cfg)["reward/landing"] == 0.0
+    assert terms(s, F.TAKEOFF, cfg=cfg)["reward/landing"] == 0.0
+    assert terms(s, F.LANDING)["reward/landing"] == 0.0  # off by default
+
+
 def test_walking_terms():
     cfg = EnvConfig(weights=RewardWeights(energy=0.5, flight=1.0, progress=20.0))
     t = terms(snap(pos=(0.1, 0, 0.065), feet=0.0), F.TAKEOFF, cfg=cfg, energy=0.2, prev_dist=0.45)

@@ -30,6 +30,9 @@ class RewardWeights:
     """(d) soaring and landing, above ``recontract_height``: penalty on hind extension"""
     settle: float = 50.0
     """terminal: bonus on settling upright, times exp(-landing error / ``settle_scale``)"""
+    landing: float = 0.0
+    """landing, per step: exp(-landing error / ``settle_scale``), the settle bonus's 3 cm scale
+    on every step after touch-down rather than once on coming to rest"""
     flip: float = 20.0
     """terminal: penalty on flipping over"""
     hit: float = 1.0

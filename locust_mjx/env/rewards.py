@@ -45,6 +45,12 @@ def settle(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
     return xp.exp(-horizontal_distance(snap.pos, target_pos, xp) / cfg.settle_scale)
 
 
+def landing(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
+    """Per step after touch-down: exp(-d / settle_scale), the settle bonus's precision paid at
+    every landing step, whether or not the robot comes to rest (a stochastic policy seldom does)."""
+    return xp.exp(-horizontal_distance(snap.pos, target_pos, xp) / cfg.settle_scale)
+
+
 def flip(flipped, xp):
     return -flipped
 
@@ -118,6 +124,7 @@ def weighted_terms(snap: Snapshot, stage, frame: Frame, cfg: EnvConfig, *, targe
         "posture": (w.posture, posture(snap, xp)),
         "recontract": (w.recontract, recontract(snap, frame, xp) * (in_air_or_after & high)),
         "settle": (w.settle, settle(snap, target_pos, cfg, xp) * settled),
+        "landing": (w.landing, landing(snap, target_pos, cfg, xp) * (stage == LANDING)),
         "flip": (w.flip, flip(flipped, xp)),
         "hit": (w.hit, hit(snap, xp)),
         "energy": (w.energy, energy(step_energy, xp)),
