@@ -305,8 +305,10 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
     assert fast.sac.batch_size > GPU.sac.batch_size
     assert fast.loop.updates_per_step > GPU.loop.updates_per_step
     assert (fast.env.hold_steps, GPU.env.hold_steps) == (20, 0)
-    assert (dataclasses.replace(fast.env, hold_steps=0), fast.eval_tasks, fast.loop.num_envs) == (
-        GPU.env, GPU.eval_tasks, GPU.loop.num_envs)
+    assert (fast.env.weights.landing, GPU.env.weights.landing) == (1.0, 0.0)
+    assert dataclasses.replace(fast.env.weights, landing=0.0) == GPU.env.weights
+    assert (dataclasses.replace(fast.env, hold_steps=0, weights=GPU.env.weights), fast.eval_tasks,
+            fast.loop.num_envs) == (GPU.env, GPU.eval_tasks, GPU.loop.num_envs)
     assert from_json(TrainConfig, to_json(fast)) == fast
     default = SACConfig()
     assert (default.critic_layer_norm, default.ema_decay, LoopConfig().n_step) == (False, 0.0, 1)

@@ -1,6 +1,7 @@
-"""The `fast` preset's from-scratch run (results/gpu_fast_h100): eval.py on a fresh clone
-reproduces episodes of its reported table, its README and docs/training.md show that table and
-its time-to-target curve as the files hold them, and the preset is the recipe the run used."""
+"""The `fast` preset's from-scratch runs (results/gpu_fast_landing_h100, the preset as it is, and
+results/gpu_fast_h100, before its landing term): eval.py on a fresh clone reproduces episodes of
+each reported table, each README and docs/training.md show that table and its time-to-target
+curve as the files hold them, and the preset is the recipe the runs used."""
 
 import dataclasses
 import json
@@ -17,22 +18,24 @@ from locust_mjx.evaluate import analysis
 from locust_mjx.run import config as run_config
 
 ROOT = Path(__file__).resolve().parents[1]
-RUN = ROOT / "results" / "gpu_fast_h100"
+RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100")
+run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 
-def report() -> dict:
-    return json.loads((RUN / "eval" / "report.json").read_text())
+def report(run: Path) -> dict:
+    return json.loads((run / "eval" / "report.json").read_text())
 
 
 @pytest.mark.timeout(600)
-def test_eval_reproduces_episodes_of_the_report(tmp_path):
+@run_dirs
+def test_eval_reproduces_episodes_of_the_report(run, tmp_path):
     out = tmp_path / "eval.json"
     proc = subprocess.run(
-        [sys.executable, "eval.py", str(RUN / "policy"), "--types", "over", "up", "--distances",
+        [sys.executable, "eval.py", str(run / "policy"), "--types", "over", "up", "--distances",
          "0.5", "--seeds", "2", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
         cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
-    shipped = {episode_key(e): e for e in report()["episodes"]}
+    shipped = {episode_key(e): e for e in report(run)["episodes"]}
     fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 4
     for ep in fresh:
@@ -42,8 +45,9 @@ def test_eval_reproduces_episodes_of_the_report(tmp_path):
             assert ep[flag] == ref[flag], (episode_key(ep), flag)
 
 
-def test_the_report_is_the_reporting_grid_at_nominal_physics():
-    rep = report()
+@run_dirs
+def test_the_report_is_the_reporting_grid_at_nominal_physics(run):
+    rep = report(run)
     assert {e["seed"] for e in rep["episodes"]} == set(range(REPORT_SEEDS.start,
                                                             REPORT_SEEDS.start + 30))
     assert {(r["type"], r["distance_m"]) for r in rep["summary"]} == {
@@ -53,26 +57,68 @@ def test_the_report_is_the_reporting_grid_at_nominal_physics():
     assert rep["aim"] is None and rep["hold_steps"] == 20
 
 
-def test_readme_shows_the_report_table_and_the_curve():
-    readme = (RUN / "README.md").read_text()
-    assert analysis.accuracy_table_markdown(report()["summary"]) in readme
-    for p in json.loads((RUN / "curve" / "curve.json").read_text())["points"]:
+@run_dirs
+def test_readme_shows_the_report_table_and_the_curve(run):
+    readme = (run / "README.md").read_text()
+    assert analysis.accuracy_table_markdown(report(run)["summary"]) in readme
+    for p in json.loads((run / "curve" / "curve.json").read_text())["points"]:
         line = (f"| {p['wall_s']:.0f} s | {p['env_steps'] / 1e6:.1f} M | {p['rows_at_target']} / 12 "
                 f"| {p['mean_error_cm']:.2f} cm |")
         assert line in readme, line
-    at_target = sum(analysis.meets_target(r) for r in report()["summary"])
+    at_target = sum(analysis.meets_target(r) for r in report(run)["summary"])
     assert f"{at_target} of 12 rows at the target" in readme
-    aimed = json.loads((RUN / "eval" / "report_aim_cpu_xy.json").read_text())
+    aimed = json.loads((run / "eval" / "report_aim_cpu_xy.json").read_text())
     assert aimed["aim"]["fitted"]["simulator"] == "cpu"
     assert analysis.accuracy_table_markdown(aimed["summary"]) in readme
 
 
-def test_the_run_used_the_fast_preset_and_docs_name_it():
-    saved = run_config.saved_config(json.loads((RUN / "config.json").read_text()))
+def test_the_landing_run_is_the_preset_as_it_is():
+    run = ROOT / "results" / "gpu_fast_landing_h100"
+    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    assert dataclasses.replace(saved, run_dir=None) == run_config.PRESETS["fast"][1]
+    docs = (ROOT / "docs" / "training.md").read_text()
+    assert "results/gpu_fast_landing_h100/curve/curve.png" in docs
+    assert "H100" in (run / "card.txt").read_text()
+
+
+def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name_it():
+    run = ROOT / "results" / "gpu_fast_h100"
+    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
     fast = run_config.PRESETS["fast"][1]
+    assert (saved.env.weights.landing, fast.env.weights.landing) == (0.0, 1.0)
     assert saved.env.hold_steps == fast.env.hold_steps == 20
     assert saved.loop == fast.loop and saved.sac == fast.sac
     assert saved.env.physics == fast.env.physics
     docs = (ROOT / "docs" / "training.md").read_text()
     assert "results/gpu_fast_h100/curve/curve.png" in docs
-    assert "H100" in (RUN / "card.txt").read_text()
+    assert "H100" in (run / "card.txt").read_text()
+
+
+NOMINAL = ROOT / "results" / "gpu_fast_nominal_h100"
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_the_nominal_runs_trained_without_randomisation_and_show_their_tables(seed):
+    run = NOMINAL / f"seed{seed}"
+    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    assert saved.env.physics.is_nominal() and saved.env.weights.landing == 0.0
+    assert saved.seed == seed and saved.loop == run_config.PRESETS["fast"][1].loop
+    summary = json.loads((run / "report_summary.json").read_text())["summary"]
+    assert analysis.accuracy_table_markdown(summary) in (NOMINAL / "README.md").read_text()
+    assert analysis.accuracy_table_markdown(summary) == (run / "report.md").read_text().strip()
+
+
+@pytest.mark.timeout(600)
+def test_a_nominal_row_replays_from_its_policy(tmp_path):
+    run = NOMINAL / "seed0"
+    (row,) = [r for r in json.loads((run / "report_summary.json").read_text())["summary"]
+              if (r["type"], r["distance_m"]) == ("over", 0.6)]
+    out = tmp_path / "eval.json"
+    proc = subprocess.run(
+        [sys.executable, "eval.py", str(run / "policy"), "--types", "over", "--distances", "0.6",
+         "--seeds", "30", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (fresh,) = json.loads(out.read_text())["summary"]
+    assert fresh["mean_error_cm"] == pytest.approx(row["mean_error_cm"], abs=ERROR_TOLERANCE_CM)
+    assert fresh["flips"] == row["flips"]

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Literal
 
 from locust_mjx.core.serialize import from_json, to_json  # noqa: F401  (to_json re-exported for runs)
-from locust_mjx.env.config import AUTO_IMPL, CPU_IMPL, TRAIN_PHYSICS, EnvConfig, walk_config
+from locust_mjx.env.config import AUTO_IMPL, CPU_IMPL, TRAIN_PHYSICS, EnvConfig, RewardWeights, walk_config
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
 from locust_mjx.learn.agents.a2c import A2CConfig
 from locust_mjx.learn.agents.ddpg import DDPGConfig
@@ -228,11 +228,18 @@ GPU = TrainConfig(
 #   by under an epoch while the step-to-step jitter of the greedy policy is averaged out;
 # - a 20-step hold (0.2 s) before the policy acts, as the shipped policy's: the noisy start
 #   settles onto its feet under the hold PD first;
-# - a time limit of 8 minutes, so that compiles, the final evaluation and the export fit in
+# - the landing-precision term at weight 1 (``RewardWeights.landing``): the settle bonus's 3 cm
+#   scale paid on every step after touch-down, where the bonus itself comes in a few % of
+#   training episodes (a stochastic policy seldom comes to rest); measured against the same
+#   recipe without it: a grid mean of 1.42 cm against 2.63 cm (docs/training.md);
+# - a time limit of 8.8 minutes: the run stops at the first epoch past it (about 8.9 minutes on
+#   one H100, compiles included), and the final evaluation, checkpoint and export follow, inside
 #   10 minutes of wall clock (``--time-limit-min`` overrides it).
-# Measured on one H100: results/gpu_fast_h100 (docs/training.md, "Time to target").
+# Measured on one H100: results/gpu_fast_landing_h100 and, without the landing term,
+# results/gpu_fast_h100 (docs/training.md, "Time to target").
 FAST = dataclasses.replace(
-    GPU, time_limit_min=8.0, env=dataclasses.replace(JUMP, hold_steps=20),
+    GPU, time_limit_min=8.8,
+    env=dataclasses.replace(JUMP, hold_steps=20, weights=RewardWeights(landing=1.0)),
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
     sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))
 
@@ -249,7 +256,7 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
              "actor for evaluation and export, batch 16384 and 16 updates per step, a 20-step "
-             "hold, 8 minutes", FAST),
+             "hold, the landing-precision term, 8.8 minutes", FAST),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
         GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "down": ("gpu, jump-down tasks only", dataclasses.replace(

@@ -1,0 +1,113 @@
+"""Where a policy's landings scatter, and how much of it the start's yaw explains.
+
+    python -m locust_mjx.evaluate.spread REPORT.json [REPORT.json ...]
+
+reads eval.py's ``--json`` reports (every episode) and, per report, splits each landing's miss
+into along (x) and across (y) the jump, centred per row so that a row's bias (which an aim
+correction takes out) is not counted as spread. The across miss is then fitted as
+``k x (start yaw x distance)``: a policy that ignores its start's yaw lands that far to the
+side (``k`` = 1), one that corrects it fully does not (``k`` = 0). Each start's yaw is read from
+the CPU twin's reset of its seed, the start every eval.py episode begins from.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from locust_mjx.env import features as F
+
+
+@dataclasses.dataclass(frozen=True)
+class Spread:
+    episodes: int
+    along_sd_cm: float
+    """standard deviation of the along-x miss about each row's mean"""
+    across_sd_cm: float
+    """the same across (y)"""
+    yaw_gain: float
+    """k of ``across = k x yaw x distance``, least squares through 0 (1: the yaw uncorrected)"""
+    yaw_corr: float
+    """correlation of the across miss with yaw x distance"""
+    across_sd_without_yaw_cm: float
+    """the across spread left once ``k x yaw x distance`` is taken out"""
+
+
+def start_yaws(seeds, cfg=None) -> dict[int, float]:
+    """Each seed's start yaw (rad), from the CPU twin's reset: the noise is drawn from the seed
+    alone, so it is the same for every task."""
+    import jax
+
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.env.tasks import FixedTask
+
+    twin = CpuLocustEnv(cfg)
+    task = FixedTask("flat", 0.5).to_task()
+    out = {}
+    for seed in sorted(set(seeds)):
+        twin.reset(jax.random.PRNGKey(seed), task)
+        out[seed] = float(F.roll_pitch_yaw(twin.data.qpos[3:7].copy(), np)[2])
+    return out
+
+
+def centred_misses(episodes: list[dict]) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    """(along, across) misses in cm, each minus its row's mean, and the episodes in that order."""
+    rows: dict[tuple, list[dict]] = {}
+    for ep in episodes:
+        t = ep["task"]
+        rows.setdefault((t["kind"], t["distance"], t["height"], t["obstacle_x"]), []).append(ep)
+    along, across, order = [], [], []
+    for eps in rows.values():
+        dx = np.array([100 * (e["landing_x"] - e["target_x"]) for e in eps])
+        dy = np.array([100 * (e["landing_y"] - e["target_y"]) for e in eps])
+        along.extend(dx - dx.mean())
+        across.extend(dy - dy.mean())
+        order.extend(eps)
+    return np.array(along), np.array(across), order
+
+
+def spread(episodes: list[dict], yaws: dict[int, float]) -> Spread:
+    along, across, order = centred_misses(episodes)
+    lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] for e in order])
+    gain = float(lever @ across / (lever @ lever)) if lever.any() else 0.0
+    corr = float(np.corrcoef(lever, across)[0, 1]) if lever.std() > 0 and across.std() > 0 else 0.0
+    return Spread(len(order), float(along.std()), float(across.std()), gain, corr,
+                  float((across - gain * lever).std()))
+
+
+def table_markdown(named: dict[str, Spread]) -> str:
+    lines = ["| report | episodes | along sd | across sd | across = k x yaw x distance: k | "
+             "correlation | across sd without it |", "|---|---|---|---|---|---|---|"]
+    for name, s in named.items():
+        lines.append(f"| {name} | {s.episodes} | {s.along_sd_cm:.2f} cm | {s.across_sd_cm:.2f} cm "
+                     f"| {s.yaw_gain:.2f} | {s.yaw_corr:.2f} | {s.across_sd_without_yaw_cm:.2f} cm |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m locust_mjx.evaluate.spread",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("reports", nargs="+", type=Path, help="eval.py --json reports")
+    args = parser.parse_args(argv)
+    loaded = {}
+    for path in args.reports:
+        try:
+            episodes = json.loads(path.read_text())["episodes"]
+            if not episodes or "landing_y" not in episodes[0]:
+                raise ValueError("no episodes with landing points")
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            print(f"spread: {path} is not an eval.py --json report ({err})", file=sys.stderr)
+            return 2
+        loaded[str(path)] = episodes
+    yaws = start_yaws({e["seed"] for eps in loaded.values() for e in eps})
+    print(table_markdown({name: spread(eps, yaws) for name, eps in loaded.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,65 @@
+"""The spread analysis against hand-built reports, the start yaw against the twin's noise, and
+its command's one-line refusal."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from locust_mjx.env.config import EnvConfig
+from locust_mjx.evaluate import spread
+
+
+def episode(kind, distance, seed, dx_cm, dy_cm):
+    return {"task": {"kind": kind, "distance": distance, "height": 0.06, "obstacle_x": 0.2},
+            "seed": seed, "target_x": distance, "target_y": 0.0,
+            "landing_x": distance + dx_cm / 100, "landing_y": dy_cm / 100}
+
+
+def test_a_half_corrected_yaw_and_row_biases_by_hand():
+    yaws = {0: 0.04, 1: -0.02, 2: 0.01, 3: -0.03}
+    along = {0: 0.5, 1: -0.5, 2: 1.0, 3: -1.0}
+    eps = []
+    for kind, dist, bias in (("over", 0.4, (2.0, 1.0)), ("up", 0.7, (-1.0, -3.0))):
+        for s, yaw in yaws.items():  # across: half the yaw's lever, on top of the row's bias
+            eps.append(episode(kind, dist, s, bias[0] + along[s], bias[1] + 0.5 * 100 * yaw * dist))
+    got = spread.spread(eps, yaws)
+    assert got.episodes == 8
+    assert got.yaw_gain == pytest.approx(0.5)
+    assert got.yaw_corr == pytest.approx(1.0)
+    assert got.across_sd_without_yaw_cm == pytest.approx(0.0, abs=1e-9)
+    assert got.along_sd_cm == pytest.approx(np.std([0.5, -0.5, 1.0, -1.0]))  # the biases are out
+    lever = [0.5 * 100 * y * d for d in (0.4, 0.7) for y in yaws.values()]
+    means = [np.mean(lever[:4]), np.mean(lever[4:])]
+    centred = [v - means[i // 4] for i, v in enumerate(lever)]
+    assert got.across_sd_cm == pytest.approx(np.std(centred))
+
+
+def test_start_yaws_are_the_seeds_noise():
+    yaws = spread.start_yaws([3, 4, 3])
+    half = EnvConfig().noise.yaw
+    assert set(yaws) == {3, 4} and yaws[3] != yaws[4]
+    assert all(abs(y) <= half + 1e-6 for y in yaws.values())
+    assert spread.start_yaws([4])[4] == yaws[4]
+
+
+def test_the_command_refuses_a_file_that_is_no_report(tmp_path):
+    bad = tmp_path / "x.json"
+    bad.write_text(json.dumps({"summary": []}))
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.spread", str(bad)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "x.json" in proc.stderr
+
+
+def test_docs_show_the_spread_of_the_shipped_reports():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    names = ["results/gpu_fast_landing_h100/eval/report.json", "results/gpu_fast_h100/eval/report.json",
+             "results/gpu_hold20_300m/eval/report_contacts.json"]
+    loaded = {n: json.loads((root / n).read_text())["episodes"] for n in names}
+    yaws = spread.start_yaws({e["seed"] for eps in loaded.values() for e in eps})
+    table = spread.table_markdown({n: spread.spread(eps, yaws) for n, eps in loaded.items()})
+    assert table in (root / "docs" / "eval.md").read_text()
