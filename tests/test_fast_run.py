@@ -76,6 +76,9 @@ def test_the_landing_run_is_the_preset_as_it_is():
     run = ROOT / "results" / "gpu_fast_landing_h100"
     saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
     assert dataclasses.replace(saved, run_dir=None) == run_config.PRESETS["fast"][1]
+    table = analysis.accuracy_table_markdown(report(run)["summary"])
+    for doc in ("README.md", "docs/results.md"):
+        assert table in (ROOT / doc).read_text(), doc
     docs = (ROOT / "docs" / "training.md").read_text()
     assert "results/gpu_fast_landing_h100/curve/curve.png" in docs
     assert "H100" in (run / "card.txt").read_text()

@@ -40,6 +40,9 @@ class CpuLocustEnv:
         self.info: dict = {}
         self.steps = 0
         self.applied = np.zeros(self.model.nu)
+        # called with the MjData after every physics substep when set: for measurements that
+        # need the substeps (locust_mjx.evaluate.traction's contact forces)
+        self.on_substep = None
 
     def _initial(self, key):
         return episode.sampled_start(key, self.cfg, self.frame, self._home_qpos, self.model.nv)
@@ -87,6 +90,8 @@ class CpuLocustEnv:
             energy += F.actuator_power(self.data.qvel, self.data.actuator_force, self.frame,
                                        np).sum() * self.frame.timestep
             hit = np.maximum(hit, self._hits(top_ok))
+            if self.on_substep is not None:
+                self.on_substep(self.data)
         finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
                       and not self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         if not finite:  # MuJoCo may have reset itself: put back the last good state
