@@ -125,3 +125,22 @@ def test_a_nominal_row_replays_from_its_policy(tmp_path):
     (fresh,) = json.loads(out.read_text())["summary"]
     assert fresh["mean_error_cm"] == pytest.approx(row["mean_error_cm"], abs=ERROR_TOLERANCE_CM)
     assert fresh["flips"] == row["flips"]
+
+
+@pytest.mark.timeout(600)
+def test_the_picked_policy_replays_its_table(tmp_path):
+    run = ROOT / "results" / "gpu_fast_landing_h100"
+    picked = json.loads((run / "eval" / "report_picked.json").read_text())
+    assert analysis.accuracy_table_markdown(picked["summary"]) in (run / "README.md").read_text()
+    meta = json.loads((run / "policy-picked" / "policy.json").read_text())
+    assert meta["selected"]["env_steps"] == 16_588_800
+    out = tmp_path / "eval.json"
+    proc = subprocess.run(
+        [sys.executable, "eval.py", str(run / "policy-picked"), "--types", "down", "--distances",
+         "0.4", "--seeds", "2", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    shipped = {episode_key(e): e for e in picked["episodes"]}
+    for ep in json.loads(out.read_text())["episodes"]:
+        assert ep["error_cm"] == pytest.approx(shipped[episode_key(ep)]["error_cm"],
+                                               abs=ERROR_TOLERANCE_CM)
