@@ -5,12 +5,10 @@ curve as the files hold them, and the preset is the recipe the runs used."""
 
 import dataclasses
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, user_env
+from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, run_eval
 
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.env.config import PhysicsRanges
@@ -26,17 +24,21 @@ def report(run: Path) -> dict:
     return json.loads((run / "eval" / "report.json").read_text())
 
 
+def fresh_eval(policy: Path, tmp_path: Path, *args) -> dict:
+    """eval.py on ``policy`` from the reporting seeds on, as a user runs it: its --json."""
+    out = tmp_path / "eval.json"
+    proc = run_eval(*args, "--first-seed", str(REPORT_SEEDS.start), "--json", str(out),
+                    policy=policy)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
 @pytest.mark.timeout(600)
 @run_dirs
 def test_eval_reproduces_episodes_of_the_report(run, tmp_path):
-    out = tmp_path / "eval.json"
-    proc = subprocess.run(
-        [sys.executable, "eval.py", str(run / "policy"), "--types", "over", "up", "--distances",
-         "0.5", "--seeds", "2", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    fresh = fresh_eval(run / "policy", tmp_path, "--types", "over", "up", "--distances", "0.5",
+                       "--seeds", "2")["episodes"]
     shipped = {episode_key(e): e for e in report(run)["episodes"]}
-    fresh = json.loads(out.read_text())["episodes"]
     assert len(fresh) == 4
     for ep in fresh:
         ref = shipped[episode_key(ep)]
@@ -116,13 +118,8 @@ def test_a_nominal_row_replays_from_its_policy(tmp_path):
     run = NOMINAL / "seed0"
     (row,) = [r for r in json.loads((run / "report_summary.json").read_text())["summary"]
               if (r["type"], r["distance_m"]) == ("over", 0.6)]
-    out = tmp_path / "eval.json"
-    proc = subprocess.run(
-        [sys.executable, "eval.py", str(run / "policy"), "--types", "over", "--distances", "0.6",
-         "--seeds", "30", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    (fresh,) = json.loads(out.read_text())["summary"]
+    (fresh,) = fresh_eval(run / "policy", tmp_path, "--types", "over", "--distances", "0.6",
+                          "--seeds", "30")["summary"]
     assert fresh["mean_error_cm"] == pytest.approx(row["mean_error_cm"], abs=ERROR_TOLERANCE_CM)
     assert fresh["flips"] == row["flips"]
 
@@ -134,13 +131,8 @@ def test_the_picked_policy_replays_its_table(tmp_path):
     assert analysis.accuracy_table_markdown(picked["summary"]) in (run / "README.md").read_text()
     meta = json.loads((run / "policy-picked" / "policy.json").read_text())
     assert meta["selected"]["env_steps"] == 16_588_800
-    out = tmp_path / "eval.json"
-    proc = subprocess.run(
-        [sys.executable, "eval.py", str(run / "policy-picked"), "--types", "down", "--distances",
-         "0.4", "--seeds", "2", "--first-seed", str(REPORT_SEEDS.start), "--json", str(out)],
-        cwd=ROOT, capture_output=True, text=True, timeout=600, env=user_env())
-    assert proc.returncode == 0, proc.stderr[-3000:]
     shipped = {episode_key(e): e for e in picked["episodes"]}
-    for ep in json.loads(out.read_text())["episodes"]:
+    for ep in fresh_eval(run / "policy-picked", tmp_path, "--types", "down", "--distances", "0.4",
+                         "--seeds", "2")["episodes"]:
         assert ep["error_cm"] == pytest.approx(shipped[episode_key(ep)]["error_cm"],
                                                abs=ERROR_TOLERANCE_CM)

@@ -53,8 +53,8 @@ def episode_key(ep: dict) -> tuple:
     return ep["task"]["kind"], round(ep["task"]["distance"], 3), ep["seed"]
 
 
-def run_eval(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "eval.py", str(POLICY), *args], cwd=ROOT,
+def run_eval(*args, policy: Path = POLICY) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "eval.py", str(policy), *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=600, env=user_env())
 
 

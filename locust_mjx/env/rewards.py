@@ -41,13 +41,9 @@ def recontract(snap: Snapshot, frame: Frame, xp):
 
 
 def settle(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
-    """Terminal bonus on settling: exp(-landing error / settle_scale)."""
-    return xp.exp(-horizontal_distance(snap.pos, target_pos, xp) / cfg.settle_scale)
-
-
-def landing(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
-    """Per step after touch-down: exp(-d / settle_scale), the settle bonus's precision paid at
-    every landing step, whether or not the robot comes to rest (a stochastic policy seldom does)."""
+    """exp(-landing error / settle_scale): the terminal bonus on settling, and the ``landing``
+    term on every step after touch-down, whether or not the robot comes to rest (a stochastic
+    policy seldom does)."""
     return xp.exp(-horizontal_distance(snap.pos, target_pos, xp) / cfg.settle_scale)
 
 
@@ -118,13 +114,14 @@ def weighted_terms(snap: Snapshot, stage, frame: Frame, cfg: EnvConfig, *, targe
     dist = horizontal_distance(snap.pos, target_pos, xp)
     high = (snap.pos[..., 2] - start_z) > cfg.recontract_height
     in_air_or_after = (stage == SOARING) | (stage == LANDING)
+    precision = settle(snap, target_pos, cfg, xp)
     raw = {
         "track": (w.track, track(snap, target_pos, cfg, xp)),
         "cooperation": (w.cooperation, cooperation(snap, cfg, xp) * (stage == TAKEOFF)),
         "posture": (w.posture, posture(snap, xp)),
         "recontract": (w.recontract, recontract(snap, frame, xp) * (in_air_or_after & high)),
-        "settle": (w.settle, settle(snap, target_pos, cfg, xp) * settled),
-        "landing": (w.landing, landing(snap, target_pos, cfg, xp) * (stage == LANDING)),
+        "settle": (w.settle, precision * settled),
+        "landing": (w.landing, precision * (stage == LANDING)),
         "flip": (w.flip, flip(flipped, xp)),
         "hit": (w.hit, hit(snap, xp)),
         "energy": (w.energy, energy(step_energy, xp)),

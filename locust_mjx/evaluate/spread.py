@@ -12,14 +12,16 @@ the CPU twin's reset of its seed, the start every eval.py episode begins from.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import sys
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+import tyro
 
+from locust_mjx.core.cli_help import run_command
 from locust_mjx.env import features as F
 
 
@@ -58,9 +60,8 @@ def start_yaws(seeds, cfg=None) -> dict[int, float]:
 def centred_misses(episodes: list[dict]) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """(along, across) misses in cm, each minus its row's mean, and the episodes in that order."""
     rows: dict[tuple, list[dict]] = {}
-    for ep in episodes:
-        t = ep["task"]
-        rows.setdefault((t["kind"], t["distance"], t["height"], t["obstacle_x"]), []).append(ep)
+    for ep in episodes:  # a row is a task, every field of it, as evaluation.summarize groups
+        rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
     along, across, order = [], [], []
     for eps in rows.values():
         dx = np.array([100 * (e["landing_x"] - e["target_x"]) for e in eps])
@@ -89,13 +90,15 @@ def table_markdown(named: dict[str, Spread]) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m locust_mjx.evaluate.spread",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("reports", nargs="+", type=Path, help="eval.py --json reports")
-    args = parser.parse_args(argv)
+@dataclasses.dataclass
+class SpreadConfig:
+    reports: Annotated[tuple[Path, ...], tyro.conf.Positional]
+    """eval.py --json reports (every episode)"""
+
+
+def run(cfg: SpreadConfig) -> int:
     loaded = {}
-    for path in args.reports:
+    for path in cfg.reports:
         try:
             episodes = json.loads(path.read_text())["episodes"]
             if not episodes or "landing_y" not in episodes[0]:
@@ -109,5 +112,9 @@ def main(argv=None) -> int:
     return 0
 
 
+def main() -> None:
+    sys.exit(run_command(SpreadConfig, run))
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()

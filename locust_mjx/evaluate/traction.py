@@ -2,7 +2,7 @@
 under its feet while it pushes off, replayed in CPU MuJoCo at every physics substep.
 
     python -m locust_mjx.evaluate.traction POLICY [--types over down up] [--distances ...]
-        [--seeds 10] [--first-seed 10000]
+        [--seeds 10] [--first-seed 10000]   (python -m locust_mjx.evaluate.traction --help)
 
 A foot slips where its contact's tangential force would have to exceed friction x its normal
 force. The ratio the policy asks of the ground at nominal physics (friction 0.9) says at which
@@ -14,17 +14,23 @@ the take-off's normal impulse delivered above 0.5.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import sys
+from pathlib import Path
+from typing import Annotated
 
 import jax
 import mujoco
 import numpy as np
+import tyro
 
+from locust_mjx.constants import REPORT_SEEDS
+from locust_mjx.core.cli_help import run_command
 from locust_mjx.env import features as F
 from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.evaluate.evaluation import env_config_of, grid_tasks
+from locust_mjx.evaluate.evaluation import check_seeds, env_config_of, grid_tasks
+from locust_mjx.learn.policy import Policy, PolicyError
+from locust_mjx.robot.model import total_mass
 
 LOADED = 0.05
 """a contact counts for the per-contact peak once its normal force exceeds this share of the
@@ -76,10 +82,12 @@ def takeoff_forces(twin: CpuLocustEnv, act, task, seed: int, weight: float) -> F
     """Replay one deterministic episode and collect the take-off's forces (after the hold, until
     the stage leaves take-off)."""
     out = Forces()
-    pushing = {"on": False}
+
+    def pushing() -> bool:  # the info of the step being taken: it changes after its substeps
+        return bool(twin.info["hold_left"] == 0 and twin.info["stage"] == F.TAKEOFF)
 
     def record(data):
-        if not pushing["on"]:
+        if not pushing():
             return
         n, t, each = ground_forces(twin.model, data, twin.frame)
         out.normal.append(n)
@@ -91,9 +99,9 @@ def takeoff_forces(twin: CpuLocustEnv, act, task, seed: int, weight: float) -> F
     try:
         obs = twin.reset(jax.random.PRNGKey(seed), task.to_task())
         for _ in range(twin.cfg.episode_steps()):
-            pushing["on"] = bool(twin.info["hold_left"] == 0 and twin.info["stage"] == F.TAKEOFF)
+            pushed = pushing()
             obs, _, terminated, truncated, m = twin.step(act(obs))
-            if terminated or truncated or (pushing["on"] and m["stage"] != F.TAKEOFF):
+            if terminated or truncated or (pushed and m["stage"] != F.TAKEOFF):
                 break
     finally:
         twin.on_substep = None
@@ -125,37 +133,42 @@ def table_markdown(rows: list[tuple[str, float, dict]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m locust_mjx.evaluate.traction",
-                                     description=__doc__.split("\n\n")[0])
-    parser.add_argument("policy", help="an exported policy directory")
-    parser.add_argument("--types", nargs="+", default=["over", "down", "up"])
-    parser.add_argument("--distances", nargs="+", type=float, default=[0.4, 0.5, 0.6, 0.7])
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--first-seed", type=int, default=10000)
-    args = parser.parse_args(argv)
-    from locust_mjx.learn.policy import Policy, PolicyError
-    from locust_mjx.robot.model import total_mass
+@dataclasses.dataclass
+class TractionConfig:
+    path: Annotated[Path, tyro.conf.Positional]
+    """a run directory or an exported policy directory"""
+    types: tuple[str, ...] = ("over", "down", "up")
+    """task types"""
+    distances: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7)
+    """target distances, m"""
+    seeds: int = 10
+    """noisy starts per task"""
+    first_seed: int = REPORT_SEEDS.start
+    """seed of the first start (default: the reporting seeds, docs/eval.md)"""
 
+
+def run(cfg: TractionConfig) -> int:
     try:
-        policy = Policy(args.policy)
-        tasks = grid_tasks(args.types, args.distances, [0.06], [0.06])
-        if args.seeds < 1:
-            raise ValueError(f"--seeds {args.seeds}: give at least one")
-    except (PolicyError, OSError, ValueError) as err:
+        check_seeds(cfg.seeds, cfg.first_seed)
+        policy = Policy(cfg.path)
+        tasks = grid_tasks(cfg.types, cfg.distances, (0.06,), (0.06,))
+    except (PolicyError, ValueError) as err:
         print(f"traction: {err}", file=sys.stderr)
         return 2
     twin = CpuLocustEnv(env_config_of(policy))
     weight = total_mass(twin.model) * 9.81
-
     rows = []
     for task in tasks:
         forces = [takeoff_forces(twin, policy, task, s, weight)
-                  for s in range(args.first_seed, args.first_seed + args.seeds)]
+                  for s in range(cfg.first_seed, cfg.first_seed + cfg.seeds)]
         rows.append((task.kind, task.distance, summarize(forces, weight)))
     print(table_markdown(rows))
     return 0
 
 
+def main() -> None:
+    sys.exit(run_command(TractionConfig, run))
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    main()
