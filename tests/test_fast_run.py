@@ -1,5 +1,6 @@
-"""The `fast` preset's from-scratch runs (results/gpu_fast_landing_h100, the preset as it is, and
-results/gpu_fast_h100, before its landing term): eval.py on a fresh clone reproduces episodes of
+"""The `fast` preset's from-scratch runs (results/gpu_fast_landing_h100, the preset as it is,
+results/gpu_fast_h100, before its landing term, and results/gpu_fast_heading_h100, with the
+target in the heading frame): eval.py on a fresh clone reproduces episodes of
 each reported table, each README and docs/training.md show that table and its time-to-target
 curve as the files hold them, and the preset is the recipe the runs used."""
 
@@ -7,16 +8,18 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, run_eval
 
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.env.config import PhysicsRanges
 from locust_mjx.evaluate import analysis
+from locust_mjx.evaluate.metrics import at_target
 from locust_mjx.run import config as run_config
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100")
+RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100", "gpu_fast_heading_h100")
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 
@@ -97,6 +100,51 @@ def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name
     docs = (ROOT / "docs" / "training.md").read_text()
     assert "results/gpu_fast_h100/curve/curve.png" in docs
     assert "H100" in (run / "card.txt").read_text()
+
+
+def test_the_heading_run_is_the_preset_with_the_heading_frame():
+    run = ROOT / "results" / "gpu_fast_heading_h100"
+    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    fast = run_config.PRESETS["fast"][1]
+    assert saved.env.target_frame == "heading" and fast.env.target_frame == "world"
+    heading = dataclasses.replace(fast, env=dataclasses.replace(fast.env, target_frame="heading"))
+    assert dataclasses.replace(saved, run_dir=None) == heading
+    assert "H100" in (run / "card.txt").read_text()
+
+
+def block_numbers(episodes: list[dict], summary: list[dict] | None = None) -> tuple:
+    """(rows at the target, grid mean, landings over 3 cm) of a report's episodes; ``summary``
+    None: each row judged here from its pooled episodes (several blocks of starts)."""
+    if summary is None:
+        rows = {}
+        for e in episodes:
+            rows.setdefault((e["task"]["kind"], e["task"]["distance"]), []).append(e)
+        at = sum(at_target(np.mean([e["error_cm"] for e in eps]) / 100 / dist,
+                           max(e["error_cm"] for e in eps) / 100,
+                           sum(e["flipped"] or e["diverged"] for e in eps),
+                           sum(e["obstacle_hit"] for e in eps))
+                 for (_, dist), eps in rows.items())
+        means = [np.mean([e["error_cm"] for e in eps]) for eps in rows.values()]
+    else:
+        at = sum(analysis.meets_target(r) for r in summary)
+        means = [r["mean_error_cm"] for r in summary]
+    return at, float(np.mean(means)), sum(e["error_cm"] > 3.0 for e in episodes)
+
+
+def test_the_second_block_of_reporting_starts_is_what_docs_report():
+    run = ROOT / "results" / "gpu_fast_landing_h100"
+    first, second = report(run), json.loads((run / "eval" / "report_10030.json").read_text())
+    assert {e["seed"] for e in second["episodes"]} == set(range(10030, 10060))
+    assert second["physics"] == first["physics"] and second["aim"] is None
+    docs = (ROOT / "docs" / "results.md").read_text()
+    for label, rep in (("seeds 10000-10029 (the table above)", first),
+                       ("seeds 10030-10059", second)):
+        at, mean, over = block_numbers(rep["episodes"], rep["summary"])
+        assert f"| {label} | {at} / 12 " in docs and f"| {mean:.2f} cm | {over} / 360 |" in docs
+    pooled = first["episodes"] + second["episodes"]
+    at, mean, over = block_numbers(pooled)
+    assert (f"| both, 60 starts a row | {at} / 12 " in docs
+            and f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%) |" in docs)
 
 
 NOMINAL = ROOT / "results" / "gpu_fast_nominal_h100"
