@@ -37,6 +37,11 @@ def test_eval_writes_json_video_plots_and_csv(smoke_policy, tmp_path):
     report = json.loads((out / "eval.json").read_text())
     assert {r["type"] for r in report["summary"]} == {"over", "up"}
     assert len(report["episodes"]) == 2
+    # the line under the table and its numbers in the JSON, counted from the episodes
+    over = report["landings_over"]
+    missed = sum(e["flipped"] or e["diverged"] or not e["error_cm"] < 3.0 for e in report["episodes"])
+    assert (over["missed"], over["episodes"]) == (missed, 2)
+    assert f"{missed} of 2 landings over 3 cm or flipped" in proc.stdout
     for key in ("error_cm", "error_pct", "flipped", "obstacle_hit", "torso_hit", "leg_hit",
                 "diverged", "touchdown_x", "touchdown_error_cm", "takeoff_s", "flight_s",
                 "peak_height", "energy_j", "energy_per_10cm_j", "success"):

@@ -133,6 +133,32 @@ def test_summary_keeps_tasks_of_other_heights_apart():
     assert high["mean_overshoot_cm"] == pytest.approx(3.0, abs=1e-5)  # both land beyond
 
 
+def test_landings_over_counts_misses_and_flips_with_the_wilson_interval():
+    from locust_mjx.env.tasks import FixedTask
+    from locust_mjx.evaluate.evaluation import Episode, grid_line, landings_over, summarize
+
+    def episode(seed, error_cm, flipped=False):
+        m = metrics_of(final_x=0.5 + error_cm / 100, flip=flipped)
+        return Episode(FixedTask("up", 0.5, 0.06, 0.06, 0.2), seed, m, {}, None)
+
+    # 20 landings: 17 under 3 cm, two over it (3.5 and 3.2 cm), one flip that landed at 1 cm
+    eps = ([episode(s, 1.0) for s in range(17)]
+           + [episode(17, 3.5), episode(18, 1.0, flipped=True), episode(19, 3.2)])
+    over = landings_over(eps)
+    assert (over["missed"], over["episodes"]) == (3, 20) and over["rate"] == pytest.approx(0.15)
+    # Wilson score interval by hand: z = 1.959964, p = 0.15, n = 20
+    z, p, n = 1.959964, 0.15, 20
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert over["rate_low"] == pytest.approx(centre - half, abs=1e-5)
+    assert over["rate_high"] == pytest.approx(centre + half, abs=1e-5)
+    line = grid_line(summarize(eps), over)
+    assert line.startswith("0 of 1 rows at the target; 3 of 20 landings over 3 cm or flipped (15.0%")
+    assert f"95% interval {100 * (centre - half):.1f}-{100 * (centre + half):.1f}%" in line
+    with pytest.raises(ValueError, match="no episodes"):
+        landings_over([])
+
+
 def test_summary_splits_the_miss_along_and_across():
     from locust_mjx.env.tasks import FixedTask
     from locust_mjx.evaluate.evaluation import Episode, summarize

@@ -18,7 +18,15 @@ from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import html_view, plots
 from locust_mjx.evaluate.aim import AIM_NAME, Aim
 from locust_mjx.evaluate.analysis import accuracy_table_markdown
-from locust_mjx.evaluate.evaluation import check_seeds, env_config_of, grid_tasks, run_grid, summarize
+from locust_mjx.evaluate.evaluation import (
+    check_seeds,
+    env_config_of,
+    grid_line,
+    grid_tasks,
+    landings_over,
+    run_grid,
+    summarize,
+)
 from locust_mjx.learn.policy import Policy, PolicyError
 from locust_mjx.robot import render
 
@@ -151,8 +159,9 @@ def run(cfg: EvalConfig) -> int:
     except (PolicyError, ValueError) as err:
         print(f"eval.py: {err}", file=sys.stderr)
         return 2
-    summary = summarize(episodes)
+    summary, over = summarize(episodes), landings_over(episodes)
     print(accuracy_table_markdown(summary))
+    print(grid_line(summary, over))
     write_outputs(cfg, episodes, env_cfg.control_dt)
     if cfg.html is not None and save_html(cfg, episodes, other_episodes) != 0:
         return 2
@@ -166,7 +175,7 @@ def run(cfg: EvalConfig) -> int:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
                                         "physics": dataclasses.asdict(env_cfg.physics),
-                                        "summary": summary,
+                                        "summary": summary, "landings_over": over,
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))
     return 0

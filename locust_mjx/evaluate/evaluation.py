@@ -18,7 +18,8 @@ from locust_mjx.env.config import EnvConfig, PhysicsRanges
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
 from locust_mjx.evaluate.aim import Aim, shift_target
-from locust_mjx.evaluate.metrics import JumpMetrics, jump_metrics
+from locust_mjx.evaluate.analysis import meets_target
+from locust_mjx.evaluate.metrics import TARGET_MAX_ERROR, JumpMetrics, jump_metrics
 
 
 @dataclass
@@ -205,3 +206,29 @@ def summarize(episodes: list[Episode]) -> list[dict]:
                      "torso_hits": _count(eps, "torso_hit"), "leg_hits": _count(eps, "leg_hit"),
                      "diverged": _count(eps, "diverged")})
     return rows
+
+
+def landings_over(episodes: list[Episode], level: float = 0.95) -> dict:
+    """The landings that break the accuracy target's per-landing bound (3 cm, or a flip or a
+    divergence, which are no landing): their count among ``episodes``, the rate and its Wilson
+    interval. A grid's count of rows at the target hangs on a few such rare misses, so that one
+    block of 30 starts finds a different count from the next (docs/results.md); the rate is the
+    measure that does not hang on the block."""
+    missed = sum(bool(e.metrics.flipped or e.metrics.diverged
+                      or not e.metrics.error_cm < 100 * TARGET_MAX_ERROR) for e in episodes)
+    n = len(episodes)
+    if n == 0:
+        raise ValueError("landings_over: no episodes")
+    ci = stats.binomtest(missed, n).proportion_ci(confidence_level=level, method="wilson")
+    return {"missed": missed, "episodes": n, "rate": missed / n, "rate_low": float(ci.low),
+            "rate_high": float(ci.high), "level": level}
+
+
+def grid_line(summary: list[dict], over: dict) -> str:
+    """One line under eval.py's table: the rows at the target and the landings over 3 cm."""
+    at = sum(meets_target(r) for r in summary)
+    return (f"{at} of {len(summary)} rows at the target; {over['missed']} of {over['episodes']} "
+            f"landings over {100 * TARGET_MAX_ERROR:.0f} cm or flipped ({100 * over['rate']:.1f}%, "
+            f"{100 * over['level']:.0f}% interval {100 * over['rate_low']:.1f}-"
+            f"{100 * over['rate_high']:.1f}%)")
+
