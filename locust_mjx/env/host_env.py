@@ -150,6 +150,14 @@ class HostBatchEnv:
             self.physics.set_episode(i, state.info["box_half"][i], draw)
         return state
 
+    def stored_action(self, state: HostState, action):
+        """The action the replay stores for ``action`` taken in ``state``
+        (:func:`episode.stored_action`, as ``LocustEnv.stored_action``)."""
+        ph = self.physics
+        return episode.stored_action(np.asarray(action), ph.qpos(state.physics),
+                                     ph.qvel(state.physics), state.info["hold_left"], self.frame,
+                                     np).astype(np.float32)
+
     # --- a control step ----------------------------------------------------------------------
     def advance(self, state: HostState, action) -> HostState:
         """One control step of every env (no time limit, no reset: ``LocustEnv.batch_step``)."""

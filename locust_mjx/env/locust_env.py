@@ -159,6 +159,12 @@ class LocustEnv(Env):
         return State(data=fields, obs=obs, reward=zero, done=zero,
                      metrics={**metrics, "nonfinite": zero}, info=info)
 
+    def stored_action(self, state: State, action):
+        """The action the replay stores for ``action`` taken in ``state``, a batch (the
+        training wrappers' state) or one env (:func:`episode.stored_action`)."""
+        return episode.stored_action(action, state.data.qpos, state.data.qvel,
+                                     state.info["hold_left"], self.frame, jnp)
+
     def _applied_action(self, state: State, action):
         return episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
                                       self.frame, jnp)

@@ -76,9 +76,11 @@ class HostTrainer(LoopBase):
     def _collect(self, carry: Carry, uniform: bool, learn: bool):
         state: HostState = carry.env_state
         key, action = self._act(carry.agent, carry.key, state.obs, uniform=uniform)
+        # read before the step: the step may reuse the state's arrays
+        stored = self.env.stored_action(state, action) if self.loop.store_held_action else action
         nstate = self.env.step(state, np.asarray(action))
         trunc = nstate.truncation
-        tr = Transition(obs=state.obs, action=action, reward=nstate.reward.astype(np.float32),
+        tr = Transition(obs=state.obs, action=stored, reward=nstate.reward.astype(np.float32),
                         next_obs=nstate.last_obs, terminated=nstate.done * (1.0 - trunc),
                         truncated=trunc)
         learner = carry.replace(env_state=None, key=key)

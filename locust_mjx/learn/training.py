@@ -46,6 +46,12 @@ class LoopConfig:
     in the training carry (:class:`replay.NStepWindow`), so a row is written n - 1 steps after
     its first step. 1: one-step transitions, as before n-step existed"""
 
+    store_held_action: bool = False
+    """on a step of the start's hold (``EnvConfig.hold_steps``), where the hold PD drove the
+    motors, store the hold's action in the replay instead of the policy's, which had no effect
+    (off: the policy's, so that every replay row pairs an observation with what the policy
+    chose); needs an env with a start hold"""
+
     def __post_init__(self):
         for name in ("num_envs", "steps_per_epoch", "updates_per_step", "replay_capacity",
                      "n_step"):
@@ -113,6 +119,9 @@ class Trainer(LoopBase):
                  devices: Sequence | None = None, settings: str = "sac"):
         """``settings``: the TrainConfig field of the agent's settings, which errors name."""
         self.env = wrap_for_training(env, episode_length)
+        if loop.store_held_action and not hasattr(env, "stored_action"):
+            raise ValueError("LoopConfig.store_held_action needs an env with a start hold (the "
+                             f"locust env); {type(env).__name__} has none")
         self.agent, self.loop, self.settings = agent, loop, settings
         self.n_devices = 1 if devices is None else len(devices)
         if self.n_devices == 1:
@@ -175,9 +184,10 @@ class Trainer(LoopBase):
             action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
         else:
             action = self.agent.act(carry.agent, state.obs, k_act)
+        stored = self.env.stored_action(state, action) if self.loop.store_held_action else action
         nstate = self.env.step(state, action)
         trunc = nstate.info["truncation"]
-        tr = Transition(obs=state.obs, action=action, reward=nstate.reward,
+        tr = Transition(obs=state.obs, action=stored, reward=nstate.reward,
                         next_obs=nstate.info["last_obs"], terminated=nstate.done * (1.0 - trunc),
                         truncated=trunc)
         agent = carry.agent
