@@ -77,6 +77,15 @@ def test_landing_precision_pays_every_landing_step_only():
     assert terms(s, F.LANDING)["reward/landing"] == 0.0  # off by default
 
 
+def test_traction_penalises_the_push_excess_at_take_off_only():
+    cfg = EnvConfig(weights=RewardWeights(traction=3.0))
+    s = snap().replace(push_excess=np.float32(0.4))
+    assert terms(s, F.TAKEOFF, cfg=cfg)["reward/traction"] == pytest.approx(-1.2)
+    assert terms(s, F.SOARING, cfg=cfg)["reward/traction"] == 0.0
+    assert terms(s, F.LANDING, cfg=cfg)["reward/traction"] == 0.0
+    assert terms(s, F.TAKEOFF)["reward/traction"] == 0.0  # off by default
+
+
 def test_walking_terms():
     cfg = EnvConfig(weights=RewardWeights(energy=0.5, flight=1.0, progress=20.0))
     t = terms(snap(pos=(0.1, 0, 0.065), feet=0.0), F.TAKEOFF, cfg=cfg, energy=0.2, prev_dist=0.45)

@@ -33,6 +33,11 @@ class RewardWeights:
     landing: float = 0.0
     """landing, per step: exp(-landing error / ``settle_scale``), the settle bonus's 3 cm scale
     on every step after touch-down rather than once on coming to rest"""
+    traction: float = 0.0
+    """take-off, per step: penalty on the feet's net horizontal ground force beyond
+    ``traction_mu`` times their vertical force, in body weights, the mean over the step's
+    physics substeps: a push that a floor of that friction could not hold (MJX's 'jax' back
+    end and the CPU twin; docs/robustness.md)"""
     flip: float = 20.0
     """terminal: penalty on flipping over"""
     hit: float = 1.0
@@ -167,6 +172,9 @@ class EnvConfig:
     """rad/s that count as 'full rate' for the forelimbs in the cooperation term"""
     hind_rate_scale: float = 20.0
     """rad/s that count as 'full rate' for the femur in the cooperation term"""
+    traction_mu: float = 0.5
+    """the friction coefficient whose cone the traction term asks the take-off's push to stay
+    inside (the low end of the training presets' friction range)"""
     flip_up_z: float = 0.2
     """terminate when the torso's up vector has a z component below this"""
     settle_speed: float = 0.05
@@ -214,13 +222,17 @@ class EnvConfig:
             raise ValueError("EnvConfig.physics: randomised physics runs on impl='jax' only "
                              "(Warp's batched model does not take per-env masses and gears "
                              "here yet); pass --env.impl jax, or fixed nominal physics")
+        if self.weights.traction != 0 and self.impl != "jax":
+            raise ValueError(f"RewardWeights.traction reads the feet's contact forces at every "
+                             f"physics substep, which impl={self.impl!r} does not yet: pass "
+                             "--env.impl jax, or --env.weights.traction 0")
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"EnvConfig.{f.name} = {value} is not finite")
         for name in ("control_dt", "episode_seconds", "track_scale", "settle_scale",
                      "fore_rate_scale", "hind_rate_scale", "settle_speed", "walk_speed",
-                     "height_scale"):
+                     "height_scale", "traction_mu"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"EnvConfig.{name} = {getattr(self, name)} must be positive")
         if not 0 <= self.min_swing_s < self.full_swing_s:

@@ -16,7 +16,7 @@ from locust_mjx import constants as C
 from locust_mjx.env import episode, physics, scene
 from locust_mjx.env import features as F
 from locust_mjx.env.config import EnvConfig
-from locust_mjx.env.locust_env import substeps
+from locust_mjx.env.locust_env import robot_weight, substeps
 
 
 def _to_numpy(tree):
@@ -43,6 +43,17 @@ class CpuLocustEnv:
         # called with the MjData after every physics substep when set: for measurements that
         # need the substeps (locust_mjx.evaluate.traction's contact forces)
         self.on_substep = None
+        self._weight = robot_weight(self.model)
+
+    def _push_excess(self) -> float:
+        """:func:`features.push_excess` of the substep just taken (MuJoCo's contact arrays)."""
+        d = self.data
+        c = d.contact
+        if d.ncon == 0:
+            return 0.0
+        force = F.feet_ground_force(c.geom, c.dist, c.frame.reshape(-1, 3, 3), d.efc_force,
+                                    c.efc_address, c.friction, c.dim, self.frame, np)
+        return float(F.push_excess(force, self.cfg.traction_mu, self._weight, np))
 
     def _initial(self, key):
         return episode.sampled_start(key, self.cfg, self.frame, self._home_qpos, self.model.nv)
@@ -65,10 +76,10 @@ class CpuLocustEnv:
         snap = F.resting_snapshot(self.data.qpos.copy(), self.data.qvel.copy(), self.frame, np)
         return episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)
 
-    def _snapshot(self, hit) -> F.Snapshot:
+    def _snapshot(self, hit, push=None) -> F.Snapshot:
         d = self.data
         touch = F.touching(d.contact.geom.copy(), d.contact.dist.copy(), self.frame, np)
-        return F.snapshot_touching(d.qpos.copy(), d.qvel.copy(), touch, hit, self.frame)
+        return F.snapshot_touching(d.qpos.copy(), d.qvel.copy(), touch, hit, self.frame, push)
 
     def _hits(self, top_ok):
         c = self.data.contact
@@ -82,7 +93,8 @@ class CpuLocustEnv:
         self.info = episode.remember_action(self.info, policy_action, np)
         self.applied = action  # what the motors get this step (kept: a divergence zeroes ctrl)
         self.data.ctrl[:] = action
-        energy, hit = 0.0, np.zeros(2, np.float32)
+        energy, hit, push = 0.0, np.zeros(2, np.float32), 0.0
+        reads_push = self.cfg.weights.traction != 0
         top_ok = episode.platform_top_allowed(self.info["task"].kind)
         good = (self.data.qpos.copy(), self.data.qvel.copy(), self.data.time)
         for _ in range(self.n_substeps):  # hits after every substep, as the MJX env reads them
@@ -90,6 +102,8 @@ class CpuLocustEnv:
             energy += F.actuator_power(self.data.qvel, self.data.actuator_force, self.frame,
                                        np).sum() * self.frame.timestep
             hit = np.maximum(hit, self._hits(top_ok))
+            if reads_push:
+                push += self._push_excess() / self.n_substeps
             if self.on_substep is not None:
                 self.on_substep(self.data)
         finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
@@ -97,7 +111,7 @@ class CpuLocustEnv:
         if not finite:  # MuJoCo may have reset itself: put back the last good state
             self.data.qpos[:], self.data.qvel[:], self.data.time = good
             mujoco.mj_forward(self.model, self.data)
-        snap = self._snapshot(hit)
+        snap = self._snapshot(hit, np.float32(push))
         reward, terminated, metrics, self.info = episode.transition(
             snap, self.info, action, np.float32(energy), self.frame, self.cfg, np)
         obs = episode.observe(snap, self.info, self.frame, np, self.cfg.target_frame)

@@ -71,6 +71,7 @@ class Snapshot:
     torso_obstacle: Any  # () 1.0 where the torso touches the obstacle (any face)
     torso_hit: Any  # () 1.0 where the torso hit the obstacle in the step (:func:`contact_hits`)
     leg_hit: Any  # () 1.0 where a link (not a foot) hit it in the step
+    push_excess: Any = 0.0  # () the step's push beyond a friction cone (:func:`push_excess`)
 
 
 def touch_pairs(frame: Frame) -> list[tuple[int, tuple[int, ...]]]:
@@ -124,15 +125,17 @@ def hits(geom, dist, normal_z, top_allowed, frame: Frame, xp):
                   axis=-2).astype(xp.float32)
 
 
-def snapshot_touching(qpos, qvel, touch, hit, frame: Frame) -> Snapshot:
+def snapshot_touching(qpos, qvel, touch, hit, frame: Frame, push=None) -> Snapshot:
     """The snapshot from the state, the flags of :func:`touching` (at the step's end) and those
-    of :func:`hits` (the largest over the step's physics substeps, so a graze is not missed)."""
+    of :func:`hits` (the largest over the step's physics substeps, so a graze is not missed);
+    ``push`` the step's mean :func:`push_excess` (None: 0, where the reward does not read it)."""
     n_feet = len(frame.foot_geoms)
     return Snapshot(
         pos=qpos[..., 0:3], quat=qpos[..., 3:7], lin_vel=qvel[..., 0:3], ang_vel=qvel[..., 3:6],
         q=qpos[..., frame.act_qadr], qd=qvel[..., frame.act_dadr], feet=touch[..., :n_feet],
         torso_ground=touch[..., n_feet], torso_obstacle=touch[..., n_feet + 1],
-        torso_hit=hit[..., 0], leg_hit=hit[..., 1])
+        torso_hit=hit[..., 0], leg_hit=hit[..., 1],
+        push_excess=hit[..., 0] * 0 if push is None else push)
 
 
 def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:
@@ -144,7 +147,8 @@ def resting_snapshot(qpos, qvel, frame: Frame, xp) -> Snapshot:
                     ang_vel=qvel[..., 3:6], q=qpos[..., frame.act_qadr],
                     qd=qvel[..., frame.act_dadr],
                     feet=xp.ones((*batch, len(frame.foot_geoms)), xp.float32),
-                    torso_ground=zero, torso_obstacle=zero, torso_hit=zero, leg_hit=zero)
+                    torso_ground=zero, torso_obstacle=zero, torso_hit=zero, leg_hit=zero,
+                    push_excess=zero)
 
 
 def up_z(quat, xp):
@@ -234,3 +238,30 @@ def observation(snap: Snapshot, frame: Frame, kind, start_pos, target_pos, box_p
     }
     return xp.concatenate([xp.asarray(parts[name], dtype=xp.float32).reshape((*batch, size))
                            * scale for name, size, scale in OBS_SLOTS], axis=-1)
+
+
+def feet_ground_force(geom, dist, frame_rows, efc_force, efc_address, friction, dim,
+                      frame: Frame, xp):
+    """The net force of the floor and the obstacle on the feet, world frame, N, from one env's
+    contacts (the last axis of ``dist``; pyramidal friction cones of dimension 3, as the model
+    has): each contact's pyramid forces decoded into its frame as ``mj_contactForce`` does, turned
+    into the world frame, signed as the force on the foot (a contact's force acts on its second
+    geom, along its normal from the first geom to the second)."""
+    rows = xp.clip(efc_address[..., None] + xp.arange(4), 0, max(efc_force.shape[-1] - 1, 0))
+    pyr = efc_force[..., rows]  # (..., contacts, 4); only the dimension-3 contacts' are used
+    local = xp.stack([pyr.sum(-1), (pyr[..., 0] - pyr[..., 1]) * friction[..., 0],
+                      (pyr[..., 2] - pyr[..., 3]) * friction[..., 1]], axis=-1)
+    world = xp.einsum("...ci,...cij->...cj", local, frame_rows)  # rows: normal, tangents
+    foot = (xp.any(pair_hits(geom, dist, frame, xp)[..., :len(frame.foot_geoms)], axis=-1)
+            & (dim == 3) & (efc_address >= 0))
+    sign = xp.where(xp.isin(geom[..., 1], frame.foot_geoms), 1.0, -1.0)
+    return xp.sum(world * (foot * sign)[..., None], axis=-2)
+
+
+def push_excess(force, mu, weight, xp):
+    """How far the feet's net ground force ``force`` (..., 3) leaves the cone of friction ``mu``:
+    its horizontal part beyond ``mu`` times its vertical part, in units of the robot's
+    ``weight`` (N); 0 for a push that a floor of friction ``mu`` could hold without sliding."""
+    horizontal = xp.sqrt(force[..., 0] ** 2 + force[..., 1] ** 2)
+    return xp.maximum(horizontal - mu * xp.maximum(force[..., 2], 0.0), 0.0) / weight
+

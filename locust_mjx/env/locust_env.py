@@ -27,6 +27,7 @@ from locust_mjx.env import batch as B
 from locust_mjx.env import episode, physics, scene
 from locust_mjx.env import features as F
 from locust_mjx.env.config import AUTO_IMPL, CPU_IMPL, EnvConfig
+from locust_mjx.robot.model import total_mass
 
 
 @struct.dataclass
@@ -37,6 +38,11 @@ class State:
     done: jax.Array
     metrics: dict[str, jax.Array]
     info: dict[str, Any]
+
+
+def robot_weight(model: mujoco.MjModel) -> float:
+    """The robot's weight as compiled, N: the traction term's unit of force."""
+    return total_mass(model) * float(-model.opt.gravity[2])
 
 
 def substeps(cfg: EnvConfig, model: mujoco.MjModel) -> int:
@@ -65,6 +71,7 @@ class LocustEnv(Env):
         self._nominal = physics.Nominal.of(self.mj_model)
         self._mocap = scene.mocap_ids(self.mj_model)
         self._home_qpos = scene.home_qpos(self.mj_model)
+        self._weight = robot_weight(self.mj_model)
         scene.check_box_fits(scene.layout(scene.UP, 1.0, self.cfg.tasks.height[1], 0.0, 0.0).box_half,
                              scene.max_box_half(self.mj_model))
 
@@ -189,24 +196,36 @@ class LocustEnv(Env):
             data = mjx.step(model, data)
             c = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
             return data, (self._power(data.qvel, data.actuator_force),
-                          F.hits(c.geom, c.dist, c.frame[:, 0, 2], top_ok, self.frame, jnp))
+                          F.hits(c.geom, c.dist, c.frame[:, 0, 2], top_ok, self.frame, jnp),
+                          self._push_excess(data))
 
         # hits are read after every physics substep, so that a graze between two control steps
         # counts; the feet and stage only need the step's end
-        data, (energy, hit) = jax.lax.scan(substep, state.data.replace(ctrl=action), None,
-                                           length=self.n_substeps)
+        data, (energy, hit, push) = jax.lax.scan(substep, state.data.replace(ctrl=action), None,
+                                                 length=self.n_substeps)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         # a diverged state is replaced by the last good one, so nothing non-finite leaves here
         data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, state.data)
         contact = data._impl.contact  # noqa: SLF001  (MJX 3.x keeps the contact arrays on the impl)
         touch = F.touching(contact.geom, contact.dist, self.frame, jnp)
         return self._finish(state, data.qpos, data.qvel, touch, jnp.max(hit, axis=0), action,
-                            jnp.sum(energy), finite).replace(data=data)
+                            jnp.sum(energy), finite, jnp.mean(push)).replace(data=data)
 
-    def _finish(self, state: State, qpos, qvel, touch, hit, action, energy, finite) -> State:
+    def _push_excess(self, data):
+        """:func:`features.push_excess` of the substep just taken; 0 where the reward does not
+        read it (the term's weight 0), so that other configs compile no contact forces."""
+        if self.cfg.weights.traction == 0:
+            return jnp.float32(0)
+        c = data._impl.contact  # noqa: SLF001
+        force = F.feet_ground_force(c.geom, c.dist, c.frame, data._impl.efc_force,  # noqa: SLF001
+                                    c.efc_address, c.friction, c.dim, self.frame, jnp)
+        return F.push_excess(force, self.cfg.traction_mu, self._weight, jnp)
+
+    def _finish(self, state: State, qpos, qvel, touch, hit, action, energy, finite,
+                push=None) -> State:
         """Stage, reward, termination, observation and metrics once the physics has stepped
         (``state.data`` is left for the caller to replace)."""
-        snap = F.snapshot_touching(qpos, qvel, touch, hit, self.frame)
+        snap = F.snapshot_touching(qpos, qvel, touch, hit, self.frame, push)
         reward, terminated, metrics, info = episode.transition(snap, state.info, action, energy,
                                                                self.frame, self.cfg, jnp)
         obs = episode.observe(snap, info, self.frame, jnp, self.cfg.target_frame)

@@ -122,6 +122,7 @@ def weighted_terms(snap: Snapshot, stage, frame: Frame, cfg: EnvConfig, *, targe
         "recontract": (w.recontract, recontract(snap, frame, xp) * (in_air_or_after & high)),
         "settle": (w.settle, precision * settled),
         "landing": (w.landing, precision * (stage == LANDING)),
+        "traction": (w.traction, -snap.push_excess * (stage == TAKEOFF)),
         "flip": (w.flip, flip(flipped, xp)),
         "hit": (w.hit, hit(snap, xp)),
         "energy": (w.energy, energy(step_energy, xp)),
