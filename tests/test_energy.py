@@ -157,3 +157,20 @@ def test_a_real_run_through_the_command(tmp_path):
     # the shipped walker tumbles: the command must say so rather than report a saving
     assert not any(s["meaningful"] for s in data["savings"])
     assert "did not walk" in out_md.read_text() and "did not walk" in proc.stdout
+
+
+def test_the_comparison_plot_shows_each_row_and_hatches_what_is_not_meaningful():
+    from locust_mjx.evaluate import analysis  # noqa: PLC0415
+
+    def row(policy, d, e, h, flips=0, cover=1.0):
+        return {"policy": policy, "task": "flat", "distance_m": d, "episodes": 10, "reached": 5,
+                "flips": flips, "diverged": 0, "min_cover": cover,
+                "energy_per_nominal_10cm_j": e, "energy_per_nominal_10cm_ci95_j": h}
+
+    report = {"min_cover": 0.9, "rows": [row("jump", 0.5, 1.5, 0.1), row("jump", 0.7, 1.2, 0.1),
+                                         row("walk", 0.5, 4.0, 0.2, cover=0.85),
+                                         row("walk", 0.7, 3.0, 0.2, flips=1)]}
+    fig = analysis.plot_energy_comparison(report)
+    bars = sorted(fig.axes[0].patches, key=lambda b: b.get_x())
+    assert [round(b.get_height(), 6) for b in bars] == [1.5, 4.0, 1.2, 3.0]
+    assert [bool(b.get_hatch()) for b in bars] == [False, True, False, True]

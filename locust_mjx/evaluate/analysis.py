@@ -147,6 +147,36 @@ def plot_energy(rows: list[dict]):
     return fig
 
 
+def plot_energy_comparison(report: dict):
+    """The energy per 10 cm of the nominal distance of each row of a ``python -m
+    locust_mjx.evaluate.energy --json`` report, with its 95% interval, grouped by distance. A
+    row that makes its savings not meaningful (an episode flipped, diverged or covered under the
+    report's ``min_cover`` of the distance) is hatched."""
+    rows = report["rows"]
+    distances = sorted({r["distance_m"] for r in rows})
+    series = list(dict.fromkeys((r["policy"], r["task"]) for r in rows))
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(distances) * len(series) / 2), 3.5))
+    width = 0.8 / len(series)
+    for k, (policy, task) in enumerate(series):
+        for j, d in enumerate(distances):
+            row = next((r for r in rows if (r["policy"], r["task"], r["distance_m"])
+                        == (policy, task, d)), None)
+            if row is None:
+                continue
+            short = (row["flips"] or row["diverged"]
+                     or row["min_cover"] < report["min_cover"])
+            ax.bar(j + (k - (len(series) - 1) / 2) * width, row["energy_per_nominal_10cm_j"],
+                   width, yerr=row["energy_per_nominal_10cm_ci95_j"], capsize=3,
+                   color=f"C{k}", hatch="//" if short else None,
+                   label=f"{policy} ({task})" if j == 0 else None)
+    ax.set_xticks(range(len(distances)), [f"{100 * d:.0f} cm" for d in distances])
+    ax.set(ylabel="energy per 10 cm of distance (J)",
+           title=f"hatched: an episode flipped or covered < {100 * report['min_cover']:.0f}%")
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
 def meets_target(row: dict) -> bool:
     """A summary row (evaluation.summarize) at the accuracy target (metrics.at_target)."""
     # a diverged episode is no landing: it fails its row as a flip does
