@@ -34,3 +34,18 @@ def test_a_run_without_snapshots_is_named(tmp_path):
     proc = curve(tmp_path, "--out", tmp_path / "c")
     assert proc.returncode == 2 and "--snapshot-every-s" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_several_runs_curves_share_one_figure(tmp_path):
+    from locust_mjx.evaluate import analysis  # noqa: PLC0415
+
+    for name, errs in (("a", [10.0, 2.0]), ("b", [8.0, 1.0])):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"points": [
+            {"wall_s": 60.0 * (i + 1), "env_steps": 1e6 * (i + 1), "rows_at_target": i,
+             "mean_error_cm": e} for i, e in enumerate(errs)]}))
+    fig = analysis.plot_curves({n: tmp_path / f"{n}.json" for n in ("a", "b")})
+    rows_wall, rows_steps, err_wall, err_steps = fig.axes  # row by row
+    assert [list(line.get_xdata()) for line in err_wall.lines] == [[1.0, 2.0], [1.0, 2.0]]
+    assert [list(line.get_ydata()) for line in err_steps.lines] == [[10.0, 2.0], [8.0, 1.0]]
+    assert [list(line.get_ydata()) for line in rows_wall.lines] == [[0, 1], [0, 1]]
+    assert [line.get_label() for line in rows_steps.lines] == ["a", "b"]

@@ -22,15 +22,38 @@ def load_metrics(run_dir) -> dict[str, np.ndarray]:
 
 def plot_learning_curves(runs: dict[str, str | Path], keys=("episode/return", "episode/distance"),
                          x: str = "env_steps"):
-    """One panel per metric, one line per run (label -> run directory)."""
+    """One panel per metric, one line per run (label -> run directory); a run that did not log a
+    metric (a smoke run's evaluations, say) has no line in its panel."""
     fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 3.5), squeeze=False)
     for label, run_dir in runs.items():
         m = load_metrics(run_dir)
         for ax, key in zip(axes[0], keys, strict=True):
-            ok = np.isfinite(m.get(key, np.array([])))
+            if key not in m:
+                continue
+            ok = np.isfinite(m[key])
             ax.plot(m[x][ok], m[key][ok], label=label)
             ax.set(xlabel=x, ylabel=key)
     axes[0, 0].legend()
+    fig.tight_layout()
+    return fig
+
+
+def plot_curves(curves: dict[str, str | Path]):
+    """Several runs' time-to-target curves (label -> the ``curve.json`` of ``python -m
+    locust_mjx.run.curve``, each snapshot replayed in CPU MuJoCo): the grid's mean landing error
+    and its rows at the target against wall clock and against env steps, one line per run."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharey="row")
+    for label, path in curves.items():
+        points = json.loads(Path(path).read_text())["points"]
+        for col, (key, scale) in enumerate((("wall_s", 60.0), ("env_steps", 1e6))):
+            x = [p[key] / scale for p in points]
+            axes[0, col].plot(x, [p["rows_at_target"] for p in points], marker="o", label=label)
+            axes[1, col].plot(x, [p["mean_error_cm"] for p in points], marker="o", label=label)
+    for col, label in enumerate(("wall clock (min)", "env steps (M)")):
+        axes[1, col].set(xlabel=label, yscale="log")
+    axes[0, 0].set(ylabel="rows at the target")
+    axes[1, 0].set(ylabel="mean landing error (cm)")
+    axes[0, 0].legend(fontsize="small")
     fig.tight_layout()
     return fig
 
