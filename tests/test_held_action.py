@@ -38,7 +38,7 @@ def test_stored_action_is_the_hold_pd_on_held_steps_only():
     rng = np.random.default_rng(0)
     qpos, qvel = rng.normal(0, 0.1, (2, model.nq)), rng.normal(0, 1.0, (2, model.nv))
     action = rng.uniform(-1, 1, (2, 9))
-    out = episode.stored_action(action, qpos, qvel, np.array([2, 0]), frame, np)
+    out = episode.hold_override(action, qpos, qvel, np.array([2, 0]), frame, np)
     want = np.clip(scripted.HOLD_KP * (frame.q_home - qpos[0, frame.act_qadr])
                    - scripted.HOLD_KD * qvel[0, frame.act_dadr], -1, 1)
     np.testing.assert_allclose(out[0], want)

@@ -113,8 +113,12 @@ def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str 
                          target_frame)
 
 
-def _held(action, qpos, qvel, hold_left, frame: F.Frame, xp):
-    """``action``, or the hold PD's action on a step of the start's hold."""
+def hold_override(action, qpos, qvel, hold_left, frame: F.Frame, xp):
+    """``action``, or the hold PD's action on a step of the start's hold (``hold_left`` > 0),
+    per env or a batch along the leading axes. What the motors get while a hold lasts
+    (:func:`applied_action`), and what a replay row holds for such a step with
+    ``LoopConfig.store_held_action``: the policy's action had no effect there, so the critic
+    learns the value of what was done."""
     hold = scripted.hold_action(qpos[..., frame.act_qadr], qvel[..., frame.act_dadr],
                                 frame.q_home, xp)
     return xp.where(xp.asarray(hold_left)[..., None] > 0, hold, action)
@@ -124,15 +128,7 @@ def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
     """The policy's (clipped) action as the episode's latency delays it, or the hold PD's while
     the episode's hold lasts."""
     action = physics.delayed(xp.clip(action, -1.0, 1.0), info, xp)
-    return _held(action, qpos, qvel, info["hold_left"], frame, xp)
-
-
-def stored_action(action, qpos, qvel, hold_left, frame: F.Frame, xp):
-    """The action a replay row of this step holds with ``LoopConfig.store_held_action``: the
-    policy's as it chose it, except on a step of the start's hold, where the hold PD drove the
-    motors and the policy's action had no effect: the hold's action then, so that the critic
-    learns the value of what was done. Per env, or a batch along the leading axes."""
-    return _held(action, qpos, qvel, hold_left, frame, xp)
+    return hold_override(action, qpos, qvel, info["hold_left"], frame, xp)
 
 
 def remember_action(info: dict, action, xp) -> dict:

@@ -264,4 +264,3 @@ def push_excess(force, mu, weight, xp):
     ``weight`` (N); 0 for a push that a floor of friction ``mu`` could hold without sliding."""
     horizontal = xp.sqrt(force[..., 0] ** 2 + force[..., 1] ** 2)
     return xp.maximum(horizontal - mu * xp.maximum(force[..., 2], 0.0), 0.0) / weight
-

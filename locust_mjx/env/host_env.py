@@ -152,9 +152,9 @@ class HostBatchEnv:
 
     def stored_action(self, state: HostState, action):
         """The action the replay stores for ``action`` taken in ``state``
-        (:func:`episode.stored_action`, as ``LocustEnv.stored_action``)."""
+        (:func:`episode.hold_override`, as ``LocustEnv.stored_action``)."""
         ph = self.physics
-        return episode.stored_action(np.asarray(action), ph.qpos(state.physics),
+        return episode.hold_override(np.asarray(action), ph.qpos(state.physics),
                                      ph.qvel(state.physics), state.info["hold_left"], self.frame,
                                      np).astype(np.float32)
 

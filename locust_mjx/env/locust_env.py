@@ -168,8 +168,9 @@ class LocustEnv(Env):
 
     def stored_action(self, state: State, action):
         """The action the replay stores for ``action`` taken in ``state``, a batch (the
-        training wrappers' state) or one env (:func:`episode.stored_action`)."""
-        return episode.stored_action(action, state.data.qpos, state.data.qvel,
+        training wrappers' state) or one env: the policy's, or the hold's on a held step
+        (:func:`episode.hold_override`)."""
+        return episode.hold_override(action, state.data.qpos, state.data.qvel,
                                      state.info["hold_left"], self.frame, jnp)
 
     def _applied_action(self, state: State, action):

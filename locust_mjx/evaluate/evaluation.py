@@ -231,4 +231,3 @@ def grid_line(summary: list[dict], over: dict) -> str:
             f"landings over {100 * TARGET_MAX_ERROR:.0f} cm or flipped ({100 * over['rate']:.1f}%, "
             f"{100 * over['level']:.0f}% interval {100 * over['rate_low']:.1f}-"
             f"{100 * over['rate_high']:.1f}%)")
-
