@@ -50,7 +50,8 @@ class LoopConfig:
     """on a step of the start's hold (``EnvConfig.hold_steps``), where the hold PD drove the
     motors, store the hold's action in the replay instead of the policy's, which had no effect
     (off: the policy's, so that every replay row pairs an observation with what the policy
-    chose); needs an env with a start hold"""
+    chose); needs an env with a start hold. Measured with the ``fast`` recipe it diverges
+    (results/gpu_fast_held_h200): Q is then unanchored at the policy's actions in held states"""
 
     def __post_init__(self):
         for name in ("num_envs", "steps_per_epoch", "updates_per_step", "replay_capacity",
