@@ -238,3 +238,30 @@ def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
     assert code == 2
 
 
+
+
+def test_a_policy_trained_with_other_start_noise_is_replayed_from_the_reporting_noise(tmp_path):
+    """The starts are the evaluation's, not the training's: the same policy with a wider yaw
+    noise written into its env config lands where it does with the default noise, and the JSON
+    records the noise of the starts (InitNoise's defaults)."""
+    import dataclasses
+    import shutil
+
+    from locust_mjx.env.config import InitNoise
+    from locust_mjx.evaluate.cli import EvalConfig, run
+
+    src = ROOT / "results" / "gpu_all_150m" / "policy"
+    wide = shutil.copytree(src, tmp_path / "wide")
+    meta = json.loads((wide / "policy.json").read_text())
+    assert meta["env"]["noise"] == dataclasses.asdict(InitNoise())
+    meta["env"]["noise"] = {**meta["env"]["noise"], "yaw": 0.3, "position": 0.05}
+    (wide / "policy.json").write_text(json.dumps(meta))
+    grid = {"types": ("over",), "distances": (0.5,), "seeds": 2}
+    reports = []
+    for path in (src, wide):
+        out = tmp_path / f"{path.name}.json"
+        assert run(EvalConfig(path, **grid, json=out)) == 0
+        reports.append(json.loads(out.read_text()))
+    assert reports[1]["noise"] == dataclasses.asdict(InitNoise())
+    assert [e["error_cm"] for e in reports[1]["episodes"]] == [
+        e["error_cm"] for e in reports[0]["episodes"]]

@@ -175,6 +175,7 @@ def run(cfg: EvalConfig) -> int:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
                                         "physics": dataclasses.asdict(env_cfg.physics),
+                                        "noise": dataclasses.asdict(env_cfg.noise),
                                         "summary": summary, "landings_over": over,
                                         "aim": aim.to_json() if aim is not None else None,
                                         "episodes": [e.to_dict() for e in episodes]}, indent=2))

@@ -14,7 +14,7 @@ from locust_mjx import constants as C
 from locust_mjx.core.serialize import from_json
 from locust_mjx.env import features as F
 from locust_mjx.env import scene
-from locust_mjx.env.config import EnvConfig, PhysicsRanges
+from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
 from locust_mjx.evaluate.aim import Aim, shift_target
@@ -40,9 +40,11 @@ class Episode:
 
 def env_config_of(policy, physics: PhysicsRanges | None = None) -> EnvConfig:
     """The env config a policy was trained with, at the given fixed ``physics`` (default: the
-    model as compiled): a policy trained with randomised physics is measured on a known one."""
+    model as compiled) and from the reporting starts' noise (``InitNoise``'s defaults): a policy
+    trained with randomised physics, or with wider or narrower start noise, is measured on the
+    same known conditions as any other."""
     cfg = from_json(EnvConfig, policy.env_config)
-    return dataclasses.replace(cfg, physics=physics or PhysicsRanges())
+    return dataclasses.replace(cfg, physics=physics or PhysicsRanges(), noise=InitNoise())
 
 
 def check_mode(policy, path, mode: str, option: str = "") -> None:
