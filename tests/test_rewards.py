@@ -115,3 +115,26 @@ def test_stage_detection_rules():
     assert F.next_stage(F.SOARING, lifted, 0.0, f, np) == F.SOARING
     assert F.next_stage(F.SOARING, snap(pos=(0.4, 0, 0.1)), 0.0, f, np) == F.LANDING
     assert F.next_stage(F.LANDING, lifted, 0.0, f, np) == F.LANDING  # never goes back
+
+
+def test_bearing_penalises_the_sideways_miss_of_the_flight_line_in_the_air_only():
+    """Against plane geometry: where the torso's horizontal flight line crosses the line through
+    the target across its direction, and how far from the target that is."""
+    cfg = EnvConfig(weights=RewardWeights(bearing=2.0))
+    target = np.array([0.5, 0.0])
+    for pos, vel in (((0.1, 0.0), (2.0, 0.1)), ((0.2, 0.03), (1.5, -0.2)), ((0.0, -0.02), (1.0, 0.0))):
+        pos, vel = np.array(pos), np.array(vel)
+        u = (target - pos) / np.linalg.norm(target - pos)
+        t = (target - pos) @ u / (vel @ u)
+        offset = pos + t * vel - target
+        across = abs(offset[0] * u[1] - offset[1] * u[0])
+        s = snap(pos=(*pos, 0.1)).replace(lin_vel=np.array([*vel, 0.4]))
+        expected = 2.0 * (math.exp(-across / 0.03) - 1.0)
+        assert terms(s, F.SOARING, cfg=cfg)["reward/bearing"] == pytest.approx(expected)
+        assert terms(s, F.TAKEOFF, cfg=cfg)["reward/bearing"] == 0.0
+        assert terms(s, F.LANDING, cfg=cfg)["reward/bearing"] == 0.0
+        assert terms(s, F.SOARING)["reward/bearing"] == 0.0  # off by default
+    away = 2.0 * (math.exp(-1.0 / 0.03) - 1.0)  # the cap: 1 m
+    for vel in ((0.0, 0.0), (-1.0, 0.0), (0.0, 1.0)):
+        s = snap(pos=(0.1, 0.0, 0.1)).replace(lin_vel=np.array([*vel, 1.0]))
+        assert terms(s, F.SOARING, cfg=cfg)["reward/bearing"] == pytest.approx(away)

@@ -24,7 +24,7 @@ from locust_mjx.robot.model import total_mass
 HOME_Z = 0.065
 WALK = walk_config()
 JUMP_KEYS = {f"reward/{k}" for k in ("track", "cooperation", "posture", "recontract", "settle",
-                                     "landing", "traction", "flip", "hit", "energy", "flight",
+                                     "landing", "traction", "bearing", "flip", "hit", "energy", "flight",
                                      "progress")}
 
 

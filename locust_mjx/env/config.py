@@ -38,6 +38,11 @@ class RewardWeights:
     ``traction_mu`` times their vertical force, in body weights, the mean over the step's
     physics substeps: a push that a floor of that friction could not hold (MJX's 'jax' back
     end and the CPU twin; docs/robustness.md)"""
+    bearing: float = 0.0
+    """soaring, per step: exp(-across / ``settle_scale``) - 1, ``across`` the distance by which
+    the torso's horizontal flight line (its position and horizontal velocity) passes beside
+    the target (1 m at most, and 1 m for a velocity that does not head toward it): the sideways
+    miss a ballistic flight is committed to, credited from its first step in the air"""
     flip: float = 20.0
     """terminal: penalty on flipping over"""
     hit: float = 1.0

@@ -47,6 +47,24 @@ def settle(snap: Snapshot, target_pos, cfg: EnvConfig, xp):
     return xp.exp(-horizontal_distance(snap.pos, target_pos, xp) / cfg.settle_scale)
 
 
+def bearing(snap: Snapshot, target_pos, cfg: EnvConfig, xp, cap: float = 1.0):
+    """exp(-across / settle_scale) - 1, in (-1, 0]: ``across`` is how far beside the target the
+    torso's horizontal flight line passes, d |tan(angle between velocity and target)|, d the
+    horizontal distance to the target. A flight keeps its horizontal velocity, so this is the
+    sideways miss it is committed to. Capped at ``cap`` metres; a velocity that does not head
+    toward the target (a hop in place, a flight away from it) gets the cap, so that a vertical
+    hop earns no better than a flight to the side."""
+    to_target = target_pos[..., :2] - snap.pos[..., :2]
+    vel = snap.lin_vel[..., :2]
+    dist = xp.sqrt(xp.sum(to_target**2, axis=-1))
+    unit = to_target / xp.maximum(dist, 1e-6)[..., None]
+    ahead = xp.sum(unit * vel, axis=-1)
+    aside = xp.abs(unit[..., 0] * vel[..., 1] - unit[..., 1] * vel[..., 0])
+    heading = ahead > 1e-3
+    across = xp.where(heading, dist * aside / xp.where(heading, ahead, 1.0), cap)
+    return xp.exp(-xp.minimum(across, cap) / cfg.settle_scale) - 1.0
+
+
 def flip(flipped, xp):
     return -flipped
 
@@ -123,6 +141,7 @@ def weighted_terms(snap: Snapshot, stage, frame: Frame, cfg: EnvConfig, *, targe
         "settle": (w.settle, precision * settled),
         "landing": (w.landing, precision * (stage == LANDING)),
         "traction": (w.traction, -snap.push_excess * (stage == TAKEOFF)),
+        "bearing": (w.bearing, bearing(snap, target_pos, cfg, xp) * (stage == SOARING)),
         "flip": (w.flip, flip(flipped, xp)),
         "hit": (w.hit, hit(snap, xp)),
         "energy": (w.energy, energy(step_energy, xp)),
