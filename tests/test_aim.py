@@ -218,7 +218,8 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     (policy / A.AIM_NAME).unlink(missing_ok=True)
     seen = []
 
-    def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None, pick="last"):
+    def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None, pick="last",
+            yaw_rounds=0):
         seen.append((simulator, seed))
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
@@ -257,7 +258,7 @@ def test_sideways_shifts_interpolate_round_trip_and_old_files_load(tmp_path):
     path = tmp_path / "aim.json"
     path.write_text(json.dumps(aim.to_json()))
     assert A.Aim.load(path) == aim
-    assert aim.to_json()["format"] == "locust-mjx-aim/2"
+    assert aim.to_json()["format"] == "locust-mjx-aim/3"
     # a file of the first format (along x only) still loads, with no sideways shift
     old = {"format": "locust-mjx-aim/1", "fitted": {},
            "types": {"up": {"distance_m": [0.5], "offset_m": [0.01]}}}
@@ -373,3 +374,80 @@ def test_fixed_point_can_keep_the_measured_round_that_missed_least():
     assert picked.tolist() == [1, 1]
     with pytest.raises(ValueError, match="pick = 'first'"):
         AF.fixed_point(plant, np.zeros(1), rounds=1, pick="first")
+
+
+def test_the_start_yaw_gain_round_trips_and_older_files_have_none(tmp_path):
+    aim = A.Aim({"up": (0.5,)}, {"up": (0.01,)}, {"rounds": 1}, {"up": (0.0,)}, yaw_gain=-0.6)
+    assert aim.yaw_shift(FixedTask("up", 0.5), 0.04) == pytest.approx(-0.6 * 0.04 * 0.5)
+    path = tmp_path / "aim.json"
+    path.write_text(json.dumps(aim.to_json()))
+    assert A.Aim.load(path) == aim
+    older = {**aim.to_json(), "format": "locust-mjx-aim/2"}  # before the yaw gain: none read
+    path.write_text(json.dumps(older))
+    assert A.Aim.load(path).yaw_gain == 0.0
+    assert A.Aim.load(path).across == aim.across
+    with pytest.raises(A.AimError, match="yaw_gain nan is not finite"):
+        A.Aim({"up": (0.5,)}, {"up": (0.0,)}, yaw_gain=float("nan"))
+
+
+def test_eval_moves_the_target_across_by_the_start_yaw_it_reads():
+    """The sideways shift is yaw_gain x the start's yaw x distance, the yaw as the CPU twin's
+    reset of that seed sets it (spread.start_yaws), held for the whole episode."""
+    from locust_mjx.env.config import EnvConfig
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.evaluate.evaluation import run_episode
+    from locust_mjx.evaluate.spread import start_yaws
+
+    class RecorderY(Recorder):
+        def __call__(self, obs):
+            self.seen.append(float(obs[A.TARGET_Y]))
+            return np.zeros(9, np.float32)
+
+    cfg = EnvConfig(episode_seconds=0.05)
+    twin, task = CpuLocustEnv(cfg), FixedTask("down", 0.6)
+    yaw = start_yaws([5], cfg)[5]
+    assert abs(yaw) > 0.005
+    plain, moved = RecorderY(), RecorderY()
+    a = run_episode(twin, plain, task, seed=5, aim_dy=0.01)
+    b = run_episode(twin, moved, task, seed=5, aim_dy=0.01, yaw_gain=-0.7)
+    np.testing.assert_allclose(np.array(moved.seen) - np.array(plain.seen),
+                               -0.7 * yaw * 0.6, atol=1e-6)
+    assert b.to_dict()["aim_dy_m"] == pytest.approx(0.01 - 0.7 * yaw * 0.6)
+    assert b.metrics.target_y == a.metrics.target_y
+
+
+def test_yaw_rounds_fit_the_share_of_the_yaw_left_uncorrected(monkeypatch):
+    """A plant whose sideways landing is 0.5 x yaw x distance, plus 0.75 x the sideways shift
+    shown: the yaw gain that cancels it is -0.5 / 0.75, and the rounds reach it on new seeds."""
+    from locust_mjx.evaluate import evaluation, spread
+
+    def yaw_of(seed):
+        return 0.05 * np.sin(1.7 * seed)
+
+    calls = []
+
+    def run_episode(twin, policy, task, seed, aim_dx=0.0, aim_dy=0.0, yaw_gain=0.0):
+        calls.append(seed)
+        shown = aim_dy + yaw_gain * yaw_of(seed) * task.distance
+        land_y = 0.5 * yaw_of(seed) * task.distance + 0.75 * shown + 0.004
+        metrics = SimpleNamespace(landing_x=task.distance + aim_dx, target_x=task.distance,
+                                  landing_y=land_y, target_y=0.0)
+        row = {"task": {"kind": task.kind, "distance": task.distance}, "seed": seed,
+               "landing_x": metrics.landing_x, "target_x": task.distance,
+               "landing_y": land_y, "target_y": 0.0}
+        return SimpleNamespace(metrics=metrics, to_dict=lambda: row)
+
+    monkeypatch.setattr(evaluation, "run_episode", run_episode)
+    monkeypatch.setattr(spread, "start_yaws", lambda seeds, cfg=None: {s: yaw_of(s) for s in seeds})
+    aim = AF.fit(ShownTarget(), ["over"], [0.5, 0.7], seeds=6, rounds=2, seed=1000,
+                 simulator="cpu", across_gain=0.75, yaw_rounds=3)
+    # each round's slope is of the misses about each task's mean on the yaws of 6 seeds, a
+    # little under the plant's 0.5; the rounds still close on the gain that cancels it
+    assert aim.yaw_gain == pytest.approx(-0.5 / 0.75, rel=1e-4)
+    slopes = aim.fitted["yaw_slope_per_round"]
+    assert slopes[0] == pytest.approx(0.5, rel=0.1) and abs(slopes[2]) < 1e-4
+    # the static rounds on 1000-1011, the yaw rounds on the next seeds, 6 a task and round
+    assert sorted(set(calls)) == list(range(1000, 1000 + 6 * 5))
+    assert aim.cpu_seeds() == range(1000, 1030)
+    with pytest.raises(ValueError, match="--yaw-rounds fits in the CPU twin"):
+        AF.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=1, yaw_rounds=1)

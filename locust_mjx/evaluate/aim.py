@@ -6,6 +6,11 @@ little further. :mod:`locust_mjx.evaluate.aim_fit` measures that shift per task 
 distance; eval.py ``--aim`` applies it. Between fitted distances a shift is interpolated
 linearly; beyond the ends it is held constant. The shifts are fitted with the default obstacle
 (:class:`FixedTask`), the target straight ahead, and applied at any height and sideways offset.
+
+A fitted ``yaw_gain`` adds a sideways shift that depends on the start: ``yaw_gain x start yaw x
+distance``, the start yaw read from the episode's first observation (what a robot's IMU gives
+before the jump). A policy that corrects only part of a turned start's heading lands to that
+side in proportion to yaw x distance; showing it a target moved the other way takes that out.
 """
 
 from __future__ import annotations
@@ -20,13 +25,20 @@ import numpy as np
 from locust_mjx.env import features as F
 from locust_mjx.env.tasks import FixedTask
 
-FORMAT = "locust-mjx-aim/2"
-FORMATS = ("locust-mjx-aim/1", FORMAT)  # /1: along x only, before the sideways shift existed
+FORMAT = "locust-mjx-aim/3"
+# /1: along x only, before the sideways shift existed; /2: before the start yaw's shift
+FORMATS = ("locust-mjx-aim/1", "locust-mjx-aim/2", FORMAT)
 AIM_NAME = "aim.json"
 # the x and y components of the observation's "target - torso" slot, and that slot's scale
 TARGET_X = F.slot_start("target")
 TARGET_Y = TARGET_X + 1
 TARGET_SCALE = next(scale for name, _, scale in F.OBS_SLOTS if name == "target")
+QUAT = F.slot_start("quat")
+
+
+def start_yaw(obs: np.ndarray) -> float:
+    """The torso's yaw (rad, + to the left) in an observation (its quaternion slot)."""
+    return float(F.roll_pitch_yaw(np.asarray(obs, float)[..., QUAT:QUAT + 4], np)[..., 2])
 
 
 class AimError(ValueError):
@@ -55,6 +67,9 @@ class Aim:
     obstacle they were fitted with"""
     across: dict[str, tuple[float, ...]] = field(default_factory=dict)
     """sideways shifts (m, +y to the robot's left) at the same distances; empty: none"""
+    yaw_gain: float = 0.0
+    """a further sideways shift of ``yaw_gain x start yaw (rad) x task distance (m)``, every
+    type alike (0: none)"""
 
     def __post_init__(self):
         if set(self.distances) != set(self.offsets) or not self.distances:
@@ -77,6 +92,8 @@ class Aim:
                                    f"{len(a)} sideways shifts")
                 if not all(math.isfinite(x) for x in a):
                     raise AimError(f"aim: {kind} has a sideways shift that is not finite")
+        if not math.isfinite(self.yaw_gain):
+            raise AimError(f"aim: yaw_gain {self.yaw_gain} is not finite")
 
     def offset(self, task: FixedTask) -> float:
         """The shift for a task: interpolated in distance, held constant beyond the fitted ones."""
@@ -93,13 +110,18 @@ class Aim:
             return dx, 0.0
         return dx, float(np.interp(task.distance, self.distances[task.kind], self.across[task.kind]))
 
+    def yaw_shift(self, task: FixedTask, yaw: float) -> float:
+        """The sideways shift (m) for a start turned by ``yaw`` (rad)."""
+        return self.yaw_gain * yaw * task.distance
+
     def cpu_seeds(self) -> range:
         """The CPU twin's episode seeds the shifts were fitted on (empty for an MJX fit): an
         evaluation on any of them measures the fit's own episodes."""
         f = self.fitted
         if f.get("simulator") != "cpu" or not all(k in f for k in ("seed", "seeds", "rounds")):
             return range(0)
-        return range(int(f["seed"]), int(f["seed"]) + int(f["seeds"]) * int(f["rounds"]))
+        rounds = int(f["rounds"]) + int(f.get("yaw_rounds", 0))
+        return range(int(f["seed"]), int(f["seed"]) + int(f["seeds"]) * rounds)
 
     def to_json(self) -> dict:
         def entry(k):
@@ -107,7 +129,7 @@ class Aim:
             return {"distance_m": list(self.distances[k]), "offset_m": list(self.offsets[k]),
                     **across}
 
-        return {"format": FORMAT, "fitted": self.fitted,
+        return {"format": FORMAT, "fitted": self.fitted, "yaw_gain": self.yaw_gain,
                 "types": {k: entry(k) for k in self.distances}}
 
     @classmethod
@@ -124,7 +146,8 @@ class Aim:
                        {k: tuple(map(float, v["offset_m"])) for k, v in types.items()},
                        data.get("fitted", {}),
                        {k: tuple(map(float, v["across_m"])) for k, v in types.items()
-                        if "across_m" in v and data["format"] == FORMAT})
+                        if "across_m" in v and data["format"] != FORMATS[0]},
+                       float(data.get("yaw_gain", 0.0)) if data["format"] == FORMAT else 0.0)
         except KeyError as err:
             raise AimError(f"{path} is not a usable aim file: it has no {err} entry") from err
         except (ValueError, TypeError, AttributeError) as err:  # AimError is a ValueError

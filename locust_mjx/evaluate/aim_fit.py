@@ -144,23 +144,57 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
     return measure
 
 
+def cpu_yaw_slope(policy, aim: Aim, tasks: Sequence[FixedTask], seeds: int,
+                  first_seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """``measure`` for :func:`fixed_point` of a yaw gain (a 1-element array): with ``aim``'s
+    shifts and that gain, ``seeds`` new CPU episodes per task from ``first_seed`` on, and the
+    share of a turned start's heading still uncorrected in their sideways misses
+    (:func:`~locust_mjx.evaluate.spread.spread`'s ``yaw_gain``)."""
+    from locust_mjx.env.cpu_env import CpuLocustEnv
+    from locust_mjx.evaluate import evaluation, spread
+
+    cfg = evaluation.env_config_of(policy)
+    twin, calls = CpuLocustEnv(cfg), itertools.count()
+
+    def measure(gain: np.ndarray) -> np.ndarray:
+        start = first_seed + next(calls) * seeds
+        episodes = []
+        for task in tasks:
+            dx, dy = aim.shift(task)
+            for seed in range(start, start + seeds):
+                ep = evaluation.run_episode(twin, policy, task, seed, dx, dy, float(gain[0]))
+                if not np.isfinite(ep.metrics.landing_y):
+                    raise AimError(f"aim: the CPU episode of {task} with seed {seed} diverged")
+                episodes.append(ep.to_dict())
+        yaws = spread.start_yaws(range(start, start + seeds), cfg)
+        return np.array([spread.spread(episodes, yaws).yaw_gain])
+
+    return measure
+
+
 SIMULATORS = ("mjx", "cpu")
 
 
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
         seed: int = 0, simulator: str = "mjx", across_gain: float | None = None,
-        pick: str = "last") -> Aim:
+        pick: str = "last", yaw_rounds: int = 0) -> Aim:
     """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
     keys its noise) or in the CPU twin (``seed`` is the first episode seed); with
     ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it;
-    ``pick`` as in :func:`fixed_point`."""
-    if seeds < 2 or rounds < 1:
-        raise ValueError(f"aim: seeds = {seeds} must be >= 2 and rounds = {rounds} >= 1")
+    ``pick`` as in :func:`fixed_point`. ``yaw_rounds`` (CPU, with ``across_gain``) then fits
+    the start yaw's gain with those shifts, on the next seeds, by rounds of
+    :func:`cpu_yaw_slope` divided by ``across_gain``."""
+    if seeds < 2 or rounds < 1 or yaw_rounds < 0:
+        raise ValueError(f"aim: seeds = {seeds} must be >= 2, rounds = {rounds} >= 1 and "
+                         f"yaw_rounds = {yaw_rounds} >= 0")
     if simulator not in SIMULATORS:
         raise ValueError(f"aim: simulator {simulator!r}; choose from {SIMULATORS}")
     if across_gain is not None and not 0.0 < across_gain <= 1.0:
         raise ValueError(f"aim: across_gain = {across_gain} must be in (0, 1]: the share of a "
                          "sideways shift of the shown target that the landing follows")
+    if yaw_rounds and (simulator != "cpu" or across_gain is None):
+        raise ValueError("aim: --yaw-rounds fits in the CPU twin, beside the sideways shifts: "
+                         "give --simulator cpu and --across-gain")
     ds = sorted(set(distances))
     tasks = [FixedTask(k, d, obstacle_x=GRID_OBSTACLE_X[k]) for k in kinds for d in ds]
     if simulator == "mjx":
@@ -170,7 +204,7 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     else:
         from locust_mjx.evaluate import evaluation
 
-        evaluation.refuse_reporting_seeds(seed, seeds * rounds, "aim")
+        evaluation.refuse_reporting_seeds(seed, seeds * (rounds + yaw_rounds), "aim")
         measure = cpu_miss(policy, tasks, seeds, seed)
     if across_gain is None:
         shift, misses, picked = fixed_point(measure, np.zeros(len(tasks)), rounds, pick=pick)
@@ -195,8 +229,17 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
         table = np.asarray(values).reshape(len(kinds), len(ds))
         return {k: tuple(float(x) for x in table[i]) for i, k in enumerate(kinds)}
 
-    return Aim({k: tuple(ds) for k in kinds}, per_kind(along), fitted,
-               per_kind(side) if side is not None else {})
+    aim = Aim({k: tuple(ds) for k in kinds}, per_kind(along), fitted,
+              per_kind(side) if side is not None else {})
+    if not yaw_rounds:
+        return aim
+    measure = cpu_yaw_slope(policy, aim, tasks, seeds, seed + seeds * rounds)
+    gain, slopes, picked = fixed_point(measure, np.zeros(1), yaw_rounds, gain=across_gain,
+                                       pick=pick)
+    fitted = {**fitted, "yaw_rounds": yaw_rounds,
+              "yaw_slope_per_round": [float(k[0]) for k in slopes],
+              "yaw_gain_round": int(picked[0]) + 1}
+    return dataclasses.replace(aim, fitted=fitted, yaw_gain=float(gain[0]))
 
 
 def print_fit(aim: Aim) -> None:
@@ -215,6 +258,11 @@ def print_fit(aim: Aim) -> None:
         cells += [f"{along[r, i]:+.2f} cm" + (f", {side[r, i]:+.2f} cm" if across else "")
                   + (" *" if picked and picked[i] == r + 1 else "") for r in rounds]
         print("| " + " | ".join(cells) + " |")
+    slopes = aim.fitted.get("yaw_slope_per_round")
+    if slopes:
+        print(f"start yaw: gain {aim.yaw_gain:+.3f} (a sideways shift of gain x yaw x distance); "
+              "the uncorrected share of the yaw, round by round: "
+              + ", ".join(f"{k:+.3f}" for k in slopes))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -242,6 +290,10 @@ def main(argv: list[str] | None = None) -> int:
                      help="also fit a sideways shift, taking the landing to follow this share "
                           "of a sideways move of the shown target (0 < G <= 1; default: along "
                           "x only)")
+    top.add_argument("--yaw-rounds", type=int, default=0,
+                     help="then fit a sideways shift in proportion to the start's yaw x "
+                          "distance, in this many more rounds (--simulator cpu, with "
+                          "--across-gain; default 0: none)")
     top.add_argument("--pick", choices=("last", "best"), default="last",
                      help="last: the shifts after the last round's update (not measured); best: "
                           "per task, the measured round's shift that missed least")
@@ -260,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
-                  args.simulator, across_gain=args.across_gain, pick=args.pick)
+                  args.simulator, across_gain=args.across_gain, pick=args.pick,
+                  yaw_rounds=args.yaw_rounds)
     except (PolicyError, ValueError) as err:
         print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2

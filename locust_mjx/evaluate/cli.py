@@ -143,6 +143,8 @@ def run(cfg: EvalConfig) -> int:
         aim = Aim.load(aim_path) if aim_path is not None else None
         if aim is not None:
             axes = "along x and across" if aim.across else "along x"
+            if aim.yaw_gain:
+                axes += f", and across by {aim.yaw_gain:+.3f} x start yaw x distance"
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')}, "
                   f"{axes})")
             warn_seed_overlap(aim, cfg.seed_range)

@@ -17,7 +17,7 @@ from locust_mjx.env import scene
 from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
-from locust_mjx.evaluate.aim import Aim, shift_target
+from locust_mjx.evaluate.aim import Aim, shift_target, start_yaw
 from locust_mjx.evaluate.analysis import meets_target
 from locust_mjx.evaluate.metrics import TARGET_MAX_ERROR, JumpMetrics, jump_metrics
 
@@ -31,7 +31,7 @@ class Episode:
     # leg_hit, nonfinite, torque, joint_pos, qpos
     layout: scene.Layout  # the obstacle and target of the episode
     aim_dx: float = 0.0  # m: the aim correction the policy was shown along x (0: none)
-    aim_dy: float = 0.0  # m: and across (0: none)
+    aim_dy: float = 0.0  # m: and across, the start yaw's share included (0: none)
 
     def to_dict(self) -> dict:
         return {"task": dataclasses.asdict(self.task), "seed": self.seed,
@@ -91,14 +91,22 @@ def record_episode(twin: CpuLocustEnv, act, task: FixedTask, seed: int,
 
 
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
-                aim_dx: float = 0.0, aim_dy: float = 0.0) -> Episode:
+                aim_dx: float = 0.0, aim_dy: float = 0.0, yaw_gain: float = 0.0) -> Episode:
     """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
-    shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), while the landing is
-    measured from the real one."""
+    shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), and
+    ``yaw_gain`` across by ``yaw_gain x start yaw x distance`` more, the start yaw read from the
+    episode's first observation; the landing is measured from the real target."""
+    shift = []  # (dx, dy), set at the first observation
+
     def act(obs):
-        return policy(shift_target(obs, aim_dx, aim_dy) if (aim_dx or aim_dy) else obs)
+        if not shift:
+            yaw = start_yaw(obs) if yaw_gain else 0.0
+            shift.append((aim_dx, aim_dy + yaw_gain * yaw * task.distance))
+        dx, dy = shift[0]
+        return policy(shift_target(obs, dx, dy) if (dx or dy) else obs)
 
     traj, info = record_episode(twin, act, task, seed, policy.net.obs_size)
+    aim_dx, aim_dy = shift[0]
     metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
                            traj["obstacle_hit"], info["target_pos"], info["start_pos"],
                            float(info["start_pos"][2]), traj["env_flipped"],
@@ -155,7 +163,8 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
     # every shift first, so that a type the aim lacks stops the grid before its first episode
     shifts = [aim.shift(task) if aim else (0.0, 0.0) for task in tasks]
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
-    return [run_episode(twin, policy, task, seed, dx, dy)
+    yaw_gain = aim.yaw_gain if aim else 0.0
+    return [run_episode(twin, policy, task, seed, dx, dy, yaw_gain)
             for task, (dx, dy) in zip(tasks, shifts, strict=True)
             for seed in range(first_seed, first_seed + seeds)]
 
