@@ -16,7 +16,7 @@ from locust_mjx.evaluate.walking import run_walk_episode
 from locust_mjx.learn.policy import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
-WALKER = ROOT / "results" / "cpu_walk_64m" / "policy-best"  # docs/walking.md
+WALKER = ROOT / "results" / "cpu_walk_109m" / "policy-best"  # docs/walking.md
 JUMPER = ROOT / "results" / "gpu_hold20_300m" / "policy-best"  # docs/results.md
 SEEDS = range(REPORT_SEEDS.start, REPORT_SEEDS.start + 3)
 
@@ -44,10 +44,50 @@ def test_the_walker_stays_upright_over_50_cm(walks):
         assert m.walked, (seed, m.to_dict())
 
 
-def test_the_walks_repeat_the_reported_episodes(walks):
+def test_the_walks_repeat_the_reported_episodes(walks, tmp_path):
+    """As the table was made (the walking command, XLA's default optimisation), the episodes
+    repeat within 0.5 cm. The tests' own XLA flags (conftest: optimisation level 0) round
+    differently, and over 1,200 control steps of contacts that moves a walk's end point (by 1.4,
+    0.6 and 1.7 cm on these three starts), so the in-process walks above are held to the
+    verdict, not to the reported error."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "walking.json"
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
+                     if not f.startswith("--xla_backend_optimization_level"))
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.walking", str(WALKER),
+                           "--distances", "0.5", "--seeds", str(len(SEEDS)), "--first-seed",
+                           str(SEEDS.start), "--json", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600, env={**os.environ, "XLA_FLAGS": flags})
+    assert proc.returncode == 0, proc.stderr[-2000:]
     reported = {(e["distance_m"], e["seed"]): e for e in json.loads(
         (WALKER.parent / "eval" / "walking.json").read_text())["episodes"]}
+    for ep in json.loads(out.read_text())["episodes"]:
+        ref = reported[(0.5, ep["seed"])]
+        assert ep["walked"] == ref["walked"] and ep["flipped"] == ref["flipped"], ep["seed"]
+        assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=0.5), ep["seed"]
     for seed, m in walks.items():
-        ref = reported[(0.5, seed)]
-        assert m.walked == ref["walked"] and m.flipped == ref["flipped"], seed
-        assert m.error_cm == pytest.approx(ref["error_cm"], abs=0.5), seed
+        assert m.walked == reported[(0.5, seed)]["walked"], seed
+
+
+def test_docs_show_the_walkers_reported_table_and_its_energy_comparison():
+    """The walking table and the energy tables in the README of the run and in docs/walking.md
+    are the files' own, every saving is meaningful, and the savings the prose gives are the
+    file's."""
+    from locust_mjx.evaluate import energy, walking
+
+    run = WALKER.parent
+    table = walking.table_markdown(json.loads((run / "eval" / "walking.json").read_text())["summary"])
+    report = json.loads((run / "energy" / "energy.json").read_text())
+    tables = energy.tables_markdown(report["rows"], report["savings"], report["min_cover"])
+    docs = (ROOT / "docs" / "walking.md").read_text()
+    for text in (docs, (run / "README.md").read_text()):
+        assert table in text and tables.strip() in text
+    assert report["walk"].endswith("cpu_walk_109m/policy-best")
+    assert all(s["meaningful"] for s in report["savings"])
+    savings = sorted(round(100 * s["saving"]) for s in report["savings"])
+    assert f"{savings[0]}-{savings[-1]}% less energy" in docs
+    readme = (ROOT / "README.md").read_text()
+    assert "results/cpu_walk_109m" in readme and f"{savings[0]}-{savings[-1]}% less energy" in readme
