@@ -219,7 +219,7 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     seen = []
 
     def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None, pick="last",
-            yaw_rounds=0):
+            yaw_rounds=0, yaw_share=None):
         seen.append((simulator, seed))
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
@@ -449,5 +449,15 @@ def test_yaw_rounds_fit_the_share_of_the_yaw_left_uncorrected(monkeypatch):
     # the static rounds on 1000-1011, the yaw rounds on the next seeds, 6 a task and round
     assert sorted(set(calls)) == list(range(1000, 1000 + 6 * 5))
     assert aim.cpu_seeds() == range(1000, 1030)
+    # the plant follows 0.75 of the shift: a share of 0.5 overshoots, round by round, toward
+    # the same gain
+    shared = AF.fit(ShownTarget(), ["over"], [0.5, 0.7], seeds=6, rounds=2, seed=1000,
+                    simulator="cpu", across_gain=0.75, yaw_rounds=8, yaw_share=0.5)
+    assert shared.fitted["yaw_share"] == 0.5
+    assert shared.yaw_gain == pytest.approx(-0.5 / 0.75, rel=1e-2)
+    assert shared.fitted["yaw_slope_per_round"][1] == pytest.approx(-0.25, rel=0.15)
+    with pytest.raises(ValueError, match="yaw_share = 0.0 must be in"):
+        AF.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=1, simulator="cpu",
+               across_gain=0.5, yaw_rounds=1, yaw_share=0.0)
     with pytest.raises(ValueError, match="--yaw-rounds fits in the CPU twin"):
         AF.fit(ShownTarget(), ["over"], [0.5], seeds=2, rounds=1, yaw_rounds=1)

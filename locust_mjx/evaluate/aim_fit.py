@@ -177,13 +177,14 @@ SIMULATORS = ("mjx", "cpu")
 
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
         seed: int = 0, simulator: str = "mjx", across_gain: float | None = None,
-        pick: str = "last", yaw_rounds: int = 0) -> Aim:
+        pick: str = "last", yaw_rounds: int = 0, yaw_share: float | None = None) -> Aim:
     """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
     keys its noise) or in the CPU twin (``seed`` is the first episode seed); with
     ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it;
     ``pick`` as in :func:`fixed_point`. ``yaw_rounds`` (CPU, with ``across_gain``) then fits
     the start yaw's gain with those shifts, on the next seeds, by rounds of
-    :func:`cpu_yaw_slope` divided by ``across_gain``."""
+    :func:`cpu_yaw_slope` divided by ``yaw_share`` (default: ``across_gain``), the share of a
+    yaw-dependent sideways shift that the landing is taken to follow."""
     if seeds < 2 or rounds < 1 or yaw_rounds < 0:
         raise ValueError(f"aim: seeds = {seeds} must be >= 2, rounds = {rounds} >= 1 and "
                          f"yaw_rounds = {yaw_rounds} >= 0")
@@ -192,6 +193,9 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     if across_gain is not None and not 0.0 < across_gain <= 1.0:
         raise ValueError(f"aim: across_gain = {across_gain} must be in (0, 1]: the share of a "
                          "sideways shift of the shown target that the landing follows")
+    yaw_share = across_gain if yaw_share is None else yaw_share
+    if yaw_share is not None and not 0.0 < yaw_share <= 1.0:
+        raise ValueError(f"aim: yaw_share = {yaw_share} must be in (0, 1]")
     if yaw_rounds and (simulator != "cpu" or across_gain is None):
         raise ValueError("aim: --yaw-rounds fits in the CPU twin, beside the sideways shifts: "
                          "give --simulator cpu and --across-gain")
@@ -234,9 +238,9 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     if not yaw_rounds:
         return aim
     measure = cpu_yaw_slope(policy, aim, tasks, seeds, seed + seeds * rounds)
-    gain, slopes, picked = fixed_point(measure, np.zeros(1), yaw_rounds, gain=across_gain,
+    gain, slopes, picked = fixed_point(measure, np.zeros(1), yaw_rounds, gain=yaw_share,
                                        pick=pick)
-    fitted = {**fitted, "yaw_rounds": yaw_rounds,
+    fitted = {**fitted, "yaw_rounds": yaw_rounds, "yaw_share": yaw_share,
               "yaw_slope_per_round": [float(k[0]) for k in slopes],
               "yaw_gain_round": int(picked[0]) + 1}
     return dataclasses.replace(aim, fitted=fitted, yaw_gain=float(gain[0]))
@@ -294,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
                      help="then fit a sideways shift in proportion to the start's yaw x "
                           "distance, in this many more rounds (--simulator cpu, with "
                           "--across-gain; default 0: none)")
+    top.add_argument("--yaw-share", type=float, default=None,
+                     help="the share of a yaw-dependent sideways shift that the landing is "
+                          "taken to follow (0 < S <= 1; default: --across-gain)")
     top.add_argument("--pick", choices=("last", "best"), default="last",
                      help="last: the shifts after the last round's update (not measured); best: "
                           "per task, the measured round's shift that missed least")
@@ -313,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
                   args.simulator, across_gain=args.across_gain, pick=args.pick,
-                  yaw_rounds=args.yaw_rounds)
+                  yaw_rounds=args.yaw_rounds, yaw_share=args.yaw_share)
     except (PolicyError, ValueError) as err:
         print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2
