@@ -184,3 +184,45 @@ def test_the_picked_policy_replays_its_table(tmp_path):
                          "--seeds", "2")["episodes"]:
         assert ep["error_cm"] == pytest.approx(shipped[episode_key(ep)]["error_cm"],
                                                abs=ERROR_TOLERANCE_CM)
+
+
+AIMS = (("none", "report", "report_10030"),
+        ("`aim_cpu_xy.json`: per task, along and across", "report_aim_cpu_xy",
+         "report_aim_cpu_xy_10030"),
+        ("`aim_cpu_yaw.json`: the same + start yaw, share 0.75", "report_aim_cpu_yaw",
+         "report_aim_cpu_yaw_10030"),
+        ("`aim_cpu_yaw25.json`: the same + start yaw, share 0.25", "report_aim_cpu_yaw25",
+         "report_aim_cpu_yaw25_10030"))
+
+
+def aim_table() -> str:
+    """docs/results.md's table of the fast policy's aim corrections on both blocks of reporting
+    starts, from the reports: rows at the target per block and pooled, the pooled grid mean and
+    landings over 3 cm, the start-yaw gain of the aim file and the uncorrected share k of the
+    yaw on the 60 starts (evaluate.spread)."""
+    from locust_mjx.evaluate import spread
+
+    run = ROOT / "results" / "gpu_fast_landing_h100"
+    yaws = spread.start_yaws(range(10000, 10060))
+    lines = ["| aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both | grid mean, both "
+             "| landings over 3 cm, both | yaw gain | k, both |", "|---" * 8 + "|"]
+    for label, first, second in AIMS:
+        a, b = (json.loads((run / "eval" / f"{name}.json").read_text()) for name in (first, second))
+        assert {e["seed"] for e in b["episodes"]} == set(range(10030, 10060))
+        assert (a["aim"] is None) == (b["aim"] is None)
+        if a["aim"]:  # the same shifts (block 1 of the first aim was written in format /2)
+            assert a["aim"]["types"] == b["aim"]["types"]
+            assert a["aim"].get("yaw_gain", 0.0) == b["aim"].get("yaw_gain", 0.0)
+        pooled = a["episodes"] + b["episodes"]
+        at, mean, over = block_numbers(pooled)
+        gain = a["aim"].get("yaw_gain", 0.0) if a["aim"] else 0.0
+        k = spread.spread(pooled, yaws).yaw_gain
+        lines.append(f"| {label} | {block_numbers(a['episodes'], a['summary'])[0]} / 12 "
+                     f"| {block_numbers(b['episodes'], b['summary'])[0]} / 12 | {at} / 12 "
+                     f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%) | {gain:+.2f} "
+                     f"| {k:.2f} |")
+    return "\n".join(lines)
+
+
+def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
+    assert aim_table() in (ROOT / "docs" / "results.md").read_text()
