@@ -37,8 +37,10 @@ def fresh_eval(policy: Path, tmp_path: Path, *args) -> dict:
 
 
 @pytest.mark.timeout(600)
-@run_dirs
-def test_eval_reproduces_episodes_of_the_report(run, tmp_path):
+def test_eval_reproduces_episodes_of_the_report(tmp_path):
+    """On the preset's run (each replay costs a compile; the other runs' reports come from the
+    same eval.py, and their policies load in tests/test_formats.py)."""
+    run = ROOT / "results" / RUNS[0]
     fresh = fresh_eval(run / "policy", tmp_path, "--types", "over", "up", "--distances", "0.5",
                        "--seeds", "2")["episodes"]
     shipped = {episode_key(e): e for e in report(run)["episodes"]}

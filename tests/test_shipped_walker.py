@@ -3,16 +3,16 @@ flat ground upright on the first three reporting starts, replayed in CPU MuJoCo
 (``evaluate.walking``, the verdict of docs/walking.md), as its reported table says."""
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from locust_mjx.constants import REPORT_SEEDS
-from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import metrics
 from locust_mjx.evaluate.evaluation import env_config_of
-from locust_mjx.evaluate.walking import run_walk_episode
 from locust_mjx.learn.policy import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,33 +28,13 @@ def test_both_shipped_policies_load_for_their_own_task():
 
 
 @pytest.fixture(scope="module")
-def walks():
-    walker = Policy(WALKER)
-    twin = CpuLocustEnv(env_config_of(walker))
-    return {seed: run_walk_episode(twin, walker, FixedTask("flat", 0.5), seed) for seed in SEEDS}
-
-
-@pytest.mark.timeout(600)
-def test_the_walker_stays_upright_over_50_cm(walks):
-    for seed, m in walks.items():
-        assert not m.flipped and not m.diverged, seed
-        assert m.travelled_m > 0.45, (seed, m.travelled_m)
-        assert m.min_height >= metrics.WALK_MIN_HEIGHT, (seed, m.min_height)
-        assert max(m.max_roll_deg, m.max_pitch_deg) < 30.0, seed
-        assert m.walked, (seed, m.to_dict())
-
-
-def test_the_walks_repeat_the_reported_episodes(walks, tmp_path):
-    """As the table was made (the walking command, XLA's default optimisation), the episodes
-    repeat within 0.5 cm. The tests' own XLA flags (conftest: optimisation level 0) round
-    differently, and over 1,200 control steps of contacts that moves a walk's end point (by 1.4,
-    0.6 and 1.7 cm on these three starts), so the in-process walks above are held to the
-    verdict, not to the reported error."""
-    import os
-    import subprocess
-    import sys
-
-    out = tmp_path / "walking.json"
+def walks(tmp_path_factory):
+    """The walker over 50 cm on the first three reporting starts, replayed by the walking
+    command as its table was made (XLA's default optimisation). The tests' own XLA flags
+    (conftest: optimisation level 0) round differently, and over 1,200 control steps of
+    contacts that moves this walker's end points (by 1.4, 0.6 and 1.7 cm on these starts), so
+    the replay runs in a process of its own with the flag left out."""
+    out = tmp_path_factory.mktemp("walks") / "walking.json"
     flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
                      if not f.startswith("--xla_backend_optimization_level"))
     proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.walking", str(WALKER),
@@ -62,14 +42,27 @@ def test_the_walks_repeat_the_reported_episodes(walks, tmp_path):
                            str(SEEDS.start), "--json", str(out)], cwd=ROOT, capture_output=True,
                           text=True, timeout=600, env={**os.environ, "XLA_FLAGS": flags})
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return {e["seed"]: e for e in json.loads(out.read_text())["episodes"]}
+
+
+@pytest.mark.timeout(600)
+def test_the_walker_stays_upright_over_50_cm(walks):
+    assert sorted(walks) == list(SEEDS)
+    for seed, m in walks.items():
+        assert not m["flipped"] and not m["diverged"], seed
+        assert m["travelled_m"] > 0.45, (seed, m["travelled_m"])
+        assert m["min_height"] >= metrics.WALK_MIN_HEIGHT, (seed, m["min_height"])
+        assert max(m["max_roll_deg"], m["max_pitch_deg"]) < 30.0, seed
+        assert m["walked"], (seed, m)
+
+
+def test_the_walks_repeat_the_reported_episodes(walks):
     reported = {(e["distance_m"], e["seed"]): e for e in json.loads(
         (WALKER.parent / "eval" / "walking.json").read_text())["episodes"]}
-    for ep in json.loads(out.read_text())["episodes"]:
-        ref = reported[(0.5, ep["seed"])]
-        assert ep["walked"] == ref["walked"] and ep["flipped"] == ref["flipped"], ep["seed"]
-        assert ep["error_cm"] == pytest.approx(ref["error_cm"], abs=0.5), ep["seed"]
     for seed, m in walks.items():
-        assert m.walked == reported[(0.5, seed)]["walked"], seed
+        ref = reported[(0.5, seed)]
+        assert m["walked"] == ref["walked"] and m["flipped"] == ref["flipped"], seed
+        assert m["error_cm"] == pytest.approx(ref["error_cm"], abs=0.5), seed
 
 
 def test_docs_show_the_walkers_reported_table_and_its_energy_comparison():
