@@ -238,8 +238,6 @@ def test_aim_and_pick_refuse_the_reporting_seeds(smoke_policy):
     assert code == 2
 
 
-
-
 def test_a_policy_trained_with_other_start_noise_is_replayed_from_the_reporting_noise(tmp_path):
     """The starts are the evaluation's, not the training's: the same policy with a wider yaw
     noise written into its env config lands where it does with the default noise, and the JSON

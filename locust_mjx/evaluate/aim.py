@@ -110,10 +110,6 @@ class Aim:
             return dx, 0.0
         return dx, float(np.interp(task.distance, self.distances[task.kind], self.across[task.kind]))
 
-    def yaw_shift(self, task: FixedTask, yaw: float) -> float:
-        """The sideways shift (m) for a start turned by ``yaw`` (rad)."""
-        return self.yaw_gain * yaw * task.distance
-
     def cpu_seeds(self) -> range:
         """The CPU twin's episode seeds the shifts were fitted on (empty for an MJX fit): an
         evaluation on any of them measures the fit's own episodes."""
