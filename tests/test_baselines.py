@@ -150,10 +150,13 @@ def test_brax_ppo_finds_the_bandit_optimum():
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     """The comparison command at a tiny size: every baseline, one seed each (each is a fresh MJX
-    compile, minutes on CI's CPU; the averaging over seeds is checked by hand below)."""
+    compile, minutes on CI's CPU; the averaging over seeds is checked by hand below), under a
+    wall-clock budget that the runs' 800 env steps end well inside: DDPG and A2C train as sweeps
+    of their seeds, PPO one seed after another (test_compare_budget.py has the budget's
+    arithmetic)."""
     out = tmp_path_factory.mktemp("algos") / "cmp"
     cmd = [sys.executable, "-m", "locust_mjx.run.compare", "--preset", "smoke", "--algos", *ALGOS,
-           "--seeds", "1", "--out", str(out), "--", *TINY]
+           "--seeds", "1", "--budget-min", "60", "--out", str(out), "--", *TINY]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1500)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out, cmd
@@ -201,7 +204,8 @@ def test_train_py_parses_every_algo():
 @pytest.mark.timeout(1500)
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_algo_trains_end_to_end(compared, algo):
-    run_dir = compared[0] / algo / "seed0"
+    (run_dir,) = map(Path, json.loads((compared[0] / "summary.json").read_text())["algos"][algo]["runs"])
+    assert run_dir == compared[0] / algo / ("seed0" if algo == "ppo" else "00-seed=0")
     cfg = json.loads((run_dir / "config.json").read_text())
     assert cfg["algo"] == algo
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]

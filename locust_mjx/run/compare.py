@@ -16,6 +16,13 @@ are kept, a stopped run continues from its latest checkpoint (``train.py --resum
 runs start. Give it the same options as the first call; ``--time-limit-min`` after ``--`` then
 bounds each run of this call, which is how a long comparison fits into short jobs. A PPO run
 cannot resume: it is kept when it exported its policy, and otherwise named in an error.
+
+``--budget-min B`` compares at equal wall clock instead: each learner gets B minutes for all its
+seeds. A learner that can sweep trains them side by side in one program (``train.py --sweep
+seed=0,1,...``, run directories ``OUT/<algo>/NN-seed=k/``), the others one after another, B / N
+minutes each (``OUT/<algo>/seed<k>/``): either way a seed has about B / N minutes of the device,
+compiles included. A run that has used its time is finished; ``--resume`` gives a stopped one
+what is left of it.
 """
 
 from __future__ import annotations
@@ -40,13 +47,26 @@ def read_rows(run_dir: Path) -> list[dict]:
     return [row for row in map(json.loads, lines) if METRICS["return"] in row]
 
 
-def finished(run_dir: Path, total_env_steps: int) -> bool:
-    """Whether a run exported its policy after logging ``total_env_steps`` or more."""
+def last_row(run_dir: Path) -> dict | None:
     path = Path(run_dir) / "metrics.jsonl"
-    if not (Path(run_dir) / "policy").is_dir() or not path.is_file():
+    lines = path.read_text().splitlines() if path.is_file() else []
+    return json.loads(lines[-1]) if lines else None
+
+
+def finished(run_dir: Path, total_env_steps: int, limit_s: float | None = None) -> bool:
+    """Whether a run exported its policy after logging ``total_env_steps`` or more, or (with
+    ``limit_s``) after training that many wall-clock seconds."""
+    row = last_row(run_dir)
+    if not (Path(run_dir) / "policy").is_dir() or row is None:
         return False
-    lines = path.read_text().splitlines()
-    return bool(lines) and json.loads(lines[-1])["env_steps"] >= total_env_steps
+    return row["env_steps"] >= total_env_steps or (
+        limit_s is not None and row.get("wall_s", 0.0) >= limit_s)
+
+
+def used_s(run_dir: Path) -> float:
+    """The wall-clock seconds a run has logged (0 for one that has logged nothing)."""
+    row = last_row(run_dir)
+    return float(row.get("wall_s", 0.0)) if row else 0.0
 
 
 def on_grid(xs: list[np.ndarray], ys: list[np.ndarray], grid: np.ndarray) -> dict:
@@ -134,6 +154,67 @@ def table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def together(cfg) -> bool:
+    """Whether ``cfg``'s seeds can train side by side in one program (a sweep)."""
+    from locust_mjx.env.config import CPU_IMPL
+    from locust_mjx.learn.learners import learner
+    from locust_mjx.run.algos import resolve_impl
+
+    return learner(cfg.algo).sweep and resolve_impl(cfg).env.impl != CPU_IMPL
+
+
+def remaining_min(limit_s: float | None, used: float) -> float | None:
+    return None if limit_s is None else max(limit_s - used, 0.0) / 60
+
+
+def train_one(cfg, limit_s: float | None, preset: str, name: str) -> None:
+    """Start, keep or continue one run (``limit_s``: the wall clock it may train in all)."""
+    from locust_mjx.constants import CONFIG_NAME
+    from locust_mjx.learn.learners import learner
+    from locust_mjx.run.algos import make_run
+
+    run_dir = cfg.run_dir
+    if limit_s is not None:
+        cfg = dataclasses.replace(cfg, time_limit_min=remaining_min(limit_s, used_s(run_dir)))
+    if not (run_dir / CONFIG_NAME).is_file():
+        print(f"compare: {name} -> {run_dir}", flush=True)
+        make_run(cfg, preset).train()
+    elif finished(run_dir, cfg.total_env_steps, limit_s):
+        print(f"compare: {name}: finished, kept", flush=True)
+    elif not learner(cfg.algo).resume:
+        raise FileExistsError(f"{run_dir}: a {cfg.algo} run that stopped before it ended "
+                              "cannot resume; delete it to run it again")
+    else:
+        print(f"compare: {name}: resuming {run_dir}", flush=True)
+        make_run(dataclasses.replace(cfg, resume=run_dir), preset).train()
+
+
+def train_together(cfg, seeds: int, root: Path, budget_min: float, preset: str) -> list[Path]:
+    """Seeds 0 .. ``seeds`` - 1 of ``cfg`` as one sweep in ``root``, ``budget_min`` minutes of
+    wall clock for all of them (what is left of it when the sweep resumes); their run dirs."""
+    from locust_mjx.run.sweep import SWEEP_NAME, Sweep
+
+    limit_s = 60 * budget_min
+    if not (root / SWEEP_NAME).is_file():
+        print(f"compare: {cfg.algo} seeds 0-{seeds - 1}, side by side -> {root}", flush=True)
+        sweep = Sweep(dataclasses.replace(cfg, run_dir=root, time_limit_min=budget_min,
+                                          sweep=("seed=" + ",".join(map(str, range(seeds))),)),
+                      preset)
+        sweep.train()
+        return [run.run_dir for run in sweep.runs]
+    dirs = [root / name for name in json.loads((root / SWEEP_NAME).read_text())["variants"]]
+    if len(dirs) != seeds:
+        raise ValueError(f"{root} holds a sweep of {len(dirs)} seeds, not --seeds {seeds}: give "
+                         "the first call's options, or another --out")
+    if all(finished(d, cfg.total_env_steps, limit_s) for d in dirs):
+        print(f"compare: {cfg.algo}: finished, kept", flush=True)
+        return dirs
+    left = remaining_min(limit_s, max(used_s(d) for d in dirs))
+    print(f"compare: {cfg.algo}: resuming {root} for {left:.2f} min", flush=True)
+    Sweep(dataclasses.replace(cfg, resume=root, time_limit_min=left), preset).train()
+    return dirs
+
+
 def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     own, overrides = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (
         argv, [])
@@ -149,6 +230,9 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     mode.add_argument("--resume", action="store_true",
                       help="keep the finished runs in --out, continue the stopped ones")
     p.add_argument("--eval-every", type=int, default=1, help="epochs between evaluations")
+    p.add_argument("--budget-min", type=float, default=None,
+                   help="each learner's wall-clock minutes for all its seeds (seeds side by side "
+                        "in one program where the learner can sweep, else B / N each)")
     return p.parse_args(own), overrides
 
 
@@ -158,9 +242,7 @@ def main(argv: list[str] | None = None) -> Path:
     configure_cpu_runtime()
     import tyro
 
-    from locust_mjx.constants import CONFIG_NAME
-    from locust_mjx.learn.learners import learner, names
-    from locust_mjx.run.algos import make_run
+    from locust_mjx.learn.learners import names
     from locust_mjx.run.config import PRESETS
 
     args, overrides = parse(sys.argv[1:] if argv is None else argv)
@@ -169,6 +251,9 @@ def main(argv: list[str] | None = None) -> Path:
     if unknown or args.preset not in PRESETS or args.seeds < 1:
         raise SystemExit(f"compare: unknown algos {unknown} (choose from {list(names())}), preset "
                          f"{args.preset!r} (choose from {list(PRESETS)}) or --seeds {args.seeds}")
+    if args.budget_min is not None and not args.budget_min > 0:
+        raise SystemExit(f"compare: --budget-min {args.budget_min}: give a positive number of "
+                         "minutes")
     out = args.out
     if out.exists() and any(out.iterdir()) and not args.resume:
         if not args.overwrite:
@@ -179,25 +264,19 @@ def main(argv: list[str] | None = None) -> Path:
     base = tyro.extras.overridable_config_cli(PRESETS, args=[args.preset, *overrides])
     runs: dict[str, list[Path]] = {}
     for algo in args.algos:
+        cfg = dataclasses.replace(base, algo=algo, eval_every=args.eval_every, progress=False,
+                                  overwrite=False, resume=None)
+        if args.budget_min is not None and together(cfg):
+            runs[algo] = train_together(cfg, args.seeds, out / algo, args.budget_min, args.preset)
+            continue
+        limit_s = None if args.budget_min is None else 60 * args.budget_min / args.seeds
         for seed in range(args.seeds):
             run_dir = out / algo / f"seed{seed}"
-            cfg = dataclasses.replace(base, algo=algo, seed=seed, run_dir=run_dir,
-                                      eval_every=args.eval_every, progress=False, overwrite=False,
-                                      resume=None)
             runs.setdefault(algo, []).append(run_dir)
-            if not (run_dir / CONFIG_NAME).is_file():
-                print(f"compare: {algo} seed {seed} -> {run_dir}", flush=True)
-                make_run(cfg, args.preset).train()
-            elif finished(run_dir, base.total_env_steps):
-                print(f"compare: {algo} seed {seed}: finished, kept", flush=True)
-            elif not learner(algo).resume:
-                raise FileExistsError(f"{run_dir}: a {algo} run that stopped before it ended "
-                                      "cannot resume; delete it to run it again")
-            else:
-                print(f"compare: {algo} seed {seed}: resuming {run_dir}", flush=True)
-                make_run(dataclasses.replace(cfg, resume=run_dir), args.preset).train()
+            train_one(dataclasses.replace(cfg, seed=seed, run_dir=run_dir), limit_s, args.preset,
+                      f"{algo} seed {seed}")
     summary = {"preset": args.preset, "overrides": overrides, "seeds": args.seeds,
-               "eval_every": args.eval_every,
+               "eval_every": args.eval_every, "budget_min": args.budget_min,
                "metrics": {name: key for name, key in METRICS.items()},
                "algos": {algo: summarize_algo(dirs) for algo, dirs in runs.items()}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -208,4 +287,8 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        # a directory in the way or a setting that does not fit, found before or between runs
+        raise SystemExit(f"compare: {err}") from None

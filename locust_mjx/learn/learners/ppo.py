@@ -1,6 +1,8 @@
 """PPO, a baseline: brax's PPO trains in its own loop, over every local device. Its rows are
 written at brax's ``num_evals`` points, with our own evaluation; it writes no checkpoints (brax
-keeps its training state to itself) and so cannot resume."""
+keeps its training state to itself) and so cannot resume. ``time_limit_min`` ends it at the
+first of those points past the limit, with the policy handed over there: brax's loop has no
+other place to stop, so ``ppo.num_evals`` sets how closely it keeps to the limit."""
 
 from __future__ import annotations
 
@@ -15,6 +17,14 @@ from tensorboardX import SummaryWriter
 from locust_mjx.constants import METRICS_NAME
 from locust_mjx.learn.agents import ppo
 from locust_mjx.learn.learners.base import Learner
+
+
+class OutOfTime(Exception):
+    """Raised from brax's callback to end its loop at the time limit, with the last policy."""
+
+    def __init__(self, state: ppo.PolicyState):
+        super().__init__("time limit")
+        self.state = state
 
 
 @struct.dataclass
@@ -53,10 +63,13 @@ def train(run) -> Path:
     writer = SummaryWriter(str(run.run_dir / "tb"))
     log = (run.run_dir / METRICS_NAME).open("a")
     pending: dict[int, dict] = {}  # brax hands over the policy first, its metrics second
+    last: list[ppo.PolicyState] = []
+    limit_s = None if cfg.time_limit_min is None else 60 * cfg.time_limit_min
 
     def on_policy(step: int, state: ppo.PolicyState) -> None:
         row = {"env_steps": step, **run.evaluate(PolicyCarry(state))}
         row["wall_s"] = time.perf_counter() - t_start
+        last[:] = [state]
         if step == 0:  # brax reports no training metrics before the first update
             run._log(writer, log, row)
         else:
@@ -68,10 +81,18 @@ def train(run) -> Path:
         row["env_steps_per_s"] = metrics.get("training/sps", float("nan"))
         row["wall_s"] = time.perf_counter() - t_start
         run._log(writer, log, row)
+        if limit_s is not None and row["wall_s"] > limit_s and last:
+            raise OutOfTime(last[0])
 
     try:
-        final = ppo.train(run.env, cfg.ppo, run.net, cfg.env.episode_steps(), cfg.total_env_steps,
-                          cfg.seed, on_policy, on_metrics, num_envs=cfg.loop.num_envs)
+        try:
+            final = ppo.train(run.env, cfg.ppo, run.net, cfg.env.episode_steps(),
+                              cfg.total_env_steps, cfg.seed, on_policy, on_metrics,
+                              num_envs=cfg.loop.num_envs)
+        except OutOfTime as stop:
+            final = stop.state
+            print(f"{run.run_dir}: stopped at the time limit of {cfg.time_limit_min} min",
+                  flush=True)
         for row in pending.values():
             run._log(writer, log, row)
         run.export(PolicyCarry(jax.device_get(final)))
