@@ -24,6 +24,7 @@ from locust_mjx.evaluate.evaluation import (
     grid_line,
     grid_tasks,
     landings_over,
+    report,
     run_grid,
     summarize,
 )
@@ -175,12 +176,7 @@ def run(cfg: EvalConfig) -> int:
     if cfg.json is not None:
         print(f"wrote every episode and the summary: {cfg.json}")
         cfg.json.parent.mkdir(parents=True, exist_ok=True)
-        cfg.json.write_text(json.dumps({"policy": str(cfg.path), "hold_steps": env_cfg.hold_steps,
-                                        "physics": dataclasses.asdict(env_cfg.physics),
-                                        "noise": dataclasses.asdict(env_cfg.noise),
-                                        "summary": summary, "landings_over": over,
-                                        "aim": aim.to_json() if aim is not None else None,
-                                        "episodes": [e.to_dict() for e in episodes]}, indent=2))
+        cfg.json.write_text(json.dumps(report(cfg.path, env_cfg, episodes, aim), indent=2))
     return 0
 
 

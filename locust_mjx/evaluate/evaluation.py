@@ -235,6 +235,17 @@ def landings_over(episodes: list[Episode], level: float = 0.95) -> dict:
             "rate_high": float(ci.high), "level": level}
 
 
+def report(policy_path, env_cfg: EnvConfig, episodes: list[Episode], aim: Aim | None = None) -> dict:
+    """eval.py's ``--json`` report: the replay's settings, the summary, the landings over 3 cm
+    and every episode."""
+    return {"policy": str(policy_path), "hold_steps": env_cfg.hold_steps,
+            "physics": dataclasses.asdict(env_cfg.physics),
+            "noise": dataclasses.asdict(env_cfg.noise),
+            "summary": summarize(episodes), "landings_over": landings_over(episodes),
+            "aim": aim.to_json() if aim is not None else None,
+            "episodes": [e.to_dict() for e in episodes]}
+
+
 def grid_line(summary: list[dict], over: dict) -> str:
     """One line under eval.py's table: the rows at the target and the landings over 3 cm."""
     at = sum(meets_target(r) for r in summary)

@@ -1,0 +1,221 @@
+"""A learner comparison's final table in CPU MuJoCo, and its flip study.
+
+    python -m locust_mjx.evaluate.comparison CMP_DIR [--types over down up] \\
+        [--distances 0.4 0.5 0.6 0.7] [--seeds 10] [--first-seed 10000] [--out DIR] [--overwrite]
+
+CMP_DIR is what ``python -m locust_mjx.run.compare`` wrote: its ``summary.json`` names each
+learner's runs. Every run's exported policy (``RUN/policy/``) is replayed on the grid from the
+same fresh starts as eval.py replays it (the reporting noise and nominal physics), and its report
+goes to ``RUN/eval/report_<first seed>.json`` in eval.py's format. Then, per learner, over its
+seeds: rows at the target and the grid's mean landing error (mean and standard deviation over
+seeds), the landings over 3 cm and the flips per 100 jumps (all its jumps pooled, with a 95%
+Wilson interval), and the largest roll and pitch. ``OUT/final.json`` and ``OUT/final.md`` hold
+the table; ``OUT/flips.png`` the flips per 100 jumps and the median |roll| and |pitch| over the
+episode (10-90% band) of each learner. OUT defaults to CMP_DIR; existing reports or outputs are
+refused unless ``--overwrite`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from locust_mjx import constants as C
+
+FINAL_NAME = "final"
+FLIPS_PLOT = "flips.png"
+BAND = (10, 90)  # percentiles of the roll and pitch band
+
+
+def runs_of(cmp_dir: Path) -> dict[str, list[Path]]:
+    """Learner -> its run directories, from the comparison's ``summary.json``."""
+    path = Path(cmp_dir) / "summary.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: give the --out of a finished python -m "
+                                "locust_mjx.run.compare")
+    algos = json.loads(path.read_text())["algos"]
+    return {algo: [Path(r) for r in s["runs"]] for algo, s in algos.items()}
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def run_row(rep: dict) -> dict:
+    """One run's line: its rows at the target, grid mean, landings over 3 cm, flips, posture."""
+    from locust_mjx.evaluate.analysis import meets_target
+
+    eps = rep["episodes"]
+    return {"rows_at_target": int(sum(meets_target(r) for r in rep["summary"])),
+            "rows": len(rep["summary"]),
+            "grid_mean_cm": float(np.mean([e["error_cm"] for e in eps])),
+            "over_3cm": rep["landings_over"]["missed"], "jumps": len(eps),
+            "flips": int(sum(bool(e["flipped"]) for e in eps)),
+            "max_roll_deg": float(np.max([e["max_roll_deg"] for e in eps])),
+            "max_pitch_deg": float(np.max([e["max_pitch_deg"] for e in eps]))}
+
+
+def learner_row(runs: list[dict]) -> dict:
+    """A learner's line from its runs' lines: spread over seeds, counts pooled over jumps."""
+    jumps = sum(r["jumps"] for r in runs)
+    flips, over = sum(r["flips"] for r in runs), sum(r["over_3cm"] for r in runs)
+    out = {"seeds": len(runs), "rows": runs[0]["rows"], "jumps": jumps, "flips": flips, "over_3cm": over,
+           "flips_per_100": 100 * flips / jumps,
+           "flips_per_100_ci95": [100 * v for v in wilson(flips, jumps)],
+           "over_3cm_pct": 100 * over / jumps,
+           "max_roll_deg": max(r["max_roll_deg"] for r in runs),
+           "max_pitch_deg": max(r["max_pitch_deg"] for r in runs)}
+    for key in ("rows_at_target", "grid_mean_cm"):
+        values = np.array([r[key] for r in runs], float)
+        out[f"{key}_mean"], out[f"{key}_std"] = float(values.mean()), float(values.std())
+    return out
+
+
+def posture_curves(episodes, control_dt: float) -> dict:
+    """Median and 10-90% band of |roll| and |pitch| (degrees) at each control step, over the
+    episodes that are still running at that step."""
+    steps = max(len(e.trajectory["t"]) for e in episodes)
+    out = {"t_s": [control_dt * (k + 1) for k in range(steps)]}
+    for i, name in enumerate(("roll", "pitch")):
+        table = np.full((len(episodes), steps), np.nan)
+        for j, e in enumerate(episodes):
+            angle = np.degrees(np.abs(e.trajectory["rpy"][:, i]))
+            table[j, :angle.size] = angle
+        lo, mid, hi = np.nanpercentile(table, [BAND[0], 50, BAND[1]], axis=0)
+        out[name] = {"median": mid.tolist(), "low": lo.tolist(), "high": hi.tolist()}
+    return out
+
+
+def table_markdown(final: dict) -> str:
+    lines = ["| learner | seeds | rows at the target | grid mean error (cm) | landings over "
+             "3 cm | flips per 100 jumps (95% interval) | largest roll / pitch |",
+             "|---|---|---|---|---|---|---|"]
+    for algo, r in final["learners"].items():
+        lo, hi = r["flips_per_100_ci95"]
+        lines.append(f"| {algo} | {r['seeds']} | {r['rows_at_target_mean']:.1f} +- "
+                     f"{r['rows_at_target_std']:.1f} of {r['rows']} | {r['grid_mean_cm_mean']:.2f} +- "
+                     f"{r['grid_mean_cm_std']:.2f} | {r['over_3cm']} / {r['jumps']} | "
+                     f"{r['flips_per_100']:.1f} ({lo:.1f}-{hi:.1f}) | {r['max_roll_deg']:.0f} / "
+                     f"{r['max_pitch_deg']:.0f} deg |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(final: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(13, 3.6))
+    names = list(final["learners"])
+    for k, algo in enumerate(names):
+        r = final["learners"][algo]
+        lo, hi = r["flips_per_100_ci95"]
+        a.bar(k, r["flips_per_100"], color=f"C{k}",
+              yerr=[[r["flips_per_100"] - lo], [hi - r["flips_per_100"]]], capsize=4)
+        per_seed = [100 * s["flips"] / s["jumps"] for s in final["runs"][algo]]
+        a.plot([k] * len(per_seed), per_seed, "k.", ms=5)
+        curves = final["posture"][algo]
+        for ax, name in ((b, "roll"), (c, "pitch")):
+            ax.plot(curves["t_s"], curves[name]["median"], color=f"C{k}", label=algo)
+            ax.fill_between(curves["t_s"], curves[name]["low"], curves[name]["high"],
+                            color=f"C{k}", alpha=0.2)
+    a.set_xticks(range(len(names)), names)
+    a.set(ylabel="flips per 100 jumps", title="bar: all seeds (95% interval); dots: each seed")
+    for ax, name in ((b, "roll"), (c, "pitch")):
+        ax.set(xlabel="time in the episode (s)", ylabel=f"|{name}| (deg)",
+               title=f"median, {BAND[0]}-{BAND[1]}% band")
+    b.legend()
+    fig.suptitle(f"{final['jumps_per_seed']} jumps per seed: {', '.join(final['types'])} at "
+                 f"{', '.join(f'{100 * d:.0f}' for d in final['distances'])} cm, seeds "
+                 f"{final['first_seed']}-{final['first_seed'] + final['seeds'] - 1}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: Path,
+             overwrite: bool = False) -> dict:
+    from locust_mjx.evaluate.evaluation import (
+        check_seeds,
+        env_config_of,
+        grid_tasks,
+        report,
+        run_grid,
+    )
+    from locust_mjx.learn.policy import Policy
+
+    check_seeds(seeds, first_seed)
+    runs = runs_of(cmp_dir)
+    tasks = grid_tasks(types, distances, (0.06,), (0.06,))
+    name = f"report_{first_seed}.json"
+    outputs = [r / "eval" / name for dirs in runs.values() for r in dirs] + [
+        out / f"{FINAL_NAME}.json", out / f"{FINAL_NAME}.md", out / FLIPS_PLOT]
+    clash = [p for p in outputs if p.exists()]
+    if clash and not overwrite:
+        more = f" (and {len(clash) - 1} more)" if len(clash) > 1 else ""
+        raise FileExistsError(f"{clash[0]} exists{more}: pass --overwrite to replace them")
+    if not set(range(first_seed, first_seed + seeds)) <= set(C.REPORT_SEEDS):
+        print(f"comparison: warning: seeds {first_seed}-{first_seed + seeds - 1} are not all "
+              f"reporting seeds ({C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1})", file=sys.stderr)
+    final = {"cmp_dir": str(cmp_dir), "types": list(types), "distances": list(distances),
+             "seeds": seeds, "first_seed": first_seed, "jumps_per_seed": len(tasks) * seeds,
+             "runs": {}, "learners": {}, "posture": {}}
+    for algo, dirs in runs.items():
+        episodes = []
+        for run_dir in dirs:
+            policy = Policy(run_dir / "policy")
+            env_cfg = env_config_of(policy)
+            eps = run_grid(policy, tasks, seeds, env_cfg, first_seed=first_seed)
+            rep = report(run_dir / "policy", env_cfg, eps)
+            (run_dir / "eval").mkdir(exist_ok=True)
+            (run_dir / "eval" / name).write_text(json.dumps(rep, indent=2))
+            final["runs"].setdefault(algo, []).append({"run": str(run_dir), **run_row(rep)})
+            episodes += eps
+            print(f"comparison: {algo} {run_dir.name}: {final['runs'][algo][-1]}", flush=True)
+        final["learners"][algo] = learner_row(final["runs"][algo])
+        final["posture"][algo] = posture_curves(episodes, env_cfg.control_dt)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{FINAL_NAME}.json").write_text(json.dumps(final, indent=2))
+    (out / f"{FINAL_NAME}.md").write_text(table_markdown(final))
+    plot(final, out / FLIPS_PLOT)
+    return final
+
+
+def main(argv: list[str] | None = None) -> int:
+    from locust_mjx.core.runtime import configure_cpu_runtime
+
+    configure_cpu_runtime()
+    p = argparse.ArgumentParser(prog="python -m locust_mjx.evaluate.comparison",
+                                description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("cmp_dir", type=Path, help="the --out of python -m locust_mjx.run.compare")
+    p.add_argument("--types", nargs="+", default=["over", "down", "up"])
+    p.add_argument("--distances", nargs="+", type=float, default=[0.4, 0.5, 0.6, 0.7])
+    p.add_argument("--seeds", type=int, default=10, help="starts per row (default 10)")
+    p.add_argument("--first-seed", type=int, default=C.REPORT_SEEDS.start,
+                   help=f"the first start's seed (default {C.REPORT_SEEDS.start})")
+    p.add_argument("--out", type=Path, default=None, help="where the table and plot go "
+                   "(default CMP_DIR)")
+    p.add_argument("--overwrite", action="store_true", help="replace existing reports and outputs")
+    args = p.parse_args(argv)
+    from locust_mjx.learn.policy import PolicyError
+
+    try:
+        final = evaluate(args.cmp_dir, args.types, args.distances, args.seeds, args.first_seed,
+                         args.out or args.cmp_dir, args.overwrite)
+    except (FileExistsError, FileNotFoundError, PolicyError, ValueError) as err:
+        print(f"comparison: {err}", file=sys.stderr)
+        return 2
+    print(table_markdown(final))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
