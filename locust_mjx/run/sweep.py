@@ -207,10 +207,12 @@ class Sweep:
     def train(self) -> Path:
         print(f"sweep directory: {self.dir} ({len(self.runs)} variants)", flush=True)
         progress = []
+        # the time limit counts from here, as a run's own does: opening the runs (their first
+        # compiles, a resume's restore) is part of it
+        t_start = time.perf_counter()
         try:
             for run in self.runs:
                 progress.append(run.open())
-            t_start = time.perf_counter()
             while True:
                 active = tuple(i for i, p in enumerate(progress)
                                if p.epoch < p.epochs and not p.stopped)
