@@ -33,13 +33,20 @@ BAND = (10, 90)  # percentiles of the roll and pitch band
 
 
 def runs_of(cmp_dir: Path) -> dict[str, list[Path]]:
-    """Learner -> its run directories, from the comparison's ``summary.json``."""
+    """Learner -> its run directories, from the comparison's ``summary.json``: each
+    ``CMP_DIR/<algo>/<run>``, wherever the comparison ran before it was moved here."""
     path = Path(cmp_dir) / "summary.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: give the --out of a finished python -m "
                                 "locust_mjx.run.compare")
     algos = json.loads(path.read_text())["algos"]
-    return {algo: [Path(r) for r in s["runs"]] for algo, s in algos.items()}
+    runs = {algo: [Path(cmp_dir) / algo / Path(r).name for r in s["runs"]]
+            for algo, s in algos.items()}
+    missing = [str(r) for dirs in runs.values() for r in dirs if not (r / "policy").is_dir()]
+    if missing:
+        raise FileNotFoundError(f"{missing[0]}/policy is missing: the comparison's runs must "
+                                "have exported their policies")
+    return runs
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:
