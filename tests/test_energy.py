@@ -174,3 +174,12 @@ def test_the_comparison_plot_shows_each_row_and_hatches_what_is_not_meaningful()
     bars = sorted(fig.axes[0].patches, key=lambda b: b.get_x())
     assert [round(b.get_height(), 6) for b in bars] == [1.5, 4.0, 1.2, 3.0]
     assert [bool(b.get_hatch()) for b in bars] == [False, True, False, True]
+
+
+def test_falls_short_agrees_with_the_reasons_on_every_row():
+    """The plot hatches a row by ``falls_short`` (the row alone); the tables name why by
+    ``shortfalls`` (the episodes): the two agree on flipped, short and sound rows."""
+    for records in (crafted(), crafted(walk_flipped=(True, False, False)),
+                    crafted(walk_travelled=(0.5, 0.03, 0.02))):
+        for row in E.summarize_energy(records):
+            assert E.falls_short(row, 0.9) == bool(E.shortfalls(row, 0.9, records))

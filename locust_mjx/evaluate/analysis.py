@@ -42,18 +42,29 @@ def plot_curves(curves: dict[str, str | Path]):
     """Several runs' time-to-target curves (label -> the ``curve.json`` of ``python -m
     locust_mjx.run.curve``, each snapshot replayed in CPU MuJoCo): the grid's mean landing error
     and its rows at the target against wall clock and against env steps, one line per run."""
+    return plot_curve_points({label: json.loads(Path(path).read_text())["points"]
+                              for label, path in curves.items()})
+
+
+def plot_curve_points(named: dict[str, list[dict]], n_rows: int | None = None):
+    """The figure of :func:`plot_curves` from the curves' points (label -> points; a single
+    unlabelled curve has no legend); ``n_rows`` fixes the rows axis to 0 .. n_rows."""
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharey="row")
-    for label, path in curves.items():
-        points = json.loads(Path(path).read_text())["points"]
+    for label, points in named.items():
         for col, (key, scale) in enumerate((("wall_s", 60.0), ("env_steps", 1e6))):
             x = [p[key] / scale for p in points]
-            axes[0, col].plot(x, [p["rows_at_target"] for p in points], marker="o", label=label)
-            axes[1, col].plot(x, [p["mean_error_cm"] for p in points], marker="o", label=label)
+            axes[0, col].plot(x, [p["rows_at_target"] for p in points], marker="o",
+                              label=label or None)
+            axes[1, col].plot(x, [p["mean_error_cm"] for p in points], marker="o",
+                              label=label or None)
     for col, label in enumerate(("wall clock (min)", "env steps (M)")):
         axes[1, col].set(xlabel=label, yscale="log")
+        if n_rows is not None:
+            axes[0, col].set(ylim=(-0.5, n_rows + 0.5))
     axes[0, 0].set(ylabel="rows at the target")
     axes[1, 0].set(ylabel="mean landing error (cm)")
-    axes[0, 0].legend(fontsize="small")
+    if any(named):
+        axes[0, 0].legend(fontsize="small")
     fig.tight_layout()
     return fig
 
@@ -175,6 +186,8 @@ def plot_energy_comparison(report: dict):
     locust_mjx.evaluate.energy --json`` report, with its 95% interval, grouped by distance. A
     row that makes its savings not meaningful (an episode flipped, diverged or covered under the
     report's ``min_cover`` of the distance) is hatched."""
+    from locust_mjx.evaluate.energy import falls_short  # energy imports this module
+
     rows = report["rows"]
     distances = sorted({r["distance_m"] for r in rows})
     series = list(dict.fromkeys((r["policy"], r["task"]) for r in rows))
@@ -186,8 +199,7 @@ def plot_energy_comparison(report: dict):
                         == (policy, task, d)), None)
             if row is None:
                 continue
-            short = (row["flips"] or row["diverged"]
-                     or row["min_cover"] < report["min_cover"])
+            short = falls_short(row, report["min_cover"])
             ax.bar(j + (k - (len(series) - 1) / 2) * width, row["energy_per_nominal_10cm_j"],
                    width, yerr=row["energy_per_nominal_10cm_ci95_j"], capsize=3,
                    color=f"C{k}", hatch="//" if short else None,

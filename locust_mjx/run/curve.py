@@ -76,19 +76,9 @@ def measure(cfg: CurveConfig) -> list[dict]:
 
 
 def plot(points: list[dict], n_rows: int):
-    import matplotlib.pyplot as plt
+    from locust_mjx.evaluate.analysis import plot_curve_points
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 5.5), sharey="row")
-    for col, (key, label) in enumerate((("wall_s", "wall clock (min)"),
-                                        ("env_steps", "env steps (M)"))):
-        x = np.array([p[key] for p in points]) / (60 if key == "wall_s" else 1e6)
-        axes[0, col].plot(x, [p["rows_at_target"] for p in points], marker="o")
-        axes[0, col].set(ylim=(-0.5, n_rows + 0.5), ylabel="rows at the target" if col == 0 else "")
-        axes[1, col].plot(x, [p["mean_error_cm"] for p in points], marker="o", color="tab:orange")
-        axes[1, col].set(xlabel=label, ylabel="mean landing error (cm)" if col == 0 else "",
-                         yscale="log")
-    fig.tight_layout()
-    return fig
+    return plot_curve_points({"": points}, n_rows)
 
 
 def run(cfg: CurveConfig) -> int:
