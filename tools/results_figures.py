@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 
 from locust_mjx.evaluate import analysis  # noqa: E402
+from locust_mjx.evaluate.comparison import runs_of  # noqa: E402
 
 
 def markdown(rows: list[dict]) -> str:
@@ -61,7 +62,7 @@ def compare_extras(args) -> None:
         best = min((e, x) for e, x in zip(curve["landing_error_cm"]["mean"], curve["env_steps"],
                                           strict=True) if e is not None)
         flips, rates = 0, []
-        for run in sorted((args.out_dir / algo).glob("seed*")):
+        for run in runs_of(args.out_dir)[algo]:
             rows = analysis.load_metrics(run)
             flips += int(rows["eval/flips"][~np.isnan(rows["eval/flips"])][-1])
             trained = rows.get("episode/flipped", np.array([np.nan]))
