@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from locust_mjx.evaluate import comparison
+from locust_mjx.evaluate import analysis, comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 CMP = ROOT / "results" / "gpu_compare_fast_h100"
@@ -33,7 +33,7 @@ def test_the_table_is_what_the_reports_give(final):
 
 
 def test_the_docs_show_that_table(final):
-    table = comparison.table_markdown(final)
+    table = analysis.comparison_table_markdown(final)
     for algo, name in NAMES.items():
         row = next(r for r in table.splitlines() if r.startswith(f"| {algo} |"))
         shown = row.replace(f"| {algo} |", f"| {name} |", 1)

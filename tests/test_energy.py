@@ -177,9 +177,11 @@ def test_the_comparison_plot_shows_each_row_and_hatches_what_is_not_meaningful()
 
 
 def test_falls_short_agrees_with_the_reasons_on_every_row():
-    """The plot hatches a row by ``falls_short`` (the row alone); the tables name why by
-    ``shortfalls`` (the episodes): the two agree on flipped, short and sound rows."""
+    """The plot hatches a row by ``analysis.falls_short`` (the row alone); the tables name why
+    by ``shortfalls`` (the episodes): the two agree on flipped, short and sound rows."""
+    from locust_mjx.evaluate.analysis import falls_short
+
     for records in (crafted(), crafted(walk_flipped=(True, False, False)),
                     crafted(walk_travelled=(0.5, 0.03, 0.02))):
         for row in E.summarize_energy(records):
-            assert E.falls_short(row, 0.9) == bool(E.shortfalls(row, 0.9, records))
+            assert falls_short(row, 0.9) == bool(E.shortfalls(row, 0.9, records))

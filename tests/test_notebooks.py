@@ -20,7 +20,7 @@ def execute(name, tmp_path, **parameters):
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("name", ["training", "jumps", "energy"])
+@pytest.mark.parametrize("name", ["training", "jumps", "energy", "comparison"])
 def test_notebook_runs_on_shipped_results(name, tmp_path):
     execute(name, tmp_path)
 

@@ -20,6 +20,8 @@ def main():
     rows = analysis.energy_table({"jump": report,
                                   "walk": analysis.load_eval(RESULTS / "walk_eval" / "eval.json")})
     analysis.plot_energy(rows).savefig(OUT / "nb_energy.png", dpi=90)
+    final = analysis.load_comparison(ROOT / "results" / "gpu_compare_fast_h100")
+    analysis.plot_flip_study(final).savefig(OUT / "nb_comparison.png", dpi=45)
     print("wrote", *sorted(p.name for p in OUT.glob("nb_*.png")))
 
 

@@ -181,13 +181,18 @@ def plot_energy(rows: list[dict]):
     return fig
 
 
+def falls_short(row: dict, min_cover: float) -> bool:
+    """Whether a row of the energy command cannot stand for travelling its distance
+    (``energy.shortfalls`` says why), from the row alone: a flip, a divergence, or an episode
+    that covered under ``min_cover`` of the distance."""
+    return bool(row["flips"] or row["diverged"] or row["min_cover"] < min_cover)
+
+
 def plot_energy_comparison(report: dict):
     """The energy per 10 cm of the nominal distance of each row of a ``python -m
     locust_mjx.evaluate.energy --json`` report, with its 95% interval, grouped by distance. A
     row that makes its savings not meaningful (an episode flipped, diverged or covered under the
     report's ``min_cover`` of the distance) is hatched."""
-    from locust_mjx.evaluate.energy import falls_short  # energy imports this module
-
     rows = report["rows"]
     distances = sorted({r["distance_m"] for r in rows})
     series = list(dict.fromkeys((r["policy"], r["task"]) for r in rows))
@@ -339,3 +344,54 @@ def episode_shift(a: dict, b: dict) -> dict:
                                    for k in rows_a),
             "rows_at_target_changed": sum(meets_target(rows_a[k]) != meets_target(rows_b[k])
                                           for k in rows_a)}
+
+
+def comparison_table_markdown(final: dict) -> str:
+    """The final table of ``python -m locust_mjx.evaluate.comparison`` (its ``final.json``)."""
+    lines = ["| learner | seeds | rows at the target | grid mean error (cm) | landings over "
+             "3 cm | flips per 100 jumps (95% interval) | largest roll / pitch |",
+             "|---|---|---|---|---|---|---|"]
+    for algo, r in final["learners"].items():
+        lo, hi = r["flips_per_100_ci95"]
+        lines.append(f"| {algo} | {r['seeds']} | {r['rows_at_target_mean']:.1f} +- "
+                     f"{r['rows_at_target_std']:.1f} of {r['rows']} | {r['grid_mean_cm_mean']:.2f} +- "
+                     f"{r['grid_mean_cm_std']:.2f} | {r['over_3cm']} / {r['jumps']} | "
+                     f"{r['flips_per_100']:.1f} ({lo:.1f}-{hi:.1f}) | {r['max_roll_deg']:.0f} / "
+                     f"{r['max_pitch_deg']:.0f} deg |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_flip_study(final: dict):
+    """The flips per 100 jumps of each learner (each seed a dot) and the median |roll| and
+    |pitch| over the episode with their band, from a comparison's ``final.json``."""
+    low, high = final.get("band", (10, 90))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(13, 3.6))
+    names = list(final["learners"])
+    for k, algo in enumerate(names):
+        r = final["learners"][algo]
+        lo, hi = r["flips_per_100_ci95"]
+        a.bar(k, r["flips_per_100"], color=f"C{k}",
+              yerr=[[r["flips_per_100"] - lo], [hi - r["flips_per_100"]]], capsize=4)
+        per_seed = [100 * s["flips"] / s["jumps"] for s in final["runs"][algo]]
+        a.plot([k] * len(per_seed), per_seed, "k.", ms=5)
+        curves = final["posture"][algo]
+        for ax, name in ((b, "roll"), (c, "pitch")):
+            ax.plot(curves["t_s"], curves[name]["median"], color=f"C{k}", label=algo)
+            ax.fill_between(curves["t_s"], curves[name]["low"], curves[name]["high"],
+                            color=f"C{k}", alpha=0.2)
+    a.set_xticks(range(len(names)), names)
+    a.set(ylabel="flips per 100 jumps", title="bar: all seeds (95% interval); dots: each seed")
+    for ax, name in ((b, "roll"), (c, "pitch")):
+        ax.set(xlabel="time in the episode (s)", ylabel=f"|{name}| (deg)",
+               title=f"median, {low}-{high}% band")
+    b.legend()
+    fig.suptitle(f"{final['jumps_per_seed']} jumps per seed: {', '.join(final['types'])} at "
+                 f"{', '.join(f'{100 * d:.0f}' for d in final['distances'])} cm, seeds "
+                 f"{final['first_seed']}-{final['first_seed'] + final['seeds'] - 1}")
+    fig.tight_layout()
+    return fig
+
+
+def load_comparison(cmp_dir) -> dict:
+    """A comparison's ``final.json`` (``python -m locust_mjx.evaluate.comparison``)."""
+    return json.loads((Path(cmp_dir) / "final.json").read_text())

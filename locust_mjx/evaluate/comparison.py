@@ -99,54 +99,6 @@ def posture_curves(episodes, control_dt: float) -> dict:
     return out
 
 
-def table_markdown(final: dict) -> str:
-    lines = ["| learner | seeds | rows at the target | grid mean error (cm) | landings over "
-             "3 cm | flips per 100 jumps (95% interval) | largest roll / pitch |",
-             "|---|---|---|---|---|---|---|"]
-    for algo, r in final["learners"].items():
-        lo, hi = r["flips_per_100_ci95"]
-        lines.append(f"| {algo} | {r['seeds']} | {r['rows_at_target_mean']:.1f} +- "
-                     f"{r['rows_at_target_std']:.1f} of {r['rows']} | {r['grid_mean_cm_mean']:.2f} +- "
-                     f"{r['grid_mean_cm_std']:.2f} | {r['over_3cm']} / {r['jumps']} | "
-                     f"{r['flips_per_100']:.1f} ({lo:.1f}-{hi:.1f}) | {r['max_roll_deg']:.0f} / "
-                     f"{r['max_pitch_deg']:.0f} deg |")
-    return "\n".join(lines) + "\n"
-
-
-def plot(final: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a, b, c) = plt.subplots(1, 3, figsize=(13, 3.6))
-    names = list(final["learners"])
-    for k, algo in enumerate(names):
-        r = final["learners"][algo]
-        lo, hi = r["flips_per_100_ci95"]
-        a.bar(k, r["flips_per_100"], color=f"C{k}",
-              yerr=[[r["flips_per_100"] - lo], [hi - r["flips_per_100"]]], capsize=4)
-        per_seed = [100 * s["flips"] / s["jumps"] for s in final["runs"][algo]]
-        a.plot([k] * len(per_seed), per_seed, "k.", ms=5)
-        curves = final["posture"][algo]
-        for ax, name in ((b, "roll"), (c, "pitch")):
-            ax.plot(curves["t_s"], curves[name]["median"], color=f"C{k}", label=algo)
-            ax.fill_between(curves["t_s"], curves[name]["low"], curves[name]["high"],
-                            color=f"C{k}", alpha=0.2)
-    a.set_xticks(range(len(names)), names)
-    a.set(ylabel="flips per 100 jumps", title="bar: all seeds (95% interval); dots: each seed")
-    for ax, name in ((b, "roll"), (c, "pitch")):
-        ax.set(xlabel="time in the episode (s)", ylabel=f"|{name}| (deg)",
-               title=f"median, {BAND[0]}-{BAND[1]}% band")
-    b.legend()
-    fig.suptitle(f"{final['jumps_per_seed']} jumps per seed: {', '.join(final['types'])} at "
-                 f"{', '.join(f'{100 * d:.0f}' for d in final['distances'])} cm, seeds "
-                 f"{final['first_seed']}-{final['first_seed'] + final['seeds'] - 1}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: Path,
              overwrite: bool = False) -> dict:
     from locust_mjx.evaluate.evaluation import (
@@ -173,7 +125,7 @@ def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: 
               f"reporting seeds ({C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1})", file=sys.stderr)
     final = {"cmp_dir": str(cmp_dir), "types": list(types), "distances": list(distances),
              "seeds": seeds, "first_seed": first_seed, "jumps_per_seed": len(tasks) * seeds,
-             "runs": {}, "learners": {}, "posture": {}}
+             "band": list(BAND), "runs": {}, "learners": {}, "posture": {}}
     for algo, dirs in runs.items():
         episodes = []
         for run_dir in dirs:
@@ -188,10 +140,16 @@ def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: 
             print(f"comparison: {algo} {run_dir.name}: {final['runs'][algo][-1]}", flush=True)
         final["learners"][algo] = learner_row(final["runs"][algo])
         final["posture"][algo] = posture_curves(episodes, env_cfg.control_dt)
+    import matplotlib.pyplot as plt
+
+    from locust_mjx.evaluate.analysis import comparison_table_markdown, plot_flip_study
+
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{FINAL_NAME}.json").write_text(json.dumps(final, indent=2))
-    (out / f"{FINAL_NAME}.md").write_text(table_markdown(final))
-    plot(final, out / FLIPS_PLOT)
+    (out / f"{FINAL_NAME}.md").write_text(comparison_table_markdown(final))
+    fig = plot_flip_study(final)
+    fig.savefig(out / FLIPS_PLOT, dpi=110)
+    plt.close(fig)
     return final
 
 
@@ -220,7 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     except (FileExistsError, FileNotFoundError, PolicyError, ValueError) as err:
         print(f"comparison: {err}", file=sys.stderr)
         return 2
-    print(table_markdown(final))
+    from locust_mjx.evaluate.analysis import comparison_table_markdown
+
+    print(comparison_table_markdown(final))
     return 0
 
 

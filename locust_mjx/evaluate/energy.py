@@ -154,16 +154,10 @@ def ratio_saving(jump: float, jump_h: float, walk: float, walk_h: float) -> tupl
     return 1 - ratio, abs(ratio) * math.hypot(jump_h / jump, walk_h / walk)
 
 
-def falls_short(row: dict, min_cover: float) -> bool:
-    """Whether a row cannot stand for travelling its distance (:func:`shortfalls` says why),
-    from the row alone: a flip, a divergence, or an episode that covered under ``min_cover``."""
-    return bool(row["flips"] or row["diverged"] or row["min_cover"] < min_cover)
-
-
 def shortfalls(row: dict, min_cover: float, records: list[EnergyRecord]) -> list[str]:
     """Why a row cannot stand for travelling its distance on foot or by a jump: flips,
     divergence, episodes that covered under ``min_cover`` of the distance (none where
-    :func:`falls_short` is False)."""
+    ``analysis.falls_short`` is False)."""
     who = "the walker" if row["policy"] == "walk" else f"the jumper ({row['task']})"
     n = row["episodes"]
     eps = [r for r in records

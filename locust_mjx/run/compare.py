@@ -41,12 +41,6 @@ CURVE_POINTS = 25
 METRICS = {"return": "eval/return", "landing_error_cm": "eval/landing_error_cm"}
 
 
-def read_rows(run_dir: Path) -> list[dict]:
-    """The metrics rows of a run that carry an evaluation."""
-    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
-    return [row for row in map(json.loads, lines) if METRICS["return"] in row]
-
-
 def last_row(run_dir: Path) -> dict | None:
     path = Path(run_dir) / "metrics.jsonl"
     lines = path.read_text().splitlines() if path.is_file() else []
@@ -88,7 +82,9 @@ def _list(a: np.ndarray) -> list:
 
 
 def summarize_algo(run_dirs: list[Path]) -> dict:
-    rows = [read_rows(d) for d in run_dirs]
+    from locust_mjx.run.layout import eval_rows  # imports jax: after main's CPU runtime flags
+
+    rows = [eval_rows(d) for d in run_dirs]
     if any(not r for r in rows):
         empty = [str(d) for d, r in zip(run_dirs, rows, strict=True) if not r]
         raise ValueError(f"no evaluation rows in {empty}: was eval_every 0?")

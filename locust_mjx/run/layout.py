@@ -22,9 +22,16 @@ from pathlib import Path
 import jax
 from jax.experimental import multihost_utils
 
-from locust_mjx.constants import CONFIG_NAME
+from locust_mjx.constants import CONFIG_NAME, METRICS_NAME
 from locust_mjx.core.serialize import to_json
 from locust_mjx.run.config import TrainConfig, saved_config
+
+
+def eval_rows(run_dir: Path) -> list[dict]:
+    """The rows of a run's metrics log that carry an in-training evaluation."""
+    lines = (Path(run_dir) / METRICS_NAME).read_text().splitlines()
+    return [row for row in map(json.loads, lines) if "eval/return" in row]
+
 
 # policies exported every snapshot_every_s of wall clock, named <wall s>-<env steps>
 TIME_DIR = "policy-time"

@@ -29,8 +29,8 @@ import jax
 from locust_mjx.constants import METRICS_NAME
 from locust_mjx.core.serialize import from_json, to_json
 from locust_mjx.learn.learners import learner, names
-from locust_mjx.run.compare import read_rows
 from locust_mjx.run.config import TrainConfig
+from locust_mjx.run.layout import eval_rows
 from locust_mjx.run.ranking import eval_score
 
 SWEEP_NAME = "sweep.json"
@@ -247,7 +247,7 @@ class Sweep:
                 "last: tasks at target | last: mean error (cm) |", "|---|---|---|---|---|---|"]
         for name, run in zip(self.names, self.runs, strict=True):
             logged = (run.run_dir / METRICS_NAME).is_file()
-            evals = read_rows(run.run_dir) if logged else []
+            evals = eval_rows(run.run_dir) if logged else []
             if not evals:
                 rows.append(f"| {name} | - | - | - | - | - |")
                 continue
