@@ -37,6 +37,23 @@ def test_a_half_corrected_yaw_and_row_biases_by_hand():
     assert got.across_sd_cm == pytest.approx(np.std(centred))
 
 
+def test_the_gain_holds_when_the_starts_mean_yaw_is_not_zero():
+    """The same starts in every row, their yaws not averaging 0: the row's centring takes the
+    mean yaw's share of the miss out with the row's bias, so the lever is centred with it and
+    the gain is still the half put in (an uncentred lever finds less)."""
+    yaws = {0: 0.04, 1: 0.02, 2: 0.03, 3: -0.01}
+    eps = [episode(kind, dist, s, 0.0, bias + 0.5 * 100 * yaw * dist)
+           for kind, dist, bias in (("over", 0.4, 1.0), ("up", 0.7, -3.0))
+           for s, yaw in yaws.items()]
+    got = spread.spread(eps, yaws)
+    assert got.yaw_gain == pytest.approx(0.5)
+    assert got.across_sd_without_yaw_cm == pytest.approx(0.0, abs=1e-9)
+    lever = np.array([100 * y * d for d in (0.4, 0.7) for y in yaws.values()])
+    centred = np.concatenate([0.5 * (lever[:4] - lever[:4].mean()),
+                              0.5 * (lever[4:] - lever[4:].mean())])
+    assert lever @ centred / (lever @ lever) < 0.45  # what the uncentred lever gave
+
+
 def test_start_yaws_are_the_seeds_noise():
     yaws = spread.start_yaws([3, 4, 3])
     half = EnvConfig().noise.yaw

@@ -57,24 +57,30 @@ def start_yaws(seeds, cfg=None) -> dict[int, float]:
     return out
 
 
-def centred_misses(episodes: list[dict]) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-    """(along, across) misses in cm, each minus its row's mean, and the episodes in that order."""
+def centred_misses(episodes: list[dict], yaws: dict[int, float] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+    """(along, across) misses in cm and the yaw's lever (start yaw x distance, in cm; zeros
+    without ``yaws``), each minus its row's mean, and the episodes in that order. The lever is
+    centred as the across miss is: a row's bias is taken out of the miss, and the share of it
+    that its starts' mean yaw explains with it."""
     rows: dict[tuple, list[dict]] = {}
     for ep in episodes:  # a row is a task, every field of it, as evaluation.summarize groups
         rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
-    along, across, order = [], [], []
+    along, across, levers, order = [], [], [], []
     for eps in rows.values():
         dx = np.array([100 * (e["landing_x"] - e["target_x"]) for e in eps])
         dy = np.array([100 * (e["landing_y"] - e["target_y"]) for e in eps])
+        lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] if yaws else 0.0
+                          for e in eps])
         along.extend(dx - dx.mean())
         across.extend(dy - dy.mean())
+        levers.extend(lever - lever.mean())
         order.extend(eps)
-    return np.array(along), np.array(across), order
+    return np.array(along), np.array(across), np.array(levers), order
 
 
 def spread(episodes: list[dict], yaws: dict[int, float]) -> Spread:
-    along, across, order = centred_misses(episodes)
-    lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] for e in order])
+    along, across, lever, order = centred_misses(episodes, yaws)
     gain = float(lever @ across / (lever @ lever)) if lever.any() else 0.0
     corr = float(np.corrcoef(lever, across)[0, 1]) if lever.std() > 0 and across.std() > 0 else 0.0
     return Spread(len(order), float(along.std()), float(across.std()), gain, corr,
