@@ -130,3 +130,64 @@ def test_ppo_stops_at_the_first_point_past_its_time_limit(tmp_path, monkeypatch)
     rows.clear(), exported.clear()
     ppo_learner.train(run)
     assert [r["env_steps"] for r in rows][-1] == 400 and exported == ["policy@final"]
+
+
+def test_variants_name_each_learners_tries_alike(tmp_path):
+    path = tmp_path / "v.json"
+    path.write_text(json.dumps({"sac": [{}, {"sac.actor_lr": 3e-4}],
+                                "ppo": [{"ppo.learning_rate": 1e-4}, {}]}))
+    assert compare.parse_variants(path, ["sac", "ppo"]) == {
+        "sac": ("sac", {}), "sac@1": ("sac", {"sac.actor_lr": 3e-4}),
+        "ppo@0": ("ppo", {"ppo.learning_rate": 1e-4}), "ppo": ("ppo", {})}
+    assert compare.parse_variants(None, ["a2c"]) == {"a2c": ("a2c", {})}
+    for bad, why in (({"sac": [{}, {"sac.actor_lr": 3e-4}], "ppo": [{}]}, "same number"),
+                     ({"sac": [{}]}, "none for \\['ppo'\\]"), ({"sac": [{}, {}], "ppo": [{}, {}]},
+                                                              "default settings twice"),
+                     ([{}], "expected")):
+        path.write_text(json.dumps(bad))
+        with pytest.raises(ValueError, match=why):
+            compare.parse_variants(path, ["sac", "ppo"])
+
+
+def test_a_bad_variants_file_is_one_line_before_anything_trains(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "v.json"
+    path.write_text(json.dumps({"ddpg": [{"ddpg.no_such": 1}]}))
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.run.compare", "--algos", "ddpg",
+                           "--seeds", "1", "--variants", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0 and proc.stderr.strip().count("\n") == 0
+    assert "ddpg.no_such" in proc.stderr and "no such setting" in proc.stderr
+    assert not (tmp_path / "o").exists()  # nothing made, nothing trained
+
+
+def test_the_variant_with_the_lowest_final_in_training_error_is_picked(tmp_path):
+    from locust_mjx.evaluate.comparison import picked_variants
+
+    finals = {"sac": 4.0, "sac@1": 2.5, "ppo": 9.0}
+    (tmp_path / "summary.json").write_text(json.dumps({
+        "variants": {"sac": {"algo": "sac"}, "sac@1": {"algo": "sac"}, "ppo": {"algo": "ppo"}},
+        "algos": {n: {"final": {"landing_error_cm_mean": v}} for n, v in finals.items()}}))
+    assert picked_variants(tmp_path) == {"sac": "sac@1"}  # ppo was tried one way only
+
+
+def test_the_docs_example_of_variants_applies_to_every_learner(tmp_path):
+    import re
+
+    from locust_mjx.run.config import PRESETS
+    from locust_mjx.run.sweep import apply
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
+    example = re.search(r"`tune.json` lists.*?```json\n(.*?)```", text, re.S).group(1)
+    (tmp_path / "tune.json").write_text(example)
+    algos = ["sac", "jca-star", "ddpg", "a2c", "ppo"]
+    variants = compare.parse_variants(tmp_path / "tune.json", algos)
+    assert len(variants) == 10
+    base = PRESETS["fast"][1]
+    for name, (algo, settings) in variants.items():
+        cfg = apply(base.__class__(**{**base.__dict__, "algo": algo}), settings)
+        for dotted, value in settings.items():
+            section, field = dotted.split(".")
+            assert getattr(getattr(cfg, section), field) == value, name

@@ -351,9 +351,11 @@ def comparison_table_markdown(final: dict) -> str:
     lines = ["| learner | seeds | rows at the target | grid mean error (cm) | landings over "
              "3 cm | flips per 100 jumps (95% interval) | largest roll / pitch |",
              "|---|---|---|---|---|---|---|"]
+    picked = set(final.get("picked", {}).values())
     for algo, r in final["learners"].items():
         lo, hi = r["flips_per_100_ci95"]
-        lines.append(f"| {algo} | {r['seeds']} | {r['rows_at_target_mean']:.1f} +- "
+        name = f"{algo} (picked)" if algo in picked else algo
+        lines.append(f"| {name} | {r['seeds']} | {r['rows_at_target_mean']:.1f} +- "
                      f"{r['rows_at_target_std']:.1f} of {r['rows']} | {r['grid_mean_cm_mean']:.2f} +- "
                      f"{r['grid_mean_cm_std']:.2f} | {r['over_3cm']} / {r['jumps']} | "
                      f"{r['flips_per_100']:.1f} ({lo:.1f}-{hi:.1f}) | {r['max_roll_deg']:.0f} / "

@@ -9,7 +9,9 @@ same fresh starts as eval.py replays it (the reporting noise and nominal physics
 goes to ``RUN/eval/report_<first seed>.json`` in eval.py's format. Then, per learner, over its
 seeds: rows at the target and the grid's mean landing error (mean and standard deviation over
 seeds), the landings over 3 cm and the flips per 100 jumps (all its jumps pooled, with a 95%
-Wilson interval), and the largest roll and pitch. ``OUT/final.json`` and ``OUT/final.md`` hold
+Wilson interval), and the largest roll and pitch. Where ``compare --variants`` tried a learner
+in several ways, each variant has its line, and the one with the lowest final in-training
+landing error (never the reporting seeds) is marked picked. ``OUT/final.json`` and ``OUT/final.md`` hold
 the table; ``OUT/flips.png`` the flips per 100 jumps and the median |roll| and |pitch| over the
 episode (10-90% band) of each learner. OUT defaults to CMP_DIR; existing reports or outputs are
 refused unless ``--overwrite`` is given.
@@ -47,6 +49,19 @@ def runs_of(cmp_dir: Path) -> dict[str, list[Path]]:
         raise FileNotFoundError(f"{missing[0]}/policy is missing: the comparison's runs must "
                                 "have exported their policies")
     return runs
+
+
+def picked_variants(cmp_dir: Path) -> dict[str, str]:
+    """Learner -> its variant with the lowest final in-training landing error (mean over its
+    seeds; the run's MJX evaluation on fresh starts, never the reporting seeds), for each
+    learner that ``compare --variants`` tried in more than one way."""
+    summary = json.loads((Path(cmp_dir) / "summary.json").read_text())
+    groups: dict[str, list[str]] = {}
+    for name in summary["algos"]:
+        algo = summary.get("variants", {}).get(name, {}).get("algo", name)
+        groups.setdefault(algo, []).append(name)
+    return {algo: min(names, key=lambda n: summary["algos"][n]["final"]["landing_error_cm_mean"])
+            for algo, names in groups.items() if len(names) > 1}
 
 
 def wilson(k: int, n: int) -> tuple[float, float]:
@@ -125,7 +140,8 @@ def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: 
               f"reporting seeds ({C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1})", file=sys.stderr)
     final = {"cmp_dir": str(cmp_dir), "types": list(types), "distances": list(distances),
              "seeds": seeds, "first_seed": first_seed, "jumps_per_seed": len(tasks) * seeds,
-             "band": list(BAND), "runs": {}, "learners": {}, "posture": {}}
+             "band": list(BAND), "picked": picked_variants(cmp_dir), "runs": {}, "learners": {},
+             "posture": {}}
     for algo, dirs in runs.items():
         episodes = []
         for run_dir in dirs:

@@ -23,6 +23,12 @@ seed=0,1,...``, run directories ``OUT/<algo>/NN-seed=k/``), the others one after
 minutes each (``OUT/<algo>/seed<k>/``): either way a seed has about B / N minutes of the device,
 compiles included. A run that has used its time is finished; ``--resume`` gives a stopped one
 what is left of it.
+
+``--variants FILE`` tunes every learner alike: FILE maps each learner to a list of settings to
+try, the same number for every learner (``{"sac": [{}, {"sac.actor_lr": 3e-4}], "ppo": [{},
+{"ppo.learning_rate": 1e-4}], ...}``, settings as ``train.py --sweep`` takes them). Each
+variant is a learner of the comparison of its own, with its seeds and its budget: the one with
+no settings keeps the learner's name (``OUT/sac/``), the others are ``OUT/sac@1/``, ...
 """
 
 from __future__ import annotations
@@ -211,6 +217,33 @@ def train_together(cfg, seeds: int, root: Path, budget_min: float, preset: str) 
     return dirs
 
 
+def parse_variants(path: Path | None, algos: list[str]) -> dict[str, tuple[str, dict]]:
+    """Entry name -> (learner, its settings): one per learner without ``path``, else every
+    variant the file lists, the same number for each learner of ``algos``."""
+    if path is None:
+        return {algo: (algo, {}) for algo in algos}
+    try:
+        listed = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"--variants {path}: not a readable JSON file ({err})") from None
+    if not isinstance(listed, dict) or any(
+            not isinstance(v, list) or not all(isinstance(o, dict) for o in v)
+            for v in listed.values()):
+        raise ValueError(f"--variants {path}: expected {{learner: [{{setting: value}}, ...]}}")
+    missing = [a for a in algos if a not in listed]
+    counts = {a: len(listed[a]) for a in algos if a in listed}
+    if missing or len(set(counts.values())) > 1 or 0 in counts.values():
+        raise ValueError(f"--variants {path}: every learner needs the same number of variants "
+                         f"(got {counts}{f', none for {missing}' if missing else ''})")
+    out = {}
+    for algo in algos:
+        if sum(not o for o in listed[algo]) > 1:
+            raise ValueError(f"--variants {path}: {algo} lists its default settings twice")
+        for k, overrides in enumerate(listed[algo]):
+            out[algo if not overrides else f"{algo}@{k}"] = (algo, overrides)
+    return out
+
+
 def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     own, overrides = (argv[:argv.index("--")], argv[argv.index("--") + 1:]) if "--" in argv else (
         argv, [])
@@ -226,6 +259,8 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     mode.add_argument("--resume", action="store_true",
                       help="keep the finished runs in --out, continue the stopped ones")
     p.add_argument("--eval-every", type=int, default=1, help="epochs between evaluations")
+    p.add_argument("--variants", type=Path, default=None,
+                   help="JSON: each learner's settings to try, the same number for each")
     p.add_argument("--budget-min", type=float, default=None,
                    help="each learner's wall-clock minutes for all its seeds (seeds side by side "
                         "in one program where the learner can sweep, else B / N each)")
@@ -250,6 +285,12 @@ def main(argv: list[str] | None = None) -> Path:
     if args.budget_min is not None and not args.budget_min > 0:
         raise SystemExit(f"compare: --budget-min {args.budget_min}: give a positive number of "
                          "minutes")
+    base = tyro.extras.overridable_config_cli(PRESETS, args=[args.preset, *overrides])
+    variants = parse_variants(args.variants, args.algos)
+    from locust_mjx.run.sweep import apply
+
+    for algo, settings in variants.values():  # every setting checked before anything is made
+        apply(dataclasses.replace(base, algo=algo), settings)
     out = args.out
     if out.exists() and any(out.iterdir()) and not args.resume:
         if not args.overwrite:
@@ -257,22 +298,23 @@ def main(argv: list[str] | None = None) -> Path:
                                   "or --resume to continue it")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    base = tyro.extras.overridable_config_cli(PRESETS, args=[args.preset, *overrides])
     runs: dict[str, list[Path]] = {}
-    for algo in args.algos:
-        cfg = dataclasses.replace(base, algo=algo, eval_every=args.eval_every, progress=False,
-                                  overwrite=False, resume=None)
+    for name, (algo, settings) in variants.items():
+        cfg = apply(dataclasses.replace(base, algo=algo, eval_every=args.eval_every,
+                                        progress=False, overwrite=False, resume=None), settings)
         if args.budget_min is not None and together(cfg):
-            runs[algo] = train_together(cfg, args.seeds, out / algo, args.budget_min, args.preset)
+            runs[name] = train_together(cfg, args.seeds, out / name, args.budget_min, args.preset)
             continue
         limit_s = None if args.budget_min is None else 60 * args.budget_min / args.seeds
         for seed in range(args.seeds):
-            run_dir = out / algo / f"seed{seed}"
-            runs.setdefault(algo, []).append(run_dir)
+            run_dir = out / name / f"seed{seed}"
+            runs.setdefault(name, []).append(run_dir)
             train_one(dataclasses.replace(cfg, seed=seed, run_dir=run_dir), limit_s, args.preset,
-                      f"{algo} seed {seed}")
+                      f"{name} seed {seed}")
     summary = {"preset": args.preset, "overrides": overrides, "seeds": args.seeds,
                "eval_every": args.eval_every, "budget_min": args.budget_min,
+               "variants": {name: {"algo": algo, "settings": settings}
+                            for name, (algo, settings) in variants.items()},
                "metrics": {name: key for name, key in METRICS.items()},
                "algos": {algo: summarize_algo(dirs) for algo, dirs in runs.items()}}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
