@@ -39,3 +39,11 @@ def test_the_docs_show_that_table(final):
         shown = row.replace(f"| {algo} |", f"| {name} |", 1)
         for doc in ("docs/results.md", "results/gpu_compare_fast_h100/README.md"):
             assert shown in (ROOT / doc).read_text(), (doc, shown)
+
+
+def test_the_readme_quotes_that_table(final):
+    jca, star = final["learners"]["sac"], final["learners"]["jca-star"]
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert (f"{star['grid_mean_cm_mean']:.1f} against {jca['grid_mean_cm_mean']:.1f} cm over the "
+            f"grid and {star['flips_per_100']:.1f} against {jca['flips_per_100']:.1f} flips per "
+            "100 jumps") in readme
