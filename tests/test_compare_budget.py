@@ -167,10 +167,10 @@ def test_the_variant_with_the_lowest_final_in_training_error_is_picked(tmp_path)
     from locust_mjx.evaluate.comparison import picked_variants
 
     finals = {"sac": 4.0, "sac@1": 2.5, "ppo": 9.0}
-    (tmp_path / "summary.json").write_text(json.dumps({
+    summary = {
         "variants": {"sac": {"algo": "sac"}, "sac@1": {"algo": "sac"}, "ppo": {"algo": "ppo"}},
-        "algos": {n: {"final": {"landing_error_cm_mean": v}} for n, v in finals.items()}}))
-    assert picked_variants(tmp_path) == {"sac": "sac@1"}  # ppo was tried one way only
+        "algos": {n: {"final": {"landing_error_cm_mean": v}} for n, v in finals.items()}}
+    assert picked_variants(summary) == {"sac": "sac@1"}  # ppo was tried one way only
 
 
 def test_the_docs_example_of_variants_applies_to_every_learner(tmp_path):

@@ -25,7 +25,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from locust_mjx import constants as C
 
@@ -34,14 +33,19 @@ FLIPS_PLOT = "flips.png"
 BAND = (10, 90)  # percentiles of the roll and pitch band
 
 
-def runs_of(cmp_dir: Path) -> dict[str, list[Path]]:
-    """Learner -> its run directories, from the comparison's ``summary.json``: each
-    ``CMP_DIR/<algo>/<run>``, wherever the comparison ran before it was moved here."""
+def load_summary(cmp_dir: Path) -> dict:
+    """The comparison's ``summary.json`` (``python -m locust_mjx.run.compare``)."""
     path = Path(cmp_dir) / "summary.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: give the --out of a finished python -m "
                                 "locust_mjx.run.compare")
-    algos = json.loads(path.read_text())["algos"]
+    return json.loads(path.read_text())
+
+
+def runs_of(cmp_dir: Path, summary: dict | None = None) -> dict[str, list[Path]]:
+    """Learner -> its run directories, from the comparison's ``summary.json``: each
+    ``CMP_DIR/<algo>/<run>``, wherever the comparison ran before it was moved here."""
+    algos = (summary or load_summary(cmp_dir))["algos"]
     runs = {algo: [Path(cmp_dir) / algo / Path(r).name for r in s["runs"]]
             for algo, s in algos.items()}
     missing = [str(r) for dirs in runs.values() for r in dirs if not (r / "policy").is_dir()]
@@ -51,22 +55,17 @@ def runs_of(cmp_dir: Path) -> dict[str, list[Path]]:
     return runs
 
 
-def picked_variants(cmp_dir: Path) -> dict[str, str]:
+def picked_variants(summary: dict) -> dict[str, str]:
     """Learner -> its variant with the lowest final in-training landing error (mean over its
     seeds; the run's MJX evaluation on fresh starts, never the reporting seeds), for each
-    learner that ``compare --variants`` tried in more than one way."""
-    summary = json.loads((Path(cmp_dir) / "summary.json").read_text())
+    learner that ``compare --variants`` tried in more than one way (``summary``: the
+    comparison's ``summary.json``)."""
     groups: dict[str, list[str]] = {}
     for name in summary["algos"]:
         algo = summary.get("variants", {}).get(name, {}).get("algo", name)
         groups.setdefault(algo, []).append(name)
     return {algo: min(names, key=lambda n: summary["algos"][n]["final"]["landing_error_cm_mean"])
             for algo, names in groups.items() if len(names) > 1}
-
-
-def wilson(k: int, n: int) -> tuple[float, float]:
-    ci = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def run_row(rep: dict) -> dict:
@@ -85,11 +84,13 @@ def run_row(rep: dict) -> dict:
 
 def learner_row(runs: list[dict]) -> dict:
     """A learner's line from its runs' lines: spread over seeds, counts pooled over jumps."""
+    from locust_mjx.evaluate.evaluation import wilson_interval
+
     jumps = sum(r["jumps"] for r in runs)
     flips, over = sum(r["flips"] for r in runs), sum(r["over_3cm"] for r in runs)
     out = {"seeds": len(runs), "rows": runs[0]["rows"], "jumps": jumps, "flips": flips, "over_3cm": over,
            "flips_per_100": 100 * flips / jumps,
-           "flips_per_100_ci95": [100 * v for v in wilson(flips, jumps)],
+           "flips_per_100_ci95": [100 * v for v in wilson_interval(flips, jumps)],
            "over_3cm_pct": 100 * over / jumps,
            "max_roll_deg": max(r["max_roll_deg"] for r in runs),
            "max_pitch_deg": max(r["max_pitch_deg"] for r in runs)}
@@ -126,7 +127,8 @@ def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: 
     from locust_mjx.learn.policy import Policy
 
     check_seeds(seeds, first_seed)
-    runs = runs_of(cmp_dir)
+    summary = load_summary(cmp_dir)
+    runs = runs_of(cmp_dir, summary)
     tasks = grid_tasks(types, distances, (0.06,), (0.06,))
     name = f"report_{first_seed}.json"
     outputs = [r / "eval" / name for dirs in runs.values() for r in dirs] + [
@@ -140,7 +142,7 @@ def evaluate(cmp_dir: Path, types, distances, seeds: int, first_seed: int, out: 
               f"reporting seeds ({C.REPORT_SEEDS.start}-{C.REPORT_SEEDS.stop - 1})", file=sys.stderr)
     final = {"cmp_dir": str(cmp_dir), "types": list(types), "distances": list(distances),
              "seeds": seeds, "first_seed": first_seed, "jumps_per_seed": len(tasks) * seeds,
-             "band": list(BAND), "picked": picked_variants(cmp_dir), "runs": {}, "learners": {},
+             "band": list(BAND), "picked": picked_variants(summary), "runs": {}, "learners": {},
              "posture": {}}
     for algo, dirs in runs.items():
         episodes = []

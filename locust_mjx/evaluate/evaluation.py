@@ -230,9 +230,15 @@ def landings_over(episodes: list[Episode], level: float = 0.95) -> dict:
     n = len(episodes)
     if n == 0:
         raise ValueError("landings_over: no episodes")
-    ci = stats.binomtest(missed, n).proportion_ci(confidence_level=level, method="wilson")
-    return {"missed": missed, "episodes": n, "rate": missed / n, "rate_low": float(ci.low),
-            "rate_high": float(ci.high), "level": level}
+    low, high = wilson_interval(missed, n, level)
+    return {"missed": missed, "episodes": n, "rate": missed / n, "rate_low": low,
+            "rate_high": high, "level": level}
+
+
+def wilson_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The Wilson interval of the rate ``k`` / ``n``."""
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=level, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def report(policy_path, env_cfg: EnvConfig, episodes: list[Episode], aim: Aim | None = None) -> dict:

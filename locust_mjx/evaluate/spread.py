@@ -57,10 +57,10 @@ def start_yaws(seeds, cfg=None) -> dict[int, float]:
     return out
 
 
-def centred_misses(episodes: list[dict], yaws: dict[int, float] | None = None
+def centred_misses(episodes: list[dict], yaws: dict[int, float]
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
-    """(along, across) misses in cm and the yaw's lever (start yaw x distance, in cm; zeros
-    without ``yaws``), each minus its row's mean, and the episodes in that order. The lever is
+    """(along, across) misses in cm and the yaw's lever (start yaw x distance, in cm), each
+    minus its row's mean, and the episodes in that order. The lever is
     centred as the across miss is: a row's bias is taken out of the miss, and the share of it
     that its starts' mean yaw explains with it."""
     rows: dict[tuple, list[dict]] = {}
@@ -70,8 +70,7 @@ def centred_misses(episodes: list[dict], yaws: dict[int, float] | None = None
     for eps in rows.values():
         dx = np.array([100 * (e["landing_x"] - e["target_x"]) for e in eps])
         dy = np.array([100 * (e["landing_y"] - e["target_y"]) for e in eps])
-        lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] if yaws else 0.0
-                          for e in eps])
+        lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] for e in eps])
         along.extend(dx - dx.mean())
         across.extend(dy - dy.mean())
         levers.extend(lever - lever.mean())

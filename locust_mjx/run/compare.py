@@ -43,12 +43,14 @@ from pathlib import Path
 
 import numpy as np
 
+from locust_mjx.constants import METRICS_NAME
+
 CURVE_POINTS = 25
 METRICS = {"return": "eval/return", "landing_error_cm": "eval/landing_error_cm"}
 
 
 def last_row(run_dir: Path) -> dict | None:
-    path = Path(run_dir) / "metrics.jsonl"
+    path = Path(run_dir) / METRICS_NAME
     lines = path.read_text().splitlines() if path.is_file() else []
     return json.loads(lines[-1]) if lines else None
 
@@ -289,8 +291,10 @@ def main(argv: list[str] | None = None) -> Path:
     variants = parse_variants(args.variants, args.algos)
     from locust_mjx.run.sweep import apply
 
-    for algo, settings in variants.values():  # every setting checked before anything is made
-        apply(dataclasses.replace(base, algo=algo), settings)
+    # every variant's config, each setting checked, before anything is made
+    cfgs = {name: apply(dataclasses.replace(base, algo=algo, eval_every=args.eval_every,
+                                            progress=False, overwrite=False, resume=None),
+                        settings) for name, (algo, settings) in variants.items()}
     out = args.out
     if out.exists() and any(out.iterdir()) and not args.resume:
         if not args.overwrite:
@@ -299,9 +303,7 @@ def main(argv: list[str] | None = None) -> Path:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     runs: dict[str, list[Path]] = {}
-    for name, (algo, settings) in variants.items():
-        cfg = apply(dataclasses.replace(base, algo=algo, eval_every=args.eval_every,
-                                        progress=False, overwrite=False, resume=None), settings)
+    for name, cfg in cfgs.items():
         if args.budget_min is not None and together(cfg):
             runs[name] = train_together(cfg, args.seeds, out / name, args.budget_min, args.preset)
             continue
