@@ -2,9 +2,10 @@
 
 Runs eval.py's episodes once with the noise the policy was trained with, once with none, and once
 with each noise component alone (the others set to 0), and prints, per task and setting, the
-mean landing error and the spread of the miss along x and across. A component whose row alone
-reaches the full setting's spread is what the scatter comes from; the noiseless row is the
-policy's bias, which no spread hides. The tilt's row (and the full one) also start 2 mm higher:
+mean landing error, the spread of the miss along x and across, and the landings over 3 cm (the
+per-landing bound of the accuracy target; also counted per setting over all tasks). A component
+whose row alone reaches the full setting's spread is what the scatter comes from; the noiseless
+row is the policy's bias, which no spread hides. The tilt's row (and the full one) also start 2 mm higher:
 the reset lifts the robot by what the largest tilt could push into the ground. ``--hold-steps``
 evaluates every setting with that hold (EnvConfig.hold_steps) instead of the policy's own.
 ``--tilt-fit`` adds, per task, how much of the tilt-alone row's sideways miss a linear and a
@@ -28,7 +29,7 @@ from locust_mjx.core.runtime import configure_cpu_runtime
 from locust_mjx.env import features as F
 from locust_mjx.env.config import InitNoise
 from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.env.tasks import FixedTask
+from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask
 from locust_mjx.evaluate import evaluation
 from locust_mjx.learn.policy import Policy
 
@@ -58,8 +59,29 @@ def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
         count = 1 if label == "none" else seeds  # no noise: every seed gives the same episode
         eps = evaluation.run_grid(policy, tasks, count, dataclasses.replace(base, noise=noise),
                                   first_seed=first_seed)
-        rows += [{"noise": label, **row} for row in evaluation.summarize(eps)]
+        by_task: dict[FixedTask, list] = {}
+        for ep in eps:
+            by_task.setdefault(ep.task, []).append(ep)
+        # summarize orders its rows as sorted tasks do
+        missed = [evaluation.landings_over(by_task[t])["missed"]
+                  for t in sorted(by_task, key=dataclasses.astuple)]
+        rows += [{"noise": label, **row, "missed": m}
+                 for row, m in zip(evaluation.summarize(eps), missed, strict=True)]
     return rows
+
+
+def totals(rows: list[dict]) -> list[dict]:
+    """Per setting, in the rows' order: the landings over 3 cm (or flipped, or diverged) among
+    all of its episodes, with the rate's Wilson interval: the measure a grid's rows at the
+    target hang on (docs/results.md)."""
+    out: dict[str, dict] = {}
+    for r in rows:
+        t = out.setdefault(r["noise"], {"noise": r["noise"], "missed": 0, "episodes": 0})
+        t["missed"] += r["missed"]
+        t["episodes"] += r["episodes"]
+    for t in out.values():
+        t["rate_low"], t["rate_high"] = evaluation.wilson_interval(t["missed"], t["episodes"])
+    return list(out.values())
 
 
 def r_squared(x: np.ndarray, y: np.ndarray) -> float:
@@ -97,12 +119,18 @@ def tilt_fit(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
 
 def markdown(rows: list[dict]) -> str:
     out = ["| type | distance | noise | mean error | max error | along x: mean | along x: sd "
-           "| across: mean | across: sd |", "|---|---|---|---|---|---|---|---|---|"]
+           "| across: mean | across: sd | over 3 cm |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(rows, key=lambda r: (r["type"], r["distance_m"])):
         out.append(f"| {r['type']} | {100 * r['distance_m']:.0f} cm | {r['noise']} "
                    f"| {r['mean_error_cm']:.2f} cm | {r['max_error_cm']:.2f} cm "
                    f"| {r['mean_overshoot_cm']:+.2f} cm | {r['along_sd_cm']:.2f} cm "
-                   f"| {r['lateral_mean_cm']:+.2f} cm | {r['lateral_sd_cm']:.2f} cm |")
+                   f"| {r['lateral_mean_cm']:+.2f} cm | {r['lateral_sd_cm']:.2f} cm "
+                   f"| {r['missed']} / {r['episodes']} |")
+    out += ["", "| noise | landings over 3 cm | rate (95% Wilson) |", "|---|---|---|"]
+    for t in totals(rows):
+        out.append(f"| {t['noise']} | {t['missed']} / {t['episodes']} | "
+                   f"{100 * t['missed'] / t['episodes']:.1f}% ({100 * t['rate_low']:.1f}-"
+                   f"{100 * t['rate_high']:.1f}%) |")
     return "\n".join(out)
 
 
@@ -129,7 +157,9 @@ def main() -> None:
     if args.json is not None and args.json.exists():
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
-    tasks = [FixedTask(kind, d) for kind in args.types for d in args.distances]
+    # each type where eval.py's grid puts it (the up platform's edge at 30 cm)
+    tasks = [FixedTask(kind, d, obstacle_x=GRID_OBSTACLE_X[kind]) for kind in args.types
+             for d in args.distances]
     policy = Policy(args.policy)
     rows = ablation(policy, tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))
@@ -145,6 +175,7 @@ def main() -> None:
         args.json.write_text(json.dumps({"policy": str(args.policy), "seeds": args.seeds,
                                          "first_seed": args.first_seed,
                                          "hold_steps": args.hold_steps, "rows": rows,
+                                         "totals": totals(rows),
                                          "tilt_fit": fits}, indent=1))
 
 
