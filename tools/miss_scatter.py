@@ -31,7 +31,7 @@ import numpy as np
 from locust_mjx.core.runtime import configure_cpu_runtime
 from locust_mjx.env import features as F
 from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask
+from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import evaluation
 from locust_mjx.evaluate.aim import Aim
 from locust_mjx.learn.policy import Policy
@@ -176,9 +176,7 @@ def main() -> None:
     aim = Aim.load(args.aim_file) if args.aim_file is not None else None
     if aim is not None and set(aim.cpu_seeds()) & set(range(test_first, test_first + test_n)):
         print("miss_scatter: note: the aim was fitted on some of the test seeds", flush=True)
-    # each type where eval.py's grid puts it (the up platform's edge at 30 cm)
-    tasks = [FixedTask(kind, d, obstacle_x=GRID_OBSTACLE_X[kind]) for kind in args.types
-             for d in args.distances]
+    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
     fit = episodes(policy, aim, tasks, fit_first, fit_n)
     test = episodes(policy, aim, tasks, test_first, test_n)
     print("| type | distance | along x: sd | across: sd |\n|---|---|---|---|")

@@ -29,7 +29,7 @@ from locust_mjx.core.runtime import configure_cpu_runtime
 from locust_mjx.env import features as F
 from locust_mjx.env.config import InitNoise
 from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask
+from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import evaluation
 from locust_mjx.learn.policy import Policy
 
@@ -62,11 +62,10 @@ def ablation(policy, tasks: list[FixedTask], seeds: int, first_seed: int = 0,
         by_task: dict[FixedTask, list] = {}
         for ep in eps:
             by_task.setdefault(ep.task, []).append(ep)
-        # summarize orders its rows as sorted tasks do
-        missed = [evaluation.landings_over(by_task[t])["missed"]
-                  for t in sorted(by_task, key=dataclasses.astuple)]
-        rows += [{"noise": label, **row, "missed": m}
-                 for row, m in zip(evaluation.summarize(eps), missed, strict=True)]
+        for task in sorted(by_task, key=dataclasses.astuple):  # summarize's order
+            row, = evaluation.summarize(by_task[task])
+            rows.append({"noise": label, **row,
+                         "missed": evaluation.landings_over(by_task[task])["missed"]})
     return rows
 
 
@@ -157,9 +156,7 @@ def main() -> None:
     if args.json is not None and args.json.exists():
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
-    # each type where eval.py's grid puts it (the up platform's edge at 30 cm)
-    tasks = [FixedTask(kind, d, obstacle_x=GRID_OBSTACLE_X[kind]) for kind in args.types
-             for d in args.distances]
+    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
     policy = Policy(args.policy)
     rows = ablation(policy, tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))

@@ -26,7 +26,7 @@ from locust_mjx import constants as C
 from locust_mjx.core.runtime import configure_cpu_runtime
 from locust_mjx.env.config import EnvConfig
 from locust_mjx.env.cpu_env import CpuLocustEnv
-from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask
+from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import evaluation
 from locust_mjx.learn.policy import Policy
 
@@ -154,9 +154,7 @@ def main() -> None:
     configure_cpu_runtime()
     base = evaluation.env_config_of(Policy(args.policy)) if args.policy else EnvConfig()
     twin = CpuLocustEnv(dataclasses.replace(base, hold_steps=args.steps))
-    # each type where eval.py's grid puts it (the up platform's edge at 30 cm)
-    tasks = [FixedTask(kind, d, obstacle_x=GRID_OBSTACLE_X[kind]) for kind in args.types
-             for d in args.distances]
+    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
     starts = [run_start(twin, task, seed) for task in tasks
               for seed in range(args.first_seed, args.first_seed + args.seeds)]
     rows = summarize(starts, args.speed, args.at)
