@@ -3,6 +3,7 @@ again): every cell of its README's table is recomputed here from eval.py's repor
 episode, so that the table is what the files give and not numbers typed in."""
 
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -71,3 +72,26 @@ def test_the_quoted_intervals():
     for k in (24, 28):
         low, high = wilson_interval(k, 720)
         assert f"{100 * low:.1f}-{100 * high:.1f}%" in text
+
+
+def test_the_curve_is_the_runs_snapshots_and_the_readme_quotes_it():
+    """curve.json replays the run's 17 minute snapshots on the first five reporting starts, and
+    every "X cm at Y minutes" and "(Z M env steps)" the README says of it is one of its points."""
+    curve = json.loads((RUN / "curve" / "curve.json").read_text())
+    points = curve["points"]
+    assert curve["seeds"] == [10000, 10004] and len(points) == 17
+    assert all(len(p["rows"]) == 12 and all(r["episodes"] == 5 for r in p["rows"]) for p in points)
+    walls = [p["wall_s"] for p in points]
+    assert walls == sorted(walls) and walls[-1] > 17 * 60  # across both chunks
+    section = (RUN / "README.md").read_text().split("## Time to target")[1].split("## Files")[0]
+    at = {(f"{p['mean_error_cm']:.2f}", f"{p['wall_s'] / 60:.1f}") for p in points}
+    quoted = re.findall(r"(\d\.\d\d)(?: cm)? (?:at|by) (\d+\.\d)", section)
+    assert len(quoted) >= 5
+    for err, minute in quoted:
+        assert any(err == e and abs(float(minute) - float(m)) <= 0.05 for e, m in at), (err, minute)
+    steps = {round(p["env_steps"] / 1e6, 1) for p in points}
+    for m in re.findall(r"\((\d+\.\d) M env steps\)", section):
+        assert float(m) in steps, m
+    rows = [p["rows_at_target"] for p in points if p["wall_s"] > 580]
+    lo, hi = map(int, re.search(r"between (\d+) and (\d+) in the second chunk", section).groups())
+    assert (min(rows), max(rows)) == (lo, hi)
