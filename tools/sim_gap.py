@@ -6,7 +6,9 @@ For every task of the eval JSON it runs the same number of noisy episodes in the
 (deterministic policy, the env's own initial-state noise, which draws other states than the CPU
 twin's seeds). It then prints, per task, the mean signed overshoot along x (with its standard
 error) and the mean landing error in each simulator, their difference, and that difference over
-its standard error. If the two agree, a miss that eval.py measures is
+its standard error, and each simulator's landings over 3 cm (or flipped or diverged: the accuracy target's
+per-landing bound, as eval.py counts it), with a last line for the whole grid and
+its Wilson intervals. If the two agree, a miss that eval.py measures is
 the policy's own, and more training in MJX can remove it. If they differ, the gap between the
 simulators is part of the miss. The landing point is the torso at the episode's first end
 (settled, flipped or the time limit), as in eval.py. An MJX episode whose physics diverged has
@@ -27,16 +29,37 @@ import numpy as np  # noqa: E402
 
 from locust_mjx.env.tasks import FixedTask  # noqa: E402
 from locust_mjx.evaluate.aim_fit import mjx_episodes  # noqa: E402
+from locust_mjx.evaluate.evaluation import wilson_interval  # noqa: E402
+from locust_mjx.evaluate.metrics import TARGET_MAX_ERROR  # noqa: E402
 from locust_mjx.learn.policy import Policy  # noqa: E402
 
 
 def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.ndarray:
-    """(len(tasks) * seeds, 3): landing x minus target x and the horizontal miss, in m, and
-    whether the episode diverged (1.0; its first two columns are then NaN)."""
+    """(len(tasks) * seeds, 4): landing x minus target x and the horizontal miss, in m, whether
+    the episode diverged (1.0; its first two columns are then NaN), and whether it breaks the
+    per-landing bound (1.0: over 3 cm, flipped or diverged, as evaluation.landings_over)."""
     out = mjx_episodes(policy, tasks, seeds)(jnp.zeros(len(tasks) * seeds), key)
     bad = np.asarray(out["nonfinite"]) > 0
     landed = [np.where(bad, np.nan, np.asarray(out[k])) for k in ("overshoot", "distance")]
-    return np.stack([*landed, bad.astype(np.float64)], axis=1)
+    return np.stack([*landed, bad.astype(np.float64), mjx_missed(out).astype(np.float64)], axis=1)
+
+
+def mjx_missed(out: dict) -> np.ndarray:
+    """Per episode of ``episode_ends``' ``out``: whether it breaks the per-landing bound (over
+    3 cm, flipped or diverged; a NaN distance counts as over)."""
+    return ((np.asarray(out["nonfinite"]) > 0) | (np.asarray(out["flipped"]) > 0)
+            | ~(np.asarray(out["distance"]) < TARGET_MAX_ERROR))
+
+
+def cpu_missed(episode: dict) -> bool:
+    """eval.py's per-landing bound on one episode of its JSON (evaluation.landings_over)."""
+    return bool(episode["flipped"] or episode["diverged"]
+                or not episode["error_cm"] < 100 * TARGET_MAX_ERROR)
+
+
+def rate(k: int, n: int) -> str:
+    low, high = wilson_interval(k, n)
+    return f"{k} / {n} ({100 * k / n:.1f}%, {100 * low:.1f}-{100 * high:.1f}%)"
 
 
 def main() -> None:
@@ -53,7 +76,8 @@ def main() -> None:
     tasks = list(by_task)
     out = mjx_landings(Policy(args.policy), tasks, args.seeds, jax.random.PRNGKey(0))
     print("| task | MJX overshoot | CPU overshoot | CPU - MJX | gap / its s.e. | MJX error "
-          "| CPU error | MJX diverged |\n|---|---|---|---|---|---|---|---|")
+          "| CPU error | MJX over 3 cm | CPU over 3 cm | MJX diverged |\n"
+          "|---|---|---|---|---|---|---|---|---|---|")
     for i, task in enumerate(tasks):
         rows = out[i * args.seeds:(i + 1) * args.seeds]
         mjx = 100 * rows[rows[:, 2] == 0, :2]
@@ -64,7 +88,11 @@ def main() -> None:
         print(f"| {task.kind} {100 * task.distance:.0f} cm | {mjx[:, 0].mean():+.2f} +- {se_mjx:.2f} cm "
               f"| {cpu.mean():+.2f} +- {se_cpu:.2f} cm | {gap:+.2f} cm "
               f"| {abs(gap) / np.hypot(se_mjx, se_cpu):.1f} "
-              f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm | {int(rows[:, 2].sum())} |")
+              f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm | {int(rows[:, 3].sum())} "
+              f"| {sum(map(cpu_missed, by_task[task]))} | {int(rows[:, 2].sum())} |")
+    cpu_all = [e for eps in by_task.values() for e in eps]
+    print(f"\nlandings over 3 cm: MJX {rate(int(out[:, 3].sum()), len(out))}; "
+          f"CPU MuJoCo {rate(sum(map(cpu_missed, cpu_all)), len(cpu_all))}")
 
 
 if __name__ == "__main__":
