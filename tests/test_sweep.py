@@ -17,7 +17,7 @@ from locust_mjx.learn.agents.sac import SAC, SACConfig
 from locust_mjx.learn.networks import NetworkConfig
 from locust_mjx.learn.training import LoopConfig, Trainer
 from locust_mjx.run.config import SMOKE
-from locust_mjx.run.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, split_values
+from locust_mjx.run.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, seed_groups, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,9 +101,44 @@ def test_a_sweep_writes_a_run_per_variant_and_resumes_them_all(tmp_path):
         root / names[1] / "policy/policy.msgpack").read_bytes()
     with pytest.raises(FileExistsError, match="--resume"):
         Sweep(tiny(1, run_dir=root, sweep=("seed=0,1",)))
-    # resumed with a larger budget, every variant trains on from its checkpoint
-    Sweep(tiny(2, resume=root)).train()
+    # resumed with a larger budget, every variant trains on from its checkpoint (here with the
+    # seeds vmapped: the real env, replay and learner batched along a new axis)
+    Sweep(tiny(2, resume=root, sweep_vmap=True)).train()
     for name in names:
         assert [r["epoch"] for r in rows(root / name)] == [1, 2]
     table = (root / TABLE_NAME).read_text()
     assert all(f"| {n} | {SMOKE.loop.num_envs * 150} |" in table for n in names)
+
+
+def test_seed_variants_run_vmapped_as_they_would_alone():
+    # two seeds of one config in one vmapped computation, beside a third config on its own
+    env = Bandit()
+
+    def make(hidden):
+        return Trainer(env, 1, SAC(NetworkConfig(1, 1, hidden, hidden), SACConfig(batch_size=16)),
+                       LoopConfig(num_envs=4, steps_per_epoch=5, prefill_steps=4,
+                                  replay_capacity=256, n_step=2))
+    trainers = [make((8,)), make((16,)), make((8,))]
+    keys = jax.random.split(jax.random.PRNGKey(5), 3)
+    starts = [t.prefill(t.init(k)) for t, k in zip(trainers, keys, strict=True)]
+    joint = joint_epoch(trainers, [[0, 2], [1]])(tuple(jax.tree.map(jnp.copy, c) for c in starts))
+    for t, start, (carry, metrics) in zip(trainers, starts, joint, strict=True):
+        alone, alone_metrics = t.epoch(start)
+        for a, b in zip(jax.tree.leaves(alone), jax.tree.leaves(carry), strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-5)
+        for k, v in alone_metrics.items():
+            np.testing.assert_allclose(float(metrics[k]), float(v), rtol=1e-4, atol=1e-5, err_msg=k)
+    # the two seeds trained apart: their actors differ
+    assert not np.allclose(np.asarray(jax.tree.leaves(joint[0][0])[0]),
+                           np.asarray(jax.tree.leaves(joint[2][0])[0]))
+
+
+def test_seed_groups_leave_out_only_the_seed_and_where_a_run_writes(tmp_path):
+    base = dataclasses.replace(SMOKE, progress=False)
+    cfgs = [dataclasses.replace(base, seed=0, run_dir=tmp_path / "a"),
+            dataclasses.replace(base, seed=1, run_dir=tmp_path / "b"),
+            dataclasses.replace(base, seed=0, loop=dataclasses.replace(base.loop, n_step=2)),
+            dataclasses.replace(base, seed=2, resume=tmp_path / "a")]
+    assert seed_groups(cfgs) == [[0, 1, 3], [2]]
+    with pytest.raises(ValueError, match="--sweep"):
+        dataclasses.replace(base, sweep_vmap=True)

@@ -104,6 +104,12 @@ class TrainConfig:
     directory of its own under --run-dir (docs/training.md): each item ``setting=value,...``
     (every combination of the items' values is a variant) or a JSON file listing ``{setting:
     value}`` objects, e.g. ``--sweep seed=0,1,2 sac.ema-decay=0.99,0.999``"""
+    sweep_vmap: bool = False
+    """with --sweep: step the variants that differ only in their seed as one vmapped
+    computation (their envs, replay buffers and updates batched along a new leading axis)
+    instead of one after another in the program; on a GPU this gives the kernels several
+    times the work per launch. A variant then matches the same config run alone to float
+    rounding, not bit for bit"""
 
     def __post_init__(self):
         entry = learner(self.algo)
@@ -128,6 +134,9 @@ class TrainConfig:
                              f"off-policy learners ({', '.join(names(host_env=True))}) on one "
                              "device; for another algo, --devices > 1, --distributed or --sweep "
                              "pass --env.impl jax")
+        if self.sweep_vmap and not self.sweep and self.resume is None:
+            raise ValueError("TrainConfig.sweep_vmap batches the seeds of a sweep: give --sweep "
+                             "seed=0,1,... too (or --resume a sweep's directory)")
         if entry.check is not None:
             entry.check(self)
         if self.threads is not None and self.threads < 1:

@@ -12,7 +12,8 @@ changed) and, at the end, ``sweep.md`` (their final evaluations side by side).
 One jitted call steps every variant's epoch, so the variants share one program and one device:
 their shapes may differ (batch sizes, network widths, n-step windows), since each is a separate
 computation within the program, and each keeps its own random keys, so that a variant trains
-exactly as it would alone.
+exactly as it would alone. With ``--sweep-vmap`` the variants that differ only in their seed
+run as one vmapped computation instead, which matches a variant alone to float rounding.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
 from locust_mjx.constants import METRICS_NAME
 from locust_mjx.core.serialize import from_json, to_json
@@ -132,12 +134,38 @@ def variant_name(i: int, overrides: dict) -> str:
     return re.sub(r"[^A-Za-z0-9_.=,+-]", "", f"{i:02d}-{text}" if text else f"{i:02d}")[:120]
 
 
-def joint_epoch(trainers):
+def joint_epoch(trainers, groups: list[list[int]] | None = None):
     """One jitted, carry-donating call that runs the epoch of each trainer on its own carry:
     ``(carry_1, ..., carry_n) -> ((carry_1, metrics_1), ..., (carry_n, metrics_n))``. Each
-    epoch is a separate computation of the one program, with its own keys and shapes."""
-    return jax.jit(lambda carries: tuple(t._epoch(c) for t, c in zip(trainers, carries, strict=True)),
-                   donate_argnums=0)
+    epoch is a separate computation of the one program, with its own keys and shapes, except
+    that the trainers of one of ``groups`` (indices of trainers whose epochs are the same
+    function: :func:`seed_groups`) run as one vmapped computation over their stacked carries."""
+    groups = groups or [[i] for i in range(len(trainers))]
+
+    def epochs(carries):
+        out = [None] * len(trainers)
+        for group in groups:
+            if len(group) == 1:
+                out[group[0]] = trainers[group[0]]._epoch(carries[group[0]])
+                continue
+            stacked = jax.tree.map(lambda *x: jnp.stack(x), *[carries[i] for i in group])
+            batched = jax.vmap(trainers[group[0]]._epoch)(stacked)
+            for j, i in enumerate(group):
+                out[i] = jax.tree.map(lambda x, j=j: x[j], batched)
+        return tuple(out)
+
+    return jax.jit(epochs, donate_argnums=0)
+
+
+def seed_groups(cfgs: list[TrainConfig]) -> list[list[int]]:
+    """The variants grouped by their config with the seed and run directory left out: within a
+    group every epoch is the same function of its carry (the seed enters only the carry's keys
+    and the evaluation's), so a group can run vmapped."""
+    groups: dict[str, list[int]] = {}
+    for i, cfg in enumerate(cfgs):
+        rest = dataclasses.replace(cfg, seed=0, run_dir=None, resume=None)
+        groups.setdefault(json.dumps(to_json(rest), sort_keys=True), []).append(i)
+    return list(groups.values())
 
 
 def is_sweep(cfg: TrainConfig) -> bool:
@@ -164,8 +192,8 @@ class Sweep:
 
         check_shared(cfg)
         self.dir, variants = self._prepare(cfg, preset)
-        base = dataclasses.replace(cfg, sweep=(), progress=False, resume=None, run_dir=None,
-                                   overwrite=False, devices=1)
+        base = dataclasses.replace(cfg, sweep=(), sweep_vmap=False, progress=False, resume=None,
+                                   run_dir=None, overwrite=False, devices=1)
         self.runs = []
         for name, overrides in variants.items():
             vcfg = apply(base, overrides)
@@ -175,6 +203,7 @@ class Sweep:
             self.runs.append(make_run(dataclasses.replace(vcfg, **where), preset))
         self.names = list(variants)
         self.time_limit_min = cfg.time_limit_min
+        self.vmap = cfg.sweep_vmap
         self._epochs = {}
 
     def _prepare(self, cfg: TrainConfig, preset: str) -> tuple[Path, dict]:
@@ -201,7 +230,10 @@ class Sweep:
         """The joint epoch of the active variants (compiled once per set of them: the set
         changes only where variants end at different epochs)."""
         if active not in self._epochs:
-            self._epochs[active] = joint_epoch([self.runs[i].trainer for i in active])
+            groups = None
+            if self.vmap:
+                groups = seed_groups([self.runs[i].cfg for i in active])
+            self._epochs[active] = joint_epoch([self.runs[i].trainer for i in active], groups)
         return self._epochs[active]
 
     def train(self) -> Path:
