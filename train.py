@@ -50,7 +50,7 @@ def main() -> None:
     from locust_mjx.run.algos import make_run
     from locust_mjx.run.checkpoint import CheckpointError
     from locust_mjx.run.config import PRESETS
-    from locust_mjx.run.sweep import Sweep, is_sweep
+    from locust_mjx.run.sweep import Sweep, check_vmap, is_sweep
 
     if not args or args[0].startswith("-") and args[0] not in ("-h", "--help"):
         args = [default_preset(), *args]
@@ -63,6 +63,7 @@ def main() -> None:
                 description="Train the jumping policy from a preset. Every option of a preset, "
                             "with its documentation: python train.py PRESET --help (e.g. python "
                             "train.py smoke --help).")
+        check_vmap(cfg)
         run = Sweep(cfg, preset) if is_sweep(cfg) else make_run(cfg, preset)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         # a user's mistake (a run directory that exists, a resume without a run, a bad value),

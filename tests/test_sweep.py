@@ -17,7 +17,16 @@ from locust_mjx.learn.agents.sac import SAC, SACConfig
 from locust_mjx.learn.networks import NetworkConfig
 from locust_mjx.learn.training import LoopConfig, Trainer
 from locust_mjx.run.config import SMOKE
-from locust_mjx.run.sweep import TABLE_NAME, Sweep, apply, joint_epoch, parse_items, seed_groups, split_values
+from locust_mjx.run.sweep import (
+    TABLE_NAME,
+    Sweep,
+    apply,
+    check_vmap,
+    joint_epoch,
+    parse_items,
+    seed_groups,
+    split_values,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -140,5 +149,6 @@ def test_seed_groups_leave_out_only_the_seed_and_where_a_run_writes(tmp_path):
             dataclasses.replace(base, seed=0, loop=dataclasses.replace(base.loop, n_step=2)),
             dataclasses.replace(base, seed=2, resume=tmp_path / "a")]
     assert seed_groups(cfgs) == [[0, 1, 3], [2]]
-    with pytest.raises(ValueError, match="--sweep"):
-        dataclasses.replace(base, sweep_vmap=True)
+    with pytest.raises(ValueError, match="--sweep seed=0,1"):
+        check_vmap(dataclasses.replace(base, sweep_vmap=True))
+    check_vmap(dataclasses.replace(base, sweep_vmap=True, sweep=("seed=0,1",)))

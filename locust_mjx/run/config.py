@@ -134,9 +134,6 @@ class TrainConfig:
                              f"off-policy learners ({', '.join(names(host_env=True))}) on one "
                              "device; for another algo, --devices > 1, --distributed or --sweep "
                              "pass --env.impl jax")
-        if self.sweep_vmap and not self.sweep and self.resume is None:
-            raise ValueError("TrainConfig.sweep_vmap batches the seeds of a sweep: give --sweep "
-                             "seed=0,1,... too (or --resume a sweep's directory)")
         if entry.check is not None:
             entry.check(self)
         if self.threads is not None and self.threads < 1:

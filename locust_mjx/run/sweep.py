@@ -173,6 +173,13 @@ def is_sweep(cfg: TrainConfig) -> bool:
     return bool(cfg.sweep) or (cfg.resume is not None and (Path(cfg.resume) / SWEEP_NAME).is_file())
 
 
+def check_vmap(cfg: TrainConfig) -> None:
+    """Refuse ``sweep_vmap`` on a run that is no sweep, where it would do nothing."""
+    if cfg.sweep_vmap and not is_sweep(cfg):
+        raise ValueError("--sweep-vmap batches the seeds of a sweep: give --sweep seed=0,1,... "
+                         "too, or --resume a sweep's directory")
+
+
 def check_shared(cfg: TrainConfig) -> None:
     if not learner(cfg.algo).sweep:
         raise ValueError(f"--sweep: algo {cfg.algo} trains in a loop of its own; sweep "
