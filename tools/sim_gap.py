@@ -5,11 +5,11 @@
 For every task of the eval JSON it runs the same number of noisy episodes in the MJX env
 (deterministic policy, the env's own initial-state noise, which draws other states than the CPU
 twin's seeds). It then prints, per task, the mean signed overshoot along x (with its standard
-error) and the mean landing error in each simulator, their difference, and that difference over
-its standard error, and each simulator's landings over 3 cm (or flipped or diverged: the accuracy target's
-per-landing bound, as eval.py counts it), with a last line for the whole grid and
-its Wilson intervals. If the two agree, a miss that eval.py measures is
-the policy's own, and more training in MJX can remove it. If they differ, the gap between the
+error) and the mean landing error in each simulator, their difference, that difference over
+its standard error, and each simulator's landings over 3 cm (or flipped or diverged: the
+accuracy target's per-landing bound, as eval.py counts it), with a last line for the whole grid
+and its Wilson intervals. If the two agree, a miss that eval.py measures is the policy's own,
+and more training in MJX can remove it. If they differ, the gap between the
 simulators is part of the miss. The landing point is the torso at the episode's first end
 (settled, flipped or the time limit), as in eval.py. An MJX episode whose physics diverged has
 no landing: it is left out of that task's MJX columns and counted in the last one.
