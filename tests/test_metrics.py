@@ -219,3 +219,15 @@ def test_episode_shift_by_hand():
     with pytest.raises(ValueError, match="different episodes"):
         analysis.episode_shift(ev([1.0], [True]), ev([1.0, 1.0], [True, True]))
 
+
+
+def test_the_in_training_evaluation_counts_eval_pys_landings_over_by_hand():
+    from locust_mjx.evaluate import mjx as mjx_eval
+
+    # two tasks (40 and 50 cm), three starts each: a landing at 3 cm, a flip, a divergence
+    out = {"distance": np.array([0.01, 0.02, 0.03, 0.01, 0.01, np.nan]),
+           "flipped": np.array([0, 0, 0, 1, 0, 0]), "nonfinite": np.array([0, 0, 0, 0, 0, 1]),
+           "hit": np.array([0, 1, 0, 0, 0, 0]), "return": np.zeros(6), "settled": np.zeros(6)}
+    m = mjx_eval.summarize(out, [0.4, 0.5], 3)
+    assert m["eval/landings_over"] == 3 / 6  # a hit is no landing over: eval.py counts it apart
+    assert m["eval/hits"] == 1 and m["eval/flips"] == 1 and m["eval/nonfinite"] == 1

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from locust_mjx.evaluate.metrics import tasks_at_target
+from locust_mjx.evaluate.metrics import TARGET_MAX_ERROR, tasks_at_target
 from locust_mjx.learn.agents.common import policy_state
 
 
@@ -71,6 +71,10 @@ def summarize(out: dict, distances: list[float], seeds: int) -> dict:
             "eval/max_landing_error_cm": float(np.max(dist) * 100),
             "eval/worst_task_error_cm": float(np.max(per_task) * 100),
             "eval/tasks_at_target": float(np.sum(at_target)),
+            # eval.py's per-landing bound, whose rate is the measure that does not hang on a
+            # task's few starts (evaluation.landings_over)
+            "eval/landings_over": float(np.mean(
+                (np.asarray(out["flipped"]) > 0) | bad | ~(dist < TARGET_MAX_ERROR))),
             "eval/flips": float(np.sum(out["flipped"])),
             "eval/nonfinite": float(np.sum(bad)),
             "eval/hits": float(np.sum(hit)),
