@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("sim_gap", ROOT / "tools" / "sim_gap.py")
@@ -32,8 +33,9 @@ def test_a_rate_names_its_count_and_wilson_interval():
     assert sg.rate(13, 360) == "13 / 360 (3.6%, 2.1-6.1%)"
 
 
-def test_the_fast_policys_table_has_eval_pys_cpu_side_and_the_readme_quotes_its_totals():
-    run = ROOT / "results" / "gpu_fast_landing_h100"
+@pytest.mark.parametrize("name", ["gpu_fast_landing_h100", "gpu_fast_long_h200"])
+def test_a_runs_table_has_eval_pys_cpu_side_and_the_readme_quotes_its_totals(name):
+    run = ROOT / "results" / name
     text = (run / "eval" / "sim_gap.md").read_text()
     report = json.loads((run / "eval" / "report.json").read_text())
     by = {}
