@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from locust_mjx.evaluate import mjx as mjx_eval
+
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("sim_gap", ROOT / "tools" / "sim_gap.py")
 sg = importlib.util.module_from_spec(_spec)
@@ -25,7 +27,7 @@ def test_the_cpu_count_is_eval_pys():
 def test_the_mjx_count_takes_a_flip_a_divergence_and_3_cm_or_more():
     out = {"distance": np.array([0.01, 0.0299, 0.03, 0.05, 0.01, np.nan]),
            "flipped": np.array([0, 0, 0, 0, 1, 0]), "nonfinite": np.array([0, 0, 0, 0, 0, 1])}
-    assert sg.mjx_missed(out).tolist() == [False, False, True, True, True, True]
+    assert mjx_eval.landings_over_mask(out).tolist() == [False, False, True, True, True, True]
 
 
 def test_a_rate_names_its_count_and_wilson_interval():

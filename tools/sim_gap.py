@@ -28,9 +28,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from locust_mjx.env.tasks import FixedTask  # noqa: E402
+from locust_mjx.evaluate import mjx as mjx_eval  # noqa: E402
 from locust_mjx.evaluate.aim_fit import mjx_episodes  # noqa: E402
-from locust_mjx.evaluate.evaluation import wilson_interval  # noqa: E402
-from locust_mjx.evaluate.metrics import TARGET_MAX_ERROR  # noqa: E402
+from locust_mjx.evaluate.evaluation import misses_bound, wilson_interval  # noqa: E402
 from locust_mjx.learn.policy import Policy  # noqa: E402
 
 
@@ -41,20 +41,13 @@ def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.
     out = mjx_episodes(policy, tasks, seeds)(jnp.zeros(len(tasks) * seeds), key)
     bad = np.asarray(out["nonfinite"]) > 0
     landed = [np.where(bad, np.nan, np.asarray(out[k])) for k in ("overshoot", "distance")]
-    return np.stack([*landed, bad.astype(np.float64), mjx_missed(out).astype(np.float64)], axis=1)
-
-
-def mjx_missed(out: dict) -> np.ndarray:
-    """Per episode of ``episode_ends``' ``out``: whether it breaks the per-landing bound (over
-    3 cm, flipped or diverged; a NaN distance counts as over)."""
-    return ((np.asarray(out["nonfinite"]) > 0) | (np.asarray(out["flipped"]) > 0)
-            | ~(np.asarray(out["distance"]) < TARGET_MAX_ERROR))
+    missed = mjx_eval.landings_over_mask(out).astype(np.float64)
+    return np.stack([*landed, bad.astype(np.float64), missed], axis=1)
 
 
 def cpu_missed(episode: dict) -> bool:
-    """eval.py's per-landing bound on one episode of its JSON (evaluation.landings_over)."""
-    return bool(episode["flipped"] or episode["diverged"]
-                or not episode["error_cm"] < 100 * TARGET_MAX_ERROR)
+    """eval.py's per-landing bound on one episode of its JSON."""
+    return misses_bound(episode["flipped"], episode["diverged"], episode["error_cm"])
 
 
 def rate(k: int, n: int) -> str:

@@ -219,14 +219,20 @@ def summarize(episodes: list[Episode]) -> list[dict]:
     return rows
 
 
+def misses_bound(flipped, diverged, error_cm: float) -> bool:
+    """Whether one landing breaks the accuracy target's per-landing bound: a flip, a divergence
+    (no landing) or an error of 3 cm or more (a NaN error counts as more)."""
+    return bool(flipped or diverged or not error_cm < 100 * TARGET_MAX_ERROR)
+
+
 def landings_over(episodes: list[Episode], level: float = 0.95) -> dict:
     """The landings that break the accuracy target's per-landing bound (3 cm, or a flip or a
     divergence, which are no landing): their count among ``episodes``, the rate and its Wilson
     interval. A grid's count of rows at the target hangs on a few such rare misses, so that one
     block of 30 starts finds a different count from the next (docs/results.md); the rate is the
     measure that does not hang on the block."""
-    missed = sum(bool(e.metrics.flipped or e.metrics.diverged
-                      or not e.metrics.error_cm < 100 * TARGET_MAX_ERROR) for e in episodes)
+    missed = sum(misses_bound(e.metrics.flipped, e.metrics.diverged, e.metrics.error_cm)
+                 for e in episodes)
     n = len(episodes)
     if n == 0:
         raise ValueError("landings_over: no episodes")

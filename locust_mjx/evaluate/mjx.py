@@ -55,6 +55,14 @@ def episode_ends(env, act, tasks, key, episode_length: int) -> dict:
     return {"return": ret, "hit": hit, **final}
 
 
+def landings_over_mask(out: dict) -> np.ndarray:
+    """Per episode of :func:`episode_ends`' ``out``: whether it breaks eval.py's per-landing
+    bound (evaluation.misses_bound: over 3 cm, flipped or diverged; a NaN distance counts as
+    over)."""
+    return ((np.asarray(out["nonfinite"]) > 0) | (np.asarray(out["flipped"]) > 0)
+            | ~(np.asarray(out["distance"]) < TARGET_MAX_ERROR))
+
+
 def summarize(out: dict, distances: list[float], seeds: int) -> dict:
     """The ``eval/*`` metrics of the episode ends ``out`` of ``seeds`` starts per task, task-major
     (the seeds of task 0, then of task 1, ...), the tasks' target distances ``distances``.
@@ -71,10 +79,8 @@ def summarize(out: dict, distances: list[float], seeds: int) -> dict:
             "eval/max_landing_error_cm": float(np.max(dist) * 100),
             "eval/worst_task_error_cm": float(np.max(per_task) * 100),
             "eval/tasks_at_target": float(np.sum(at_target)),
-            # eval.py's per-landing bound, whose rate is the measure that does not hang on a
-            # task's few starts (evaluation.landings_over)
-            "eval/landings_over": float(np.mean(
-                (np.asarray(out["flipped"]) > 0) | bad | ~(dist < TARGET_MAX_ERROR))),
+            # the rate is the measure that does not hang on a task's few starts
+            "eval/landings_over": float(np.mean(landings_over_mask(out))),
             "eval/flips": float(np.sum(out["flipped"])),
             "eval/nonfinite": float(np.sum(bad)),
             "eval/hits": float(np.sum(hit)),
