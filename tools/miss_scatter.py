@@ -176,7 +176,7 @@ def main() -> None:
     aim = Aim.load(args.aim_file) if args.aim_file is not None else None
     if aim is not None and set(aim.cpu_seeds()) & set(range(test_first, test_first + test_n)):
         print("miss_scatter: note: the aim was fitted on some of the test seeds", flush=True)
-    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
+    tasks = evaluation.grid_tasks(args.types, args.distances)
     fit = episodes(policy, aim, tasks, fit_first, fit_n)
     test = episodes(policy, aim, tasks, test_first, test_n)
     print("| type | distance | along x: sd | across: sd |\n|---|---|---|---|")

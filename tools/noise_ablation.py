@@ -156,7 +156,7 @@ def main() -> None:
     if args.json is not None and args.json.exists():
         top.error(f"{args.json} exists: not overwriting it")
     configure_cpu_runtime()
-    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
+    tasks = evaluation.grid_tasks(args.types, args.distances)
     policy = Policy(args.policy)
     rows = ablation(policy, tasks, args.seeds, args.first_seed, args.hold_steps)
     print(markdown(rows))

@@ -154,7 +154,7 @@ def main() -> None:
     configure_cpu_runtime()
     base = evaluation.env_config_of(Policy(args.policy)) if args.policy else EnvConfig()
     twin = CpuLocustEnv(dataclasses.replace(base, hold_steps=args.steps))
-    tasks = evaluation.grid_tasks(args.types, args.distances, (FixedTask.height,), (FixedTask.depth,))
+    tasks = evaluation.grid_tasks(args.types, args.distances)
     starts = [run_start(twin, task, seed) for task in tasks
               for seed in range(args.first_seed, args.first_seed + args.seeds)]
     rows = summarize(starts, args.speed, args.at)

@@ -117,11 +117,12 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
     return Episode(task, seed, metrics, traj, lay, aim_dx, aim_dy)
 
 
-def grid_tasks(types, distances, heights, depths, obstacle_xs=None,
-               laterals=(0.0,)) -> list[FixedTask]:
+def grid_tasks(types, distances, heights=(FixedTask.height,), depths=(FixedTask.depth,),
+               obstacle_xs=None, laterals=(0.0,)) -> list[FixedTask]:
     """Every combination; a combination that is not a valid task (an obstacle that does not fit
     before the target, say) is skipped, and a grid with none left is refused. ``obstacle_xs``
-    None: each type's place in the published layout (``tasks.GRID_OBSTACLE_X``)."""
+    None: each type's place in the published layout (``tasks.GRID_OBSTACLE_X``); heights and
+    depths default to the grid's one obstacle size."""
     unknown = [k for k in types if k not in scene.TASK_TYPES]
     if unknown:
         raise ValueError(f"unknown task type(s) {unknown}; choose from {scene.TASK_TYPES}")
