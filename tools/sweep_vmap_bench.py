@@ -72,6 +72,9 @@ def main() -> None:
                      "epoch_s": epoch_s, "compile_s": compile_s,
                      "env_steps_per_s_per_seed": per_epoch / epoch_s,
                      "env_steps_per_s": seeds * per_epoch / epoch_s})
+        # a row as soon as it is timed, so a run cut short still reports what it measured
+        print(f"{name}: {epoch_s:.3f} s an epoch, compiled in {compile_s:.1f} s, "
+              f"{rows[-1]['env_steps_per_s']:,.0f} env steps/s in all", flush=True)
     for r in rows:
         r["per_seed_vs_alone"] = r["env_steps_per_s_per_seed"] / rows[0]["env_steps_per_s_per_seed"]
         r["vs_sequential"] = r["env_steps_per_s"] / rows[1]["env_steps_per_s"]
