@@ -1,6 +1,7 @@
 """The `fast` preset's from-scratch runs (results/gpu_fast_landing_h100, the preset as it is,
-results/gpu_fast_h100, before its landing term, and results/gpu_fast_heading_h100, with the
-target in the heading frame): eval.py on a fresh clone reproduces episodes of
+results/gpu_fast_h100, before its landing term, results/gpu_fast_heading_h100, with the
+target in the heading frame, results/gpu_fast_c51_h100, with the categorical critic, and
+results/gpu_fast_bearing_h100, with the bearing term): eval.py on a fresh clone reproduces episodes of
 each reported table, each README and docs/training.md show that table and its time-to-target
 curve as the files hold them, and the preset is the recipe the runs used."""
 
@@ -19,7 +20,7 @@ from locust_mjx.evaluate.metrics import at_target
 from locust_mjx.run import config as run_config
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100", "gpu_fast_heading_h100")
+RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100", "gpu_fast_heading_h100", "gpu_fast_c51_h100")
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 
@@ -112,6 +113,46 @@ def test_the_heading_run_is_the_preset_with_the_heading_frame():
     heading = dataclasses.replace(fast, env=dataclasses.replace(fast.env, target_frame="heading"))
     assert dataclasses.replace(saved, run_dir=None) == heading
     assert "H100" in (run / "card.txt").read_text()
+
+
+def preset_with(**changes) -> run_config.TrainConfig:
+    """The `fast` preset with ``changes``, each "section.field" written "section__field"."""
+    fast = run_config.PRESETS["fast"][1]
+    for key, value in changes.items():
+        section, field = key.split("__")
+        if section == "weights":
+            env = fast.env
+            env = dataclasses.replace(env, weights=dataclasses.replace(env.weights, **{field: value}))
+            fast = dataclasses.replace(fast, env=env)
+        else:
+            part = dataclasses.replace(getattr(fast, section), **{field: value})
+            fast = dataclasses.replace(fast, **{section: part})
+    return fast
+
+
+@pytest.mark.parametrize("run, changes", (
+    ("gpu_fast_c51_h100", {"sac__distributional": True}),
+    ("gpu_fast_bearing_h100", {"weights__bearing": 1.0})), ids=("c51", "bearing"))
+def test_a_one_change_run_is_the_preset_with_that_change(run, changes):
+    path = ROOT / "results" / run
+    saved = run_config.saved_config(json.loads((path / "config.json").read_text()))
+    assert dataclasses.replace(saved, run_dir=None) == preset_with(**changes)
+    assert dataclasses.replace(saved, run_dir=None) != run_config.PRESETS["fast"][1]
+    assert "H100" in (path / "card.txt").read_text()
+    docs = (ROOT / "docs" / "training.md").read_text()
+    at, mean, over = block_numbers(report(path)["episodes"], report(path)["summary"])
+    flips = sum(e["flipped"] for e in report(path)["episodes"])
+    assert f"| `{run}` |" in docs and f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |" in docs
+
+
+def test_the_bearing_runs_readme_shows_its_table_and_its_hop():
+    run = ROOT / "results" / "gpu_fast_bearing_h100"
+    rep = report(run)
+    assert analysis.accuracy_table_markdown(rep["summary"]) in (run / "README.md").read_text()
+    assert rep["aim"] is None and {e["seed"] for e in rep["episodes"]} == set(range(10000, 10030))
+    # the hop the README describes: one control step off the ground, two steps after the hold
+    assert {round(e["takeoff_s"], 3) for e in rep["episodes"]} == {0.22}
+    assert {round(e["flight_s"], 3) for e in rep["episodes"]} == {0.01}
 
 
 def block_numbers(episodes: list[dict], summary: list[dict] | None = None) -> tuple:
@@ -228,3 +269,28 @@ def aim_table() -> str:
 
 def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
     assert aim_table() in (ROOT / "docs" / "results.md").read_text()
+
+
+def critic_table() -> str:
+    """docs/results.md's table of the scalar (the preset's run) against the categorical critic
+    on both blocks of reporting starts, with and without each run's aim, from the reports."""
+    lines = ["| critic | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
+             "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
+    for run, critic in (("gpu_fast_landing_h100", "scalar (`gpu_fast_landing_h100`)"),
+                        ("gpu_fast_c51_h100", "categorical (`gpu_fast_c51_h100`)")):
+        for aim, first, second in (("none", "report", "report_10030"),
+                                   ("`aim_cpu_xy.json`", "report_aim_cpu_xy",
+                                    "report_aim_cpu_xy_10030")):
+            a, b = (json.loads((ROOT / "results" / run / "eval" / f"{n}.json").read_text())
+                    for n in (first, second))
+            assert {e["seed"] for e in b["episodes"]} == set(range(10030, 10060))
+            assert (a["aim"] is None) == (b["aim"] is None) == (aim == "none")
+            at, mean, over = block_numbers(a["episodes"] + b["episodes"])
+            lines.append(f"| {critic} | {aim} | {block_numbers(a['episodes'], a['summary'])[0]} / 12 "
+                         f"| {block_numbers(b['episodes'], b['summary'])[0]} / 12 | {at} / 12 "
+                         f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%) |")
+    return "\n".join(lines)
+
+
+def test_the_critic_comparison_is_what_docs_report():
+    assert critic_table() in (ROOT / "docs" / "results.md").read_text()
