@@ -80,3 +80,28 @@ def test_docs_show_the_spread_of_the_shipped_reports():
     yaws = spread.start_yaws({e["seed"] for eps in loaded.values() for e in eps})
     table = spread.table_markdown({n: spread.spread(eps, yaws) for n, eps in loaded.items()})
     assert table in (root / "docs" / "eval.md").read_text()
+
+
+def test_touchdown_to_rest_by_hand_leaves_out_a_jump_that_never_touched_down():
+    def jump(seed, td_cm, rest_cm, kind="up"):
+        ep = episode(kind, 0.4, seed, rest_cm[0], rest_cm[1])
+        return ep | {"touchdown_x": 0.4 + td_cm[0] / 100, "touchdown_y": td_cm[1] / 100}
+
+    eps = [jump(0, (1.0, 2.0), (0.5, 0.2)), jump(1, (-1.0, -2.0), (-0.5, -0.2)),
+           jump(2, (0.0, 3.0), (0.0, 0.0)) | {"touchdown_y": float("nan")},
+           jump(3, (0.0, 0.0), (2.0, 0.0), kind="over")]
+    up, over = spread.touchdown_to_rest(eps)
+    assert (up.row, up.episodes, over.row, over.episodes) == ("up 40 cm", 2, "over 40 cm", 1)
+    assert (up.touchdown_along_sd_cm, up.rest_along_sd_cm) == pytest.approx((1.0, 0.5))
+    assert (up.touchdown_across_sd_cm, up.rest_across_sd_cm) == pytest.approx((2.0, 0.2))
+    assert over.rest_along_sd_cm == 0.0
+    table = spread.rows_markdown([up])
+    assert table.splitlines()[-1] == "| up 40 cm | 2 | 1.00 cm | 0.50 cm | 2.00 cm | 0.20 cm |"
+
+
+def test_the_categorical_critics_readme_shows_its_rows_from_touch_down_to_rest():
+    from pathlib import Path
+
+    run = Path(__file__).resolve().parents[1] / "results" / "gpu_fast_c51_h100"
+    eps = json.loads((run / "eval" / "report.json").read_text())["episodes"]
+    assert spread.rows_markdown(spread.touchdown_to_rest(eps)) in (run / "README.md").read_text()

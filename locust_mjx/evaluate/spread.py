@@ -8,6 +8,11 @@ correction takes out) is not counted as spread. The across miss is then fitted a
 ``k x (start yaw x distance)``: a policy that ignores its start's yaw lands that far to the
 side (``k`` = 1), one that corrects it fully does not (``k`` = 0). Each start's yaw is read from
 the CPU twin's reset of its seed, the start every eval.py episode begins from.
+
+    python -m locust_mjx.evaluate.spread --rows REPORT.json [REPORT.json ...]
+
+adds, per report and row, the same spread at the first touch-down and at rest: how much of
+the flight's miss the landing takes out.
 """
 
 from __future__ import annotations
@@ -86,6 +91,48 @@ def spread(episodes: list[dict], yaws: dict[int, float]) -> Spread:
                   float((across - gain * lever).std()))
 
 
+@dataclasses.dataclass(frozen=True)
+class RowSettle:
+    """One row's spread at the first touch-down after the flight and at rest (each about the
+    row's mean), over its episodes that touched down."""
+
+    row: str
+    episodes: int
+    touchdown_along_sd_cm: float
+    rest_along_sd_cm: float
+    touchdown_across_sd_cm: float
+    rest_across_sd_cm: float
+
+
+def touchdown_to_rest(episodes: list[dict]) -> list[RowSettle]:
+    """Per row (in the order of first appearance), the along and across spread at touch-down
+    (``touchdown_x``/``_y``) and at rest (``landing_x``/``_y``). An episode without a touch-down
+    (NaN or missing) is left out of both, so the two compare the same jumps."""
+    rows: dict[tuple, list[dict]] = {}
+    for ep in episodes:
+        x, y = ep.get("touchdown_x"), ep.get("touchdown_y")
+        if x is not None and y is not None and np.isfinite(x) and np.isfinite(y):
+            rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
+
+    def sd(eps, key, ref):
+        return float(np.std([100 * (e[key] - e[ref]) for e in eps]))
+
+    return [RowSettle(f"{eps[0]['task']['kind']} {100 * eps[0]['task']['distance']:.0f} cm",
+                      len(eps), sd(eps, "touchdown_x", "target_x"), sd(eps, "landing_x", "target_x"),
+                      sd(eps, "touchdown_y", "target_y"), sd(eps, "landing_y", "target_y"))
+            for eps in rows.values()]
+
+
+def rows_markdown(rows: list[RowSettle]) -> str:
+    lines = ["| row | episodes | along sd, touch-down | along sd, at rest | across sd, touch-down "
+             "| across sd, at rest |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r.row} | {r.episodes} | {r.touchdown_along_sd_cm:.2f} cm "
+                     f"| {r.rest_along_sd_cm:.2f} cm | {r.touchdown_across_sd_cm:.2f} cm "
+                     f"| {r.rest_across_sd_cm:.2f} cm |")
+    return "\n".join(lines)
+
+
 def table_markdown(named: dict[str, Spread]) -> str:
     lines = ["| report | episodes | along sd | across sd | across = k x yaw x distance: k | "
              "correlation | across sd without it |", "|---|---|---|---|---|---|---|"]
@@ -99,6 +146,8 @@ def table_markdown(named: dict[str, Spread]) -> str:
 class SpreadConfig:
     reports: Annotated[tuple[Path, ...], tyro.conf.Positional]
     """eval.py --json reports (every episode)"""
+    rows: bool = False
+    """also each report's per-row spread at the first touch-down and at rest"""
 
 
 def run(cfg: SpreadConfig) -> int:
@@ -114,6 +163,10 @@ def run(cfg: SpreadConfig) -> int:
         loaded[str(path)] = episodes
     yaws = start_yaws({e["seed"] for eps in loaded.values() for e in eps})
     print(table_markdown({name: spread(eps, yaws) for name, eps in loaded.items()}))
+    if cfg.rows:
+        for name, eps in loaded.items():
+            print(f"\n{name}: spread at the first touch-down and at rest, per row\n")
+            print(rows_markdown(touchdown_to_rest(eps)))
     return 0
 
 
