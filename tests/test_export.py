@@ -43,7 +43,9 @@ def recorded_observations(policy, n=1000):
 
 def test_onnx_actions_match_the_jax_policy(tmp_path):
     out = tmp_path / "policy.onnx"
-    proc = subprocess.run([sys.executable, "-m", "locust_mjx.learn.export", str(POLICY), "--onnx",
+    # the short name (python -m locust_mjx.export); the overwrite refusal below goes through the
+    # module that does the work
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.export", str(POLICY), "--onnx",
                            str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     import onnx

@@ -19,6 +19,7 @@ ALLOWED = {
     "evaluate": {"constants", "core", "robot", "env", "learn"},
     "run": {"constants", "core", "robot", "env", "learn", "evaluate"},
     "bench": {"constants", "core", "robot", "env", "learn", "evaluate", "run"},
+    "export": {"learn"},  # the short command name of learn.export
 }
 
 

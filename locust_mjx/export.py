@@ -1,0 +1,9 @@
+"""The ONNX export under its short name (:mod:`locust_mjx.learn.export` does the work):
+
+    python -m locust_mjx.export results/gpu_hold20_300m/policy-best --onnx policy.onnx
+"""
+
+from locust_mjx.learn.export import main
+
+if __name__ == "__main__":
+    main()
