@@ -115,28 +115,19 @@ def test_the_heading_run_is_the_preset_with_the_heading_frame():
     assert "H100" in (run / "card.txt").read_text()
 
 
-def preset_with(**changes) -> run_config.TrainConfig:
-    """The `fast` preset with ``changes``, each "section.field" written "section__field"."""
-    fast = run_config.PRESETS["fast"][1]
-    for key, value in changes.items():
-        section, field = key.split("__")
-        if section == "weights":
-            env = fast.env
-            env = dataclasses.replace(env, weights=dataclasses.replace(env.weights, **{field: value}))
-            fast = dataclasses.replace(fast, env=env)
-        else:
-            part = dataclasses.replace(getattr(fast, section), **{field: value})
-            fast = dataclasses.replace(fast, **{section: part})
-    return fast
+FAST = run_config.PRESETS["fast"][1]
+ONE_CHANGE = {  # run: the preset with the one change it measured
+    "gpu_fast_c51_h100": dataclasses.replace(FAST, sac=dataclasses.replace(FAST.sac, distributional=True)),
+    "gpu_fast_bearing_h100": dataclasses.replace(FAST, env=dataclasses.replace(
+        FAST.env, weights=dataclasses.replace(FAST.env.weights, bearing=1.0))),
+}
 
 
-@pytest.mark.parametrize("run, changes", (
-    ("gpu_fast_c51_h100", {"sac__distributional": True}),
-    ("gpu_fast_bearing_h100", {"weights__bearing": 1.0})), ids=("c51", "bearing"))
-def test_a_one_change_run_is_the_preset_with_that_change(run, changes):
+@pytest.mark.parametrize("run", ONE_CHANGE)
+def test_a_one_change_run_is_the_preset_with_that_change(run):
     path = ROOT / "results" / run
     saved = run_config.saved_config(json.loads((path / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == preset_with(**changes)
+    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run]
     assert dataclasses.replace(saved, run_dir=None) != run_config.PRESETS["fast"][1]
     assert "H100" in (path / "card.txt").read_text()
     docs = (ROOT / "docs" / "training.md").read_text()
