@@ -127,12 +127,12 @@ ONE_CHANGE = {  # run: the preset with the one change it measured
 def test_a_one_change_run_is_the_preset_with_that_change(run):
     path = ROOT / "results" / run
     saved = run_config.saved_config(json.loads((path / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run]
-    assert dataclasses.replace(saved, run_dir=None) != run_config.PRESETS["fast"][1]
+    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run] != FAST
     assert "H100" in (path / "card.txt").read_text()
     docs = (ROOT / "docs" / "training.md").read_text()
-    at, mean, over = block_numbers(report(path)["episodes"], report(path)["summary"])
-    flips = sum(e["flipped"] for e in report(path)["episodes"])
+    rep = report(path)
+    at, mean, over = block_numbers(rep["episodes"], rep["summary"])
+    flips = sum(e["flipped"] for e in rep["episodes"])
     assert f"| `{run}` |" in docs and f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |" in docs
 
 
@@ -220,6 +220,15 @@ def test_the_picked_policy_replays_its_table(tmp_path):
                                                abs=ERROR_TOLERANCE_CM)
 
 
+def two_block_cells(a: dict, b: dict) -> str:
+    """The cells of two blocks of 30 starts a row (reports ``a`` and ``b``): rows at the target
+    on each and on both, the pooled grid mean and landings over 3 cm."""
+    at, mean, over = block_numbers(a["episodes"] + b["episodes"])
+    return (f"{block_numbers(a['episodes'], a['summary'])[0]} / 12 "
+            f"| {block_numbers(b['episodes'], b['summary'])[0]} / 12 | {at} / 12 "
+            f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%)")
+
+
 AIMS = (("none", "report", "report_10030"),
         ("`aim_cpu_xy.json`: per task, along and across", "report_aim_cpu_xy",
          "report_aim_cpu_xy_10030"),
@@ -247,14 +256,9 @@ def aim_table() -> str:
         if a["aim"]:  # the same shifts (block 1 of the first aim was written in format /2)
             assert a["aim"]["types"] == b["aim"]["types"]
             assert a["aim"].get("yaw_gain", 0.0) == b["aim"].get("yaw_gain", 0.0)
-        pooled = a["episodes"] + b["episodes"]
-        at, mean, over = block_numbers(pooled)
         gain = a["aim"].get("yaw_gain", 0.0) if a["aim"] else 0.0
-        k = spread.spread(pooled, yaws).yaw_gain
-        lines.append(f"| {label} | {block_numbers(a['episodes'], a['summary'])[0]} / 12 "
-                     f"| {block_numbers(b['episodes'], b['summary'])[0]} / 12 | {at} / 12 "
-                     f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%) | {gain:+.2f} "
-                     f"| {k:.2f} |")
+        k = spread.spread(a["episodes"] + b["episodes"], yaws).yaw_gain
+        lines.append(f"| {label} | {two_block_cells(a, b)} | {gain:+.2f} | {k:.2f} |")
     return "\n".join(lines)
 
 
@@ -276,10 +280,7 @@ def critic_table() -> str:
                     for n in (first, second))
             assert {e["seed"] for e in b["episodes"]} == set(range(10030, 10060))
             assert (a["aim"] is None) == (b["aim"] is None) == (aim == "none")
-            at, mean, over = block_numbers(a["episodes"] + b["episodes"])
-            lines.append(f"| {critic} | {aim} | {block_numbers(a['episodes'], a['summary'])[0]} / 12 "
-                         f"| {block_numbers(b['episodes'], b['summary'])[0]} / 12 | {at} / 12 "
-                         f"| {mean:.2f} cm | {over} / 720 ({100 * over / 720:.1f}%) |")
+            lines.append(f"| {critic} | {aim} | {two_block_cells(a, b)} |")
     return "\n".join(lines)
 
 

@@ -62,17 +62,23 @@ def start_yaws(seeds, cfg=None) -> dict[int, float]:
     return out
 
 
+def by_row(episodes: list[dict]) -> dict[tuple, list[dict]]:
+    """The episodes grouped by row, in the order of first appearance: a row is a task, every
+    field of it, as evaluation.summarize groups."""
+    rows: dict[tuple, list[dict]] = {}
+    for ep in episodes:
+        rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
+    return rows
+
+
 def centred_misses(episodes: list[dict], yaws: dict[int, float]
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
     """(along, across) misses in cm and the yaw's lever (start yaw x distance, in cm), each
     minus its row's mean, and the episodes in that order. The lever is
     centred as the across miss is: a row's bias is taken out of the miss, and the share of it
     that its starts' mean yaw explains with it."""
-    rows: dict[tuple, list[dict]] = {}
-    for ep in episodes:  # a row is a task, every field of it, as evaluation.summarize groups
-        rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
     along, across, levers, order = [], [], [], []
-    for eps in rows.values():
+    for eps in by_row(episodes).values():
         dx = np.array([100 * (e["landing_x"] - e["target_x"]) for e in eps])
         dy = np.array([100 * (e["landing_y"] - e["target_y"]) for e in eps])
         lever = np.array([100 * yaws[e["seed"]] * e["task"]["distance"] for e in eps])
@@ -108,11 +114,9 @@ def touchdown_to_rest(episodes: list[dict]) -> list[RowSettle]:
     """Per row (in the order of first appearance), the along and across spread at touch-down
     (``touchdown_x``/``_y``) and at rest (``landing_x``/``_y``). An episode without a touch-down
     (NaN or missing) is left out of both, so the two compare the same jumps."""
-    rows: dict[tuple, list[dict]] = {}
-    for ep in episodes:
+    def touched(ep):
         x, y = ep.get("touchdown_x"), ep.get("touchdown_y")
-        if x is not None and y is not None and np.isfinite(x) and np.isfinite(y):
-            rows.setdefault(tuple(sorted(ep["task"].items())), []).append(ep)
+        return x is not None and y is not None and np.isfinite(x) and np.isfinite(y)
 
     def sd(eps, key, ref):
         return float(np.std([100 * (e[key] - e[ref]) for e in eps]))
@@ -120,7 +124,7 @@ def touchdown_to_rest(episodes: list[dict]) -> list[RowSettle]:
     return [RowSettle(f"{eps[0]['task']['kind']} {100 * eps[0]['task']['distance']:.0f} cm",
                       len(eps), sd(eps, "touchdown_x", "target_x"), sd(eps, "landing_x", "target_x"),
                       sd(eps, "touchdown_y", "target_y"), sd(eps, "landing_y", "target_y"))
-            for eps in rows.values()]
+            for eps in by_row([ep for ep in episodes if touched(ep)]).values()]
 
 
 def rows_markdown(rows: list[RowSettle]) -> str:
