@@ -3,6 +3,7 @@ computation: LayerNorm critics, n-step returns in the replay, the actor's moving
 evaluation and export; and that each is off by default."""
 
 import dataclasses
+import json
 from types import SimpleNamespace
 
 import jax
@@ -319,3 +320,19 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
         dataclasses.replace(LoopConfig(), n_step=0)
     with pytest.raises(ValueError, match="prefill_steps"):
         LoopConfig(n_step=3, prefill_steps=1)
+
+
+def test_fast_walk_is_the_fast_recipe_on_the_cpu_walkers_last_walking_env():
+    """Against the shipped CPU walker's config.json: the same walking env (episode length and
+    every reward weight), the fast preset's learner and loop."""
+    from pathlib import Path
+
+    from locust_mjx.env.config import EnvConfig
+
+    fast, walk = PRESETS["fast"][1], PRESETS["fast-walk"][1]
+    saved = json.loads((Path(__file__).resolve().parents[1] / "results" / "cpu_walk_109m"
+                        / "config.json").read_text())
+    cpu_env = from_json(EnvConfig, saved["env"])
+    assert dataclasses.replace(walk.env, impl=cpu_env.impl) == cpu_env
+    assert (walk.sac, walk.loop, walk.time_limit_min) == (fast.sac, fast.loop, fast.time_limit_min)
+    assert {t.kind for t in walk.eval_tasks} == {"flat"}

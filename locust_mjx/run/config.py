@@ -8,7 +8,15 @@ from pathlib import Path
 from typing import Literal
 
 from locust_mjx.core.serialize import from_json, to_json  # noqa: F401  (to_json re-exported for runs)
-from locust_mjx.env.config import AUTO_IMPL, CPU_IMPL, TRAIN_PHYSICS, EnvConfig, RewardWeights, walk_config
+from locust_mjx.env.config import (
+    AUTO_IMPL,
+    CPU_IMPL,
+    TRAIN_PHYSICS,
+    WALK_WEIGHTS,
+    EnvConfig,
+    RewardWeights,
+    walk_config,
+)
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, FixedTask, TaskRanges
 from locust_mjx.learn.agents.a2c import A2CConfig
 from locust_mjx.learn.agents.ddpg import DDPGConfig
@@ -249,6 +257,14 @@ FAST = dataclasses.replace(
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
     sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))
 
+# The walking task on the fast recipe: the settings of the CPU walker's last stage
+# (results/cpu_walk_109m), 12-second episodes so that a 70 cm walk fits in training, and the
+# flight penalty at 5 against the short hops a walk with 1 learned there (docs/walking.md).
+FAST_WALK = dataclasses.replace(
+    FAST, eval_tasks=WALK_EVAL_TASKS,
+    env=walk_config(physics=TRAIN_PHYSICS, episode_seconds=12.0,
+                    weights=dataclasses.replace(WALK_WEIGHTS, flight=5.0)))
+
 PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "smoke": ("8 envs, 4000 steps: a CI-sized end-to-end run (minutes on 2 CPU cores)", SMOKE),
     "smoke-walk": ("smoke, on the walking task", dataclasses.replace(
@@ -263,6 +279,8 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
              "actor for evaluation and export, batch 16384 and 16 updates per step, a 20-step "
              "hold, the landing-precision term, 8.8 minutes", FAST),
+    "fast-walk": ("fast, on the walking task: 12 s episodes and the flight penalty at 5, the CPU "
+                  "walker's last settings", FAST_WALK),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
         GPU, env=_jump(("over",)), eval_tasks=DEFAULT_EVAL_TASKS[0:1])),
     "down": ("gpu, jump-down tasks only", dataclasses.replace(
