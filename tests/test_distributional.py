@@ -265,8 +265,8 @@ def test_train_py_takes_the_options_and_names_a_bad_one_in_one_line(tmp_path):
         "--sac.v-max", "80"])
     assert (cfg.sac.distributional, cfg.sac.num_atoms, cfg.sac.v_min, cfg.sac.v_max) == (
         True, 51, -20.0, 80.0)
-    assert dataclasses.replace(cfg.sac, distributional=False, num_atoms=101, v_min=-100.0,
-                               v_max=200.0) == PRESETS["fast"][1].sac
+    assert dataclasses.replace(cfg.sac, num_atoms=101, v_min=-100.0, v_max=200.0) == PRESETS[
+        "fast"][1].sac
     proc = subprocess.run([sys.executable, "train.py", "smoke", "--run-dir", str(tmp_path / "r"),
                            "--sac.distributional", "--sac.v-min", "3", "--sac.v-max", "1"],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)

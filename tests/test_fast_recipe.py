@@ -303,6 +303,7 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
     fast = PRESETS["fast"][1]
     assert PRESETS["fast"][0].startswith("gpu, the fast from-scratch recipe")
     assert (fast.sac.critic_layer_norm, fast.loop.n_step, fast.sac.ema_decay) == (True, 3, 0.999)
+    assert fast.sac.distributional and not GPU.sac.distributional
     assert fast.sac.batch_size > GPU.sac.batch_size
     assert fast.loop.updates_per_step > GPU.loop.updates_per_step
     assert (fast.env.hold_steps, GPU.env.hold_steps) == (20, 0)
@@ -324,7 +325,7 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
 
 def test_fast_walk_is_the_fast_recipe_on_the_cpu_walkers_last_walking_env():
     """Against the shipped CPU walker's config.json: the same walking env (episode length and
-    every reward weight), the fast preset's learner and loop."""
+    every reward weight); the fast preset's learner, with a scalar critic, and loop."""
     from pathlib import Path
 
     from locust_mjx.env.config import EnvConfig
@@ -334,5 +335,6 @@ def test_fast_walk_is_the_fast_recipe_on_the_cpu_walkers_last_walking_env():
                         / "config.json").read_text())
     cpu_env = from_json(EnvConfig, saved["env"])
     assert dataclasses.replace(walk.env, impl=cpu_env.impl) == cpu_env
-    assert (walk.sac, walk.loop, walk.time_limit_min) == (fast.sac, fast.loop, fast.time_limit_min)
+    assert walk.sac == dataclasses.replace(fast.sac, distributional=False)
+    assert (walk.loop, walk.time_limit_min) == (fast.loop, fast.time_limit_min)
     assert {t.kind for t in walk.eval_tasks} == {"flat"}

@@ -1,6 +1,7 @@
-"""The `fast` preset's from-scratch runs (results/gpu_fast_landing_h100, the preset as it is,
-results/gpu_fast_h100, before its landing term, results/gpu_fast_heading_h100, with the
-target in the heading frame, results/gpu_fast_c51_h100, with the categorical critic, and
+"""The `fast` preset's from-scratch runs (results/gpu_fast_c51_s1_h200 and
+results/gpu_fast_c51_h100, the preset as it is, seeds 1 and 0; results/gpu_fast_landing_h100,
+with the scalar critic, results/gpu_fast_h100, also before its landing term,
+results/gpu_fast_heading_h100, with the target in the heading frame, and
 results/gpu_fast_bearing_h100, with the bearing term): eval.py on a fresh clone reproduces episodes of
 each reported table, each README and docs/training.md show that table and its time-to-target
 curve as the files hold them, and the preset is the recipe the runs used."""
@@ -20,7 +21,9 @@ from locust_mjx.evaluate.metrics import at_target
 from locust_mjx.run import config as run_config
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ("gpu_fast_landing_h100", "gpu_fast_h100", "gpu_fast_heading_h100", "gpu_fast_c51_h100")
+RUNS = ("gpu_fast_c51_s1_h200", "gpu_fast_c51_h100", "gpu_fast_landing_h100", "gpu_fast_h100",
+        "gpu_fast_heading_h100")
+FAST, SCALAR = run_config.PRESETS["fast"][1], run_config.FAST_SCALAR
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 
@@ -80,13 +83,33 @@ def test_readme_shows_the_report_table_and_the_curve(run):
     assert analysis.accuracy_table_markdown(aimed["summary"]) in readme
 
 
-def test_the_landing_run_is_the_preset_as_it_is():
-    run = ROOT / "results" / "gpu_fast_landing_h100"
-    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == run_config.PRESETS["fast"][1]
+PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100", 0)}
+
+
+@pytest.mark.parametrize("run", PRESET_RUNS)
+def test_the_categorical_runs_are_the_preset_as_it_is(run):
+    card, seed = PRESET_RUNS[run]
+    saved = run_config.saved_config(json.loads((ROOT / "results" / run / "config.json").read_text()))
+    assert dataclasses.replace(saved, run_dir=None) == dataclasses.replace(
+        run_config.PRESETS["fast"][1], seed=seed)
+    assert card in (ROOT / "results" / run / "card.txt").read_text()
+
+
+def test_the_preset_runs_table_is_in_the_readme_and_the_results():
+    run = ROOT / "results" / "gpu_fast_c51_s1_h200"
     table = analysis.accuracy_table_markdown(report(run)["summary"])
     for doc in ("README.md", "docs/results.md"):
         assert table in (ROOT / doc).read_text(), doc
+    assert "results/gpu_fast_c51_s1_h200/curve/curve.png" in (ROOT / "docs" / "training.md").read_text()
+
+
+def test_the_landing_run_is_the_preset_with_the_scalar_critic():
+    run = ROOT / "results" / "gpu_fast_landing_h100"
+    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    assert dataclasses.replace(saved, run_dir=None) == SCALAR
+    assert SCALAR == dataclasses.replace(FAST, sac=dataclasses.replace(FAST.sac, distributional=False))
+    table = analysis.accuracy_table_markdown(report(run)["summary"])
+    assert table in (ROOT / "docs" / "results.md").read_text()
     docs = (ROOT / "docs" / "training.md").read_text()
     assert "results/gpu_fast_landing_h100/curve/curve.png" in docs
     assert "H100" in (run / "card.txt").read_text()
@@ -95,7 +118,7 @@ def test_the_landing_run_is_the_preset_as_it_is():
 def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name_it():
     run = ROOT / "results" / "gpu_fast_h100"
     saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
-    fast = run_config.PRESETS["fast"][1]
+    fast = SCALAR
     assert (saved.env.weights.landing, fast.env.weights.landing) == (0.0, 1.0)
     assert saved.env.hold_steps == fast.env.hold_steps == 20
     assert saved.loop == fast.loop and saved.sac == fast.sac
@@ -108,18 +131,18 @@ def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name
 def test_the_heading_run_is_the_preset_with_the_heading_frame():
     run = ROOT / "results" / "gpu_fast_heading_h100"
     saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
-    fast = run_config.PRESETS["fast"][1]
+    fast = SCALAR
     assert saved.env.target_frame == "heading" and fast.env.target_frame == "world"
     heading = dataclasses.replace(fast, env=dataclasses.replace(fast.env, target_frame="heading"))
     assert dataclasses.replace(saved, run_dir=None) == heading
     assert "H100" in (run / "card.txt").read_text()
 
 
-FAST = run_config.PRESETS["fast"][1]
-ONE_CHANGE = {  # run: the preset with the one change it measured
-    "gpu_fast_c51_h100": dataclasses.replace(FAST, sac=dataclasses.replace(FAST.sac, distributional=True)),
-    "gpu_fast_bearing_h100": dataclasses.replace(FAST, env=dataclasses.replace(
-        FAST.env, weights=dataclasses.replace(FAST.env.weights, bearing=1.0))),
+ONE_CHANGE = {  # run: the recipe it changed, with the one change it measured
+    "gpu_fast_c51_h100": dataclasses.replace(SCALAR, sac=dataclasses.replace(SCALAR.sac,
+                                                                           distributional=True)),
+    "gpu_fast_bearing_h100": dataclasses.replace(SCALAR, env=dataclasses.replace(
+        SCALAR.env, weights=dataclasses.replace(SCALAR.env.weights, bearing=1.0))),
 }
 
 
@@ -127,7 +150,7 @@ ONE_CHANGE = {  # run: the preset with the one change it measured
 def test_a_one_change_run_is_the_preset_with_that_change(run):
     path = ROOT / "results" / run
     saved = run_config.saved_config(json.loads((path / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run] != FAST
+    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run] != SCALAR
     assert "H100" in (path / "card.txt").read_text()
     docs = (ROOT / "docs" / "training.md").read_text()
     rep = report(path)

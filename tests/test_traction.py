@@ -52,7 +52,8 @@ def test_the_command_refuses_a_missing_policy(tmp_path):
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 TABLES = ("results/gpu_fast_landing_h100/traction.md", "results/gpu_hold20_300m/traction.md",
-          "results/gpu_fast_nominal_h100/seed0/traction.md", "results/gpu_fast_c51_h100/traction.md")
+          "results/gpu_fast_nominal_h100/seed0/traction.md", "results/gpu_fast_c51_h100/traction.md",
+          "results/gpu_fast_c51_s1_h200/traction.md")
 
 
 def test_docs_show_the_landing_policys_table_and_name_the_others():

@@ -249,19 +249,26 @@ GPU = TrainConfig(
 # - a time limit of 8.8 minutes: the run stops at the first epoch past it (about 8.9 minutes on
 #   one H100, compiles included), and the final evaluation, checkpoint and export follow, inside
 #   10 minutes of wall clock (``--time-limit-min`` overrides it).
-# Measured on one H100: results/gpu_fast_landing_h100 and, without the landing term,
-# results/gpu_fast_h100 (docs/training.md, "Time to target").
-FAST = dataclasses.replace(
+# - a categorical critic (``SACConfig.distributional``, 101 atoms on [-100, 200]): on the same
+#   seed and card it lands over 3 cm in fewer of the 720 reporting starts than the scalar critic,
+#   3.2% against 3.9% (seed 0, H100) and 0.7% against 9.6% (seed 1, H200), on 2-15% fewer env
+#   steps in the same time (each update costs more).
+# Measured: results/gpu_fast_c51_h100 and results/gpu_fast_c51_s1_h200; with the scalar critic
+# (FAST_SCALAR), results/gpu_fast_landing_h100 and results/gpu_fast_long_h200/chunk1, and without
+# the landing term, results/gpu_fast_h100 (docs/training.md, "Time to target").
+FAST_SCALAR = dataclasses.replace(
     GPU, time_limit_min=8.8,
     env=dataclasses.replace(JUMP, hold_steps=20, weights=RewardWeights(landing=1.0)),
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
     sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))
+FAST = dataclasses.replace(FAST_SCALAR, sac=dataclasses.replace(FAST_SCALAR.sac, distributional=True))
 
-# The walking task on the fast recipe: the settings of the CPU walker's last stage
-# (results/cpu_walk_109m), 12-second episodes so that a 70 cm walk fits in training, and the
+# The walking task on the fast recipe with its scalar critic (the categorical critic's atoms
+# span the jump's returns), and the settings of the CPU walker's last stage
+# (results/cpu_walk_109m): 12-second episodes so that a 70 cm walk fits in training, and the
 # flight penalty at 5 against the short hops a walk with 1 learned there (docs/walking.md).
 FAST_WALK = dataclasses.replace(
-    FAST, eval_tasks=WALK_EVAL_TASKS,
+    FAST_SCALAR, eval_tasks=WALK_EVAL_TASKS,
     env=walk_config(physics=TRAIN_PHYSICS, episode_seconds=12.0,
                     weights=dataclasses.replace(WALK_WEIGHTS, flight=5.0)))
 
@@ -277,8 +284,8 @@ PRESETS: dict[str, tuple[str, TrainConfig]] = {
         CPU, env=walk_config(physics=TRAIN_PHYSICS, impl=AUTO_IMPL), eval_tasks=WALK_EVAL_TASKS)),
     "gpu": ("4096 envs on one accelerator, every jump type", GPU),
     "fast": ("gpu, the fast from-scratch recipe: LayerNorm critics, 3-step returns, an EMA of the "
-             "actor for evaluation and export, batch 16384 and 16 updates per step, a 20-step "
-             "hold, the landing-precision term, 8.8 minutes", FAST),
+             "actor for evaluation and export, a categorical critic, batch 16384 and 16 updates "
+             "per step, a 20-step hold, the landing-precision term, 8.8 minutes", FAST),
     "fast-walk": ("fast, on the walking task: 12 s episodes and the flight penalty at 5, the CPU "
                   "walker's last settings", FAST_WALK),
     "over": ("gpu, jump-over tasks only", dataclasses.replace(
