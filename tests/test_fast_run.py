@@ -290,15 +290,19 @@ def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
 
 
 def critic_table() -> str:
-    """docs/results.md's table of the scalar (the preset's run) against the categorical critic
-    on both blocks of reporting starts, with and without each run's aim, from the reports."""
+    """docs/results.md's table of the scalar against the categorical critic, seed 0 on an H100
+    and seed 1 on an H200, on both blocks of reporting starts, with and without each run's aim
+    where it has one, from the reports."""
     lines = ["| critic | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
              "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
-    for run, critic in (("gpu_fast_landing_h100", "scalar (`gpu_fast_landing_h100`)"),
-                        ("gpu_fast_c51_h100", "categorical (`gpu_fast_c51_h100`)")):
-        for aim, first, second in (("none", "report", "report_10030"),
-                                   ("`aim_cpu_xy.json`", "report_aim_cpu_xy",
-                                    "report_aim_cpu_xy_10030")):
+    none = (("none", "report", "report_10030"),)
+    aimed = none + (("`aim_cpu_xy.json`", "report_aim_cpu_xy", "report_aim_cpu_xy_10030"),)
+    for run, critic, aims in (
+            ("gpu_fast_landing_h100", "scalar, seed 0, H100 (`gpu_fast_landing_h100`)", aimed),
+            ("gpu_fast_c51_h100", "categorical, seed 0, H100 (`gpu_fast_c51_h100`)", aimed),
+            ("gpu_fast_long_h200/chunk1", "scalar, seed 1, H200 (`gpu_fast_long_h200/chunk1`)", none),
+            ("gpu_fast_c51_s1_h200", "categorical, seed 1, H200 (`gpu_fast_c51_s1_h200`)", aimed)):
+        for aim, first, second in aims:
             a, b = (json.loads((ROOT / "results" / run / "eval" / f"{n}.json").read_text())
                     for n in (first, second))
             assert {e["seed"] for e in b["episodes"]} == set(range(10030, 10060))
@@ -309,3 +313,22 @@ def critic_table() -> str:
 
 def test_the_critic_comparison_is_what_docs_report():
     assert critic_table() in (ROOT / "docs" / "results.md").read_text()
+
+
+def test_the_preset_runs_picked_policy_is_what_pick_ranked_first_and_its_readme_shows_it():
+    run = ROOT / "results" / "gpu_fast_c51_s1_h200"
+    ranking = json.loads((run / "eval" / "pick.json").read_text())["ranking"]
+    assert ranking[0]["path"] == "RUN/policy-best"
+    assert ranking[0]["rows_at_target"] > ranking[1]["rows_at_target"]
+    meta = json.loads((run / "policy-picked" / "policy.json").read_text())
+    assert meta["selected"]["env_steps"] == 18_636_800
+    readme = (run / "README.md").read_text()
+    for first, second, label in (
+            ("report_picked", "report_picked_10030", "`policy-picked/` | none"),
+            ("report_picked_aim_cpu_xy", "report_picked_aim_cpu_xy_10030",
+             "`policy-picked/` | `aim_cpu_xy_picked.json`")):
+        a, b = (json.loads((run / "eval" / f"{n}.json").read_text()) for n in (first, second))
+        assert (a["aim"] is None) == (first == "report_picked")
+        assert f"| {label} | {two_block_cells(a, b)} |" in readme
+    assert analysis.accuracy_table_markdown(
+        json.loads((run / "eval" / "report_picked.json").read_text())["summary"]) in readme
