@@ -90,8 +90,7 @@ PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100"
 def test_the_categorical_runs_are_the_preset_as_it_is(run):
     card, seed = PRESET_RUNS[run]
     saved = run_config.saved_config(json.loads((ROOT / "results" / run / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == dataclasses.replace(
-        run_config.PRESETS["fast"][1], seed=seed)
+    assert dataclasses.replace(saved, run_dir=None) == dataclasses.replace(FAST, seed=seed)
     assert card in (ROOT / "results" / run / "card.txt").read_text()
 
 

@@ -35,7 +35,8 @@ def test_a_rate_names_its_count_and_wilson_interval():
     assert sg.rate(13, 360) == "13 / 360 (3.6%, 2.1-6.1%)"
 
 
-@pytest.mark.parametrize("name", ["gpu_fast_landing_h100", "gpu_fast_long_h200", "gpu_fast_c51_h100"])
+@pytest.mark.parametrize("name", ["gpu_fast_landing_h100", "gpu_fast_long_h200", "gpu_fast_c51_h100",
+                                  "gpu_fast_c51_s1_h200"])
 def test_a_runs_table_has_eval_pys_cpu_side_and_the_readme_quotes_its_totals(name):
     run = ROOT / "results" / name
     text = (run / "eval" / "sim_gap.md").read_text()
