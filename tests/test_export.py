@@ -16,10 +16,11 @@ from locust_mjx.learn.policy import Policy
 
 ort = pytest.importorskip("onnxruntime")
 ROOT = Path(__file__).resolve().parents[1]
-POLICY = ROOT / "results" / "gpu_hold20_300m" / "policy-best"
+POLICY = ROOT / "results" / "gpu_fast_c51_s1_h200" / "policy"  # the shipped policy
 # float32 on both sides, the same operations in another order (XLA fuses and reorders the sums
 # of the 256-wide layers): a pre-tanh mean of size ~5 summed from 256 products carries ~1e-5 of
-# rounding, and tanh's slope is at most 1; measured 1.6e-5 at most on these observations.
+# rounding, and tanh's slope is at most 1; measured 5.3e-6 at most on these observations
+# (1.6e-5 for results/gpu_hold20_300m/policy-best).
 # 1e-4 is 0.005% of the action range [-1, 1], far below a motor's resolution
 ATOL = 1e-4
 

@@ -21,7 +21,7 @@ import pytest
 from locust_mjx.run.config import SMOKE
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_hold20_300m" / "policy-best"
+SHIPPED = ROOT / "results" / "gpu_fast_c51_s1_h200" / "policy"
 # what setuptools reads to build the package (setup.py maps xml/ onto locust_mjx._xml)
 BUILD_INPUTS = ("pyproject.toml", "setup.py", "README.md", "locust_mjx", "xml")
 # one epoch after the prefill: the smoke run's programs (shared with tests/test_train.py's

@@ -20,7 +20,7 @@ def test_the_smoke_run_says_where_it_writes_and_what_it_does(smoke_run):
 
 def test_eval_of_the_shipped_policy_on_one_row_prints_the_table_and_its_files(tmp_path):
     out = tmp_path / "eval.json"
-    proc = subprocess.run([sys.executable, "eval.py", "results/gpu_hold20_300m/policy-best",
+    proc = subprocess.run([sys.executable, "eval.py", "results/gpu_fast_c51_s1_h200/policy",
                            "--types", "over", "--distances", "0.5", "--seeds", "2",
                            "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
                           timeout=600)

@@ -67,7 +67,7 @@ def test_comparison_by_hand_and_its_refusal():
 
 
 def test_docs_show_the_comparison_of_the_shipped_files():
-    runs = {"shipped (gpu_hold20_300m)": "gpu_hold20_300m", "gpu_dr_340m": "gpu_dr_340m",
+    runs = {"shipped before (gpu_hold20_300m)": "gpu_hold20_300m", "gpu_dr_340m": "gpu_dr_340m",
             "gpu_fast_h100": "gpu_fast_h100", "gpu_fast_landing_h100": "gpu_fast_landing_h100",
             "gpu_fast_c51_h100": "gpu_fast_c51_h100", "gpu_fast_c51_s1_h200": "gpu_fast_c51_s1_h200"}
     named = {name: json.loads((ROOT / "results" / run / "robustness" / "robustness.json")

@@ -1,12 +1,14 @@
-"""The shipped GPU policy (results/gpu_hold20_300m/policy-best): eval.py on a fresh clone
-reproduces its reported evaluation, and the README and docs/results.md show that table.
+"""The shipped GPU policy (results/gpu_fast_c51_s1_h200/policy, `python train.py fast --seed
+1` from scratch): eval.py on a fresh clone reproduces its reported evaluation, and the README
+and docs/results.md show that table.
 
-The reported evaluation is `eval/report_contacts.json`: the current model (every link collides,
-hits read at every substep, the up platform's edge at 30 cm), 30 starts per row from the
-reporting seeds 10000-10029 (docs/eval.md). The policy was trained before link contacts and
-meets the accuracy target on one row of twelve there (up 70 cm); that row is asserted afresh.
-Its table under the earlier model (`eval/eval.json`, seeds 0-9) and the earlier policies' stay
-in each run's results/<run>/README.md as history, checked against their files.
+The reported evaluation is `eval/report.json`: the current model (every link collides, hits
+read at every substep, the up platform's edge at 30 cm), 30 starts per row from the reporting
+seeds 10000-10029 (docs/eval.md), no aim. The rows at the accuracy target there are asserted
+afresh. The policy shipped before it (results/gpu_hold20_300m/policy-best) keeps its table on
+the current model in both documents; its table under the earlier model (`eval/eval.json`,
+seeds 0-9) and the earlier policies' stay in each run's results/<run>/README.md as history,
+checked against their files.
 """
 
 import json
@@ -22,11 +24,14 @@ from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import analysis
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "results" / "gpu_hold20_300m"
-POLICY = SHIPPED / "policy-best"  # the run's best-evaluated policy (docs/results.md)
-REPORT = "report_contacts.json"
-EARLIER = tuple(ROOT / "results" / run for run in ("gpu_hold20_218m", "gpu_all_150m",
-                                                   "gpu_all_120m", "gpu_all"))
+SHIPPED = ROOT / "results" / "gpu_fast_c51_s1_h200"
+POLICY = SHIPPED / "policy"  # the run's last policy, the actor's EMA (docs/results.md)
+PICKED = SHIPPED / "policy-picked"  # what run.pick ranked first on seeds 3000-3009
+REPORT = "report.json"
+BEFORE = ROOT / "results" / "gpu_hold20_300m"  # the policy shipped before, and its report
+BEFORE_REPORT = "report_contacts.json"
+EARLIER = tuple(ROOT / "results" / run for run in ("gpu_hold20_300m", "gpu_hold20_218m",
+                                                   "gpu_all_150m", "gpu_all_120m", "gpu_all"))
 FIRST = str(REPORT_SEEDS.start)
 SUBSET = ["--types", "over", "down", "up", "--distances", "0.4", "0.5", "0.7", "--seeds", "2",
           "--first-seed", FIRST]
@@ -104,19 +109,22 @@ def grid_table(run: Path) -> str:
     return analysis.accuracy_table_markdown(summary)
 
 
-def test_the_docs_show_the_shipped_table():
-    report = shipped_eval(REPORT)
+@pytest.mark.parametrize("run, name", ((SHIPPED, REPORT), (BEFORE, BEFORE_REPORT)),
+                         ids=("shipped", "before"))
+def test_the_docs_show_the_shipped_table_and_the_one_before(run, name):
+    report = shipped_eval(name, run)
     assert {e["seed"] for e in report["episodes"]} == set(range(REPORT_SEEDS.start,
                                                                REPORT_SEEDS.start + 30))
+    assert report["aim"] is None
     table = analysis.accuracy_table_markdown(report["summary"])
     for doc in ("README.md", "docs/results.md"):
-        assert table in (ROOT / doc).read_text(), f"{doc} does not hold the reported table"
+        assert table in (ROOT / doc).read_text(), f"{doc} does not hold {run.name}'s table"
 
 
-@pytest.mark.parametrize("run", (SHIPPED, *EARLIER), ids=lambda run: run.name)
+@pytest.mark.parametrize("run", EARLIER, ids=lambda run: run.name)
 def test_the_earlier_tables_are_kept_in_the_history(run):
-    """Under the model before link contacts: the shipped policy's seeds 0-9 table and the
-    earlier policies', each in its run's README."""
+    """Under the model before link contacts: the policy shipped before (gpu_hold20_300m)'s
+    seeds 0-9 table and the earlier policies', each in its run's README."""
     readme = run / "README.md"
     assert grid_table(run) in readme.read_text(), f"{readme}: the table of {run.name}/eval/eval.json"
 
@@ -130,17 +138,17 @@ def test_meets_target_by_hand():
 
 @pytest.mark.timeout(600)
 def test_pick_ranks_the_shipped_runs_policies_by_what_eval_measures(tmp_path):
-    """python -m locust_mjx.run.pick on the shipped run's two policies (the last one given first):
+    """python -m locust_mjx.run.pick on the shipped run's last and picked policies:
     each row's mean error is what eval.py measures on the same starts, and the ranking is by
     rows at the target, then mean error."""
     out = tmp_path / "pick.json"
     args = ["--types", "over", "up", "--distances", "0.7", "--seeds", "2", "--first-seed", "0"]
-    proc = subprocess.run([sys.executable, "-m", "locust_mjx.run.pick", str(SHIPPED / "policy"),
-                           str(POLICY), *args, "--json", str(out)], cwd=ROOT,
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.run.pick", str(POLICY),
+                           str(PICKED), *args, "--json", str(out)], cwd=ROOT,
                           capture_output=True, text=True, timeout=600, env=user_env())
     assert proc.returncode == 0, proc.stderr[-3000:]
     ranking = json.loads(out.read_text())["ranking"]
-    assert {Path(c["path"]).name for c in ranking} == {"policy-best", "policy"}
+    assert {Path(c["path"]).name for c in ranking} == {"policy-picked", "policy"}
     for cand in ranking:
         ref = tmp_path / f"{Path(cand['path']).name}.json"
         proc = subprocess.run([sys.executable, "eval.py", cand["path"], *args, "--json", str(ref)],

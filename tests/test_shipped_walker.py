@@ -17,7 +17,7 @@ from locust_mjx.learn.policy import Policy
 
 ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "results" / "cpu_walk_109m" / "policy-best"  # docs/walking.md
-JUMPER = ROOT / "results" / "gpu_hold20_300m" / "policy-best"  # docs/results.md
+JUMPER = ROOT / "results" / "gpu_fast_c51_s1_h200" / "policy"  # docs/results.md
 SEEDS = range(REPORT_SEEDS.start, REPORT_SEEDS.start + 3)
 
 

@@ -2,7 +2,7 @@
 against jumping, each policy replayed in CPU MuJoCo (docs/walking.md, "Energy: walking against
 jumping").
 
-    python -m locust_mjx.evaluate.energy --jump results/gpu_hold20_300m/policy-best \\
+    python -m locust_mjx.evaluate.energy --jump results/gpu_fast_c51_s1_h200/policy \\
         --walk results/cpu_walk --distances 0.5 0.7 --seeds 10 \\
         --json results/energy/energy.json --md results/energy/energy.md
 

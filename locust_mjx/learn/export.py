@@ -1,7 +1,7 @@
 """Export an exported policy's deterministic actor, with its observation normaliser, as ONNX for
 an onboard controller (docs/robustness.md, "Onboard export").
 
-    python -m locust_mjx.learn.export results/gpu_hold20_300m/policy-best --onnx policy.onnx
+    python -m locust_mjx.learn.export results/gpu_fast_c51_s1_h200/policy --onnx policy.onnx
 
 The graph maps ``obs`` (float32, [batch, 62], the layout of docs/env.md) to ``action`` (float32,
 [batch, 9] in [-1, 1], actuator order of docs/robot.md): normalise and clip at +-10, the MLP
