@@ -147,3 +147,18 @@ def test_scripted_jump_power_is_plausible(model, jump):
     """The 80 cm jump needs no more than about 0.4 W per gram of robot (all motors together)."""
     grams = robot.total_mass(model) * 1000
     assert jump["peak_power"] / grams < 0.42
+
+
+def test_the_scripted_push_slips_on_a_floor_of_half_its_load():
+    """tools/robot_report.py's friction study, by the randomisation's own friction setting: the
+    same full-power push travels under half as far at the training range's low end (0.5) as at
+    nominal (0.9), its foot sliding, and further at the high end (1.4) (docs/robustness.md)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "robot_report.py"
+    spec = importlib.util.spec_from_file_location("robot_report", path)
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    low, nominal, high = (report.jump_at_friction(mu)["distance"] for mu in (0.5, 0.9, 1.4))
+    assert low < 0.5 * nominal and nominal >= 0.80 and high > nominal

@@ -160,3 +160,15 @@ def test_pick_ranks_the_shipped_runs_policies_by_what_eval_measures(tmp_path):
             assert row["mean_error_cm"] == pytest.approx(measured[row["type"]], abs=1e-9)
     keys = [(c["rows_at_target"], -c["mean_error_cm"]) for c in ranking]
     assert keys == sorted(keys, reverse=True)
+
+
+def test_the_docs_give_the_shipped_policys_shift_between_builds():
+    """eval/between_builds.json (tools/results_figures.py episode-shift of the report against
+    the same command under XLA_FLAGS=--xla_cpu_max_isa=SSE4_2), as docs/results.md states it."""
+    shift = shipped_eval("between_builds.json")
+    assert shift["episodes"] == 360 and shift["rows_at_target_changed"] == 0
+    text = " ".join((ROOT / "docs" / "results.md").read_text().split())
+    assert (f"moves by {shift['median_cm']:.3f} cm at the median, {shift['p90_cm']:.2f} cm at the "
+            f"90th percentile and {shift['max_cm']:.2f} cm at most, {shift['success_changed']} "
+            f"episodes of 360 change their success verdict") in text
+    assert f"the rows' means move by {shift['row_mean_max_cm']:.2f} cm at most" in text

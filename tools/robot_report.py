@@ -1,5 +1,6 @@
 """Measure the robot for docs/robot.md: size, mass, torques, foot-path straightness, loop
-closure, the scripted jump and a timestep study. Run: ``python tools/robot_report.py``."""
+closure, the scripted jump, a timestep study and the same jump at other frictions. Run:
+``python tools/robot_report.py``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import mujoco
 import numpy as np
 
 from locust_mjx import constants as C
-from locust_mjx.env import scene
+from locust_mjx.env import physics, scene
 from locust_mjx.robot import model as robot
 from locust_mjx.robot import scripted
 from locust_mjx.robot.design import DESIGN, design_leg
@@ -26,6 +27,16 @@ def jump_at_timestep(dt: float) -> dict:
         return scripted.run_scripted_jump(model, mujoco.MjData(model))
     except FloatingPointError as err:
         return {"diverged": str(err)}
+
+
+def jump_at_friction(mu: float) -> dict:
+    """The scripted jump with every contact's sliding friction at ``mu``, set by the physics
+    randomisation's own code (``env.physics``), the other factors nominal."""
+    model = scene.load_model()
+    factors = dict(mass=1.0, friction=mu, motor=1.0, damping=1.0, armature=1.0)
+    physics.apply_cpu(model, physics.Nominal.of(model), factors)
+    jump = scripted.run_scripted_jump(model, mujoco.MjData(model))
+    return {k: round(jump[k], 4) for k in ("distance", "apex", "flight_time")}
 
 
 def link_lengths_mm() -> dict:
@@ -56,6 +67,8 @@ def main():
         "sweep_max_loop_residual_m": float(sweep.loop_residual.max()),
         "scripted_jump": scripted.run_scripted_jump(model, mujoco.MjData(model)),
         "timestep_study": {str(dt): jump_at_timestep(dt) for dt in (0.0005, 0.001, 0.002)},
+        # the ends of the training range and nominal (docs/robustness.md)
+        "friction_study": {str(mu): jump_at_friction(mu) for mu in (0.5, 0.7, 0.9, 1.4)},
     }
     report["peak_power_W_per_g"] = report["scripted_jump"]["peak_power"] / (report["mass_kg"] * 1e3)
     print(json.dumps(report, indent=2))
