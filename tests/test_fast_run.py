@@ -16,7 +16,7 @@ from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, run_eval
 
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.env.config import PhysicsRanges
-from locust_mjx.evaluate import analysis
+from locust_mjx.evaluate import analysis, spread
 from locust_mjx.evaluate.metrics import at_target
 from locust_mjx.run import config as run_config
 
@@ -25,6 +25,11 @@ RUNS = ("gpu_fast_c51_s1_h200", "gpu_fast_c51_h100", "gpu_fast_landing_h100", "g
         "gpu_fast_heading_h100")
 FAST, SCALAR = run_config.PRESETS["fast"][1], run_config.FAST_SCALAR
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
+
+
+def saved(run: Path) -> run_config.TrainConfig:
+    """The TrainConfig a run's config.json holds, as train.py wrote it."""
+    return run_config.saved_config(json.loads((run / "config.json").read_text()))
 
 
 def report(run: Path) -> dict:
@@ -89,8 +94,8 @@ PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100"
 @pytest.mark.parametrize("run", PRESET_RUNS)
 def test_the_categorical_runs_are_the_preset_as_it_is(run):
     card, seed = PRESET_RUNS[run]
-    saved = run_config.saved_config(json.loads((ROOT / "results" / run / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == dataclasses.replace(FAST, seed=seed)
+    assert dataclasses.replace(saved(ROOT / "results" / run), run_dir=None) == dataclasses.replace(
+        FAST, seed=seed)
     assert card in (ROOT / "results" / run / "card.txt").read_text()
 
 
@@ -104,8 +109,8 @@ def test_the_preset_runs_table_is_in_the_readme_and_the_results():
 
 def test_the_landing_run_is_the_preset_with_the_scalar_critic():
     run = ROOT / "results" / "gpu_fast_landing_h100"
-    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == SCALAR
+    config = saved(run)
+    assert dataclasses.replace(config, run_dir=None) == SCALAR
     assert SCALAR == dataclasses.replace(FAST, sac=dataclasses.replace(FAST.sac, distributional=False))
     table = analysis.accuracy_table_markdown(report(run)["summary"])
     assert table in (ROOT / "docs" / "results.md").read_text()
@@ -116,12 +121,12 @@ def test_the_landing_run_is_the_preset_with_the_scalar_critic():
 
 def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name_it():
     run = ROOT / "results" / "gpu_fast_h100"
-    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    config = saved(run)
     fast = SCALAR
-    assert (saved.env.weights.landing, fast.env.weights.landing) == (0.0, 1.0)
-    assert saved.env.hold_steps == fast.env.hold_steps == 20
-    assert saved.loop == fast.loop and saved.sac == fast.sac
-    assert saved.env.physics == fast.env.physics
+    assert (config.env.weights.landing, fast.env.weights.landing) == (0.0, 1.0)
+    assert config.env.hold_steps == fast.env.hold_steps == 20
+    assert config.loop == fast.loop and config.sac == fast.sac
+    assert config.env.physics == fast.env.physics
     docs = (ROOT / "docs" / "training.md").read_text()
     assert "results/gpu_fast_h100/curve/curve.png" in docs
     assert "H100" in (run / "card.txt").read_text()
@@ -129,11 +134,11 @@ def test_the_earlier_run_used_the_fast_preset_but_its_landing_term_and_docs_name
 
 def test_the_heading_run_is_the_preset_with_the_heading_frame():
     run = ROOT / "results" / "gpu_fast_heading_h100"
-    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
+    config = saved(run)
     fast = SCALAR
-    assert saved.env.target_frame == "heading" and fast.env.target_frame == "world"
+    assert config.env.target_frame == "heading" and fast.env.target_frame == "world"
     heading = dataclasses.replace(fast, env=dataclasses.replace(fast.env, target_frame="heading"))
-    assert dataclasses.replace(saved, run_dir=None) == heading
+    assert dataclasses.replace(config, run_dir=None) == heading
     assert "H100" in (run / "card.txt").read_text()
 
 
@@ -148,8 +153,8 @@ ONE_CHANGE = {  # run: the recipe it changed, with the one change it measured
 @pytest.mark.parametrize("run", ONE_CHANGE)
 def test_a_one_change_run_is_the_preset_with_that_change(run):
     path = ROOT / "results" / run
-    saved = run_config.saved_config(json.loads((path / "config.json").read_text()))
-    assert dataclasses.replace(saved, run_dir=None) == ONE_CHANGE[run] != SCALAR
+    config = saved(path)
+    assert dataclasses.replace(config, run_dir=None) == ONE_CHANGE[run] != SCALAR
     assert "H100" in (path / "card.txt").read_text()
     docs = (ROOT / "docs" / "training.md").read_text()
     rep = report(path)
@@ -172,15 +177,13 @@ def block_numbers(episodes: list[dict], summary: list[dict] | None = None) -> tu
     """(rows at the target, grid mean, landings over 3 cm) of a report's episodes; ``summary``
     None: each row judged here from its pooled episodes (several blocks of starts)."""
     if summary is None:
-        rows = {}
-        for e in episodes:
-            rows.setdefault((e["task"]["kind"], e["task"]["distance"]), []).append(e)
-        at = sum(at_target(np.mean([e["error_cm"] for e in eps]) / 100 / dist,
+        rows = spread.by_row(episodes).values()
+        at = sum(at_target(np.mean([e["error_cm"] for e in eps]) / 100 / eps[0]["task"]["distance"],
                            max(e["error_cm"] for e in eps) / 100,
                            sum(e["flipped"] or e["diverged"] for e in eps),
                            sum(e["obstacle_hit"] for e in eps))
-                 for (_, dist), eps in rows.items())
-        means = [np.mean([e["error_cm"] for e in eps]) for eps in rows.values()]
+                 for eps in rows)
+        means = [np.mean([e["error_cm"] for e in eps]) for eps in rows]
     else:
         at = sum(analysis.meets_target(r) for r in summary)
         means = [r["mean_error_cm"] for r in summary]
@@ -209,9 +212,9 @@ NOMINAL = ROOT / "results" / "gpu_fast_nominal_h100"
 @pytest.mark.parametrize("seed", (0, 1))
 def test_the_nominal_runs_trained_without_randomisation_and_show_their_tables(seed):
     run = NOMINAL / f"seed{seed}"
-    saved = run_config.saved_config(json.loads((run / "config.json").read_text()))
-    assert saved.env.physics.is_nominal() and saved.env.weights.landing == 0.0
-    assert saved.seed == seed and saved.loop == run_config.PRESETS["fast"][1].loop
+    config = saved(run)
+    assert config.env.physics.is_nominal() and config.env.weights.landing == 0.0
+    assert config.seed == seed and config.loop == FAST.loop
     summary = json.loads((run / "report_summary.json").read_text())["summary"]
     assert analysis.accuracy_table_markdown(summary) in (NOMINAL / "README.md").read_text()
     assert analysis.accuracy_table_markdown(summary) == (run / "report.md").read_text().strip()
@@ -265,7 +268,6 @@ def aim_table() -> str:
     starts, from the reports: rows at the target per block and pooled, the pooled grid mean and
     landings over 3 cm, the start-yaw gain of the aim file and the uncorrected share k of the
     yaw on the 60 starts (evaluate.spread)."""
-    from locust_mjx.evaluate import spread
 
     run = ROOT / "results" / "gpu_fast_landing_h100"
     yaws = spread.start_yaws(range(10000, 10060))
@@ -322,12 +324,14 @@ def test_the_preset_runs_picked_policy_is_what_pick_ranked_first_and_its_readme_
     meta = json.loads((run / "policy-picked" / "policy.json").read_text())
     assert meta["selected"]["env_steps"] == 18_636_800
     readme = (run / "README.md").read_text()
+    reports = {n: json.loads((run / "eval" / f"{n}.json").read_text()) for n in (
+        "report_picked", "report_picked_10030", "report_picked_aim_cpu_xy",
+        "report_picked_aim_cpu_xy_10030")}
     for first, second, label in (
             ("report_picked", "report_picked_10030", "`policy-picked/` | none"),
             ("report_picked_aim_cpu_xy", "report_picked_aim_cpu_xy_10030",
              "`policy-picked/` | `aim_cpu_xy_picked.json`")):
-        a, b = (json.loads((run / "eval" / f"{n}.json").read_text()) for n in (first, second))
+        a, b = reports[first], reports[second]
         assert (a["aim"] is None) == (first == "report_picked")
         assert f"| {label} | {two_block_cells(a, b)} |" in readme
-    assert analysis.accuracy_table_markdown(
-        json.loads((run / "eval" / "report_picked.json").read_text())["summary"]) in readme
+    assert analysis.accuracy_table_markdown(reports["report_picked"]["summary"]) in readme

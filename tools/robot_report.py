@@ -33,7 +33,7 @@ def jump_at_friction(mu: float) -> dict:
     """The scripted jump with every contact's sliding friction at ``mu``, set by the physics
     randomisation's own code (``env.physics``), the other factors nominal."""
     model = scene.load_model()
-    factors = dict(mass=1.0, friction=mu, motor=1.0, damping=1.0, armature=1.0)
+    factors = {name: 1.0 for name in physics.FACTORS} | {"friction": mu}
     physics.apply_cpu(model, physics.Nominal.of(model), factors)
     jump = scripted.run_scripted_jump(model, mujoco.MjData(model))
     return {k: round(jump[k], 4) for k in ("distance", "apex", "flight_time")}
