@@ -79,6 +79,14 @@ def test_docs_show_the_walkers_reported_table_and_its_energy_comparison():
     for text in (docs, (run / "README.md").read_text()):
         assert table in text and tables.strip() in text
     assert report["walk"].endswith("cpu_walk_109m/policy-best")
+    # the jumping side is the shipped jumping policy (tests/test_shipped_policy.py)
+    assert report["jump"] == str(JUMPER.relative_to(ROOT))
+    scalar = json.loads((ROOT / "results" / "gpu_fast_landing_h100" / "energy_walk109m"
+                         / "energy.json").read_text())
+    assert scalar["walk"] == report["walk"] and scalar["seeds"] == report["seeds"]
+    scalar_savings = sorted(round(100 * s["saving"]) for s in scalar["savings"])
+    low, high = scalar_savings[0], scalar_savings[-1]
+    assert f"saved {low}-{high}%" in docs  # the scalar critic's jumps against the same walker
     assert all(s["meaningful"] for s in report["savings"])
     savings = sorted(round(100 * s["saving"]) for s in report["savings"])
     assert f"{savings[0]}-{savings[-1]}% less energy" in docs
