@@ -90,6 +90,15 @@ def record_episode(twin: CpuLocustEnv, act, task: FixedTask, seed: int,
     return {k: np.array([r[k] for r in rows]) for k in rows[0]}, info
 
 
+def measure(traj: dict, info: dict, task: FixedTask) -> JumpMetrics:
+    """The jump's measures of one recorded episode (:func:`record_episode`'s output)."""
+    return jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
+                        traj["obstacle_hit"], info["target_pos"], info["start_pos"],
+                        float(info["start_pos"][2]), traj["env_flipped"],
+                        torso_hit=traj["torso_hit"], leg_hit=traj["leg_hit"],
+                        nonfinite=traj["nonfinite"], distance=task.distance)
+
+
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
                 aim_dx: float = 0.0, aim_dy: float = 0.0, yaw_gain: float = 0.0) -> Episode:
     """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
@@ -107,11 +116,7 @@ def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
 
     traj, info = record_episode(twin, act, task, seed, policy.net.obs_size)
     aim_dx, aim_dy = shift[0]
-    metrics = jump_metrics(traj["t"], traj["pos"], traj["rpy"], traj["stage"], traj["energy"],
-                           traj["obstacle_hit"], info["target_pos"], info["start_pos"],
-                           float(info["start_pos"][2]), traj["env_flipped"],
-                           torso_hit=traj["torso_hit"], leg_hit=traj["leg_hit"],
-                           nonfinite=traj["nonfinite"], distance=task.distance)
+    metrics = measure(traj, info, task)
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
     return Episode(task, seed, metrics, traj, lay, aim_dx, aim_dy)

@@ -1,0 +1,90 @@
+"""The open-loop reach search (locust_mjx.evaluate.reach): its residual and base by hand, and a
+tiny search whose best sequence, replayed in a fresh twin, measures what the search saved."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from locust_mjx import constants as C
+from locust_mjx.env.cpu_env import CpuLocustEnv
+from locust_mjx.env.tasks import FixedTask
+from locust_mjx.evaluate import reach
+
+
+def test_residual_is_linear_between_knots_and_zero_during_the_hold():
+    params = np.zeros((2, C.NUM_ACTUATORS))
+    params[1] = 1.0
+    params[:, 0] = [0.2, -0.2]
+    out = reach.residual(params, (0, 2), steps=5, hold=1)
+    # step 0 is the hold; then knot 0 (step 1), halfway (step 2), knot 1 (step 3) and after
+    np.testing.assert_allclose(out[:, 1], [0.0, 0.0, 0.5, 1.0, 1.0])
+    np.testing.assert_allclose(out[:, 0], [0.0, 0.2, 0.0, -0.2, -0.2])
+
+
+def test_scripted_base_pushes_for_the_scripted_time_then_tucks():
+    from locust_mjx.robot.scripted import JUMP_PUSH_S, JUMP_TUCK
+
+    base = reach.scripted_base(steps=20, hold=3, control_dt=0.01)
+    push = round(JUMP_PUSH_S / 0.01)
+    femur = base[:, C.HIND_ACTUATOR_ID]
+    np.testing.assert_array_equal(femur[:3], 0.0)
+    np.testing.assert_array_equal(femur[3:3 + push], 1.0)
+    np.testing.assert_array_equal(femur[3 + push:], JUMP_TUCK)
+    assert not base[:, list(C.FORE_ACTUATOR_IDS)].any()
+
+
+def test_score_puts_every_bad_episode_below_every_good_one():
+    good = {"travelled_x": 0.01, "error_cm": 60.0, "flipped": False, "torso_hit": False,
+            "diverged": False}
+    for flag in ("flipped", "torso_hit", "diverged"):
+        bad = good | {"travelled_x": 1.5, "error_cm": 0.0, flag: True}
+        for objective in ("reach", "target"):
+            assert reach.score(bad, objective) < reach.score(good, objective)
+
+
+def test_tiny_search_saves_a_sequence_that_replays_to_its_measures(tmp_path):
+    cfg = reach.ReachConfig(friction=0.5, iterations=1, population=2, elites=1, workers=1,
+                            knots=(0, 10), out=tmp_path / "reach.json")
+    assert reach.run(cfg) == 0
+    result = json.loads(cfg.out.read_text())
+    best = result["best"]
+    assert len(result["history"]) == 1
+    assert result["history"][0]["best_so_far"] == pytest.approx(best["score"])
+    twin = CpuLocustEnv(reach.env_config(cfg, None))
+    replay = reach.play(np.array(best["actions"]), twin, FixedTask(kind="flat", distance=0.7),
+                        cfg.seed)
+    assert replay["travelled_x"] == pytest.approx(best["metrics"]["travelled_x"], abs=1e-5)
+    assert replay["error_cm"] == pytest.approx(best["metrics"]["error_cm"], abs=1e-3)
+    assert reach.score(replay, "reach") == pytest.approx(best["score"], abs=1e-5)
+    # the study's friction reached every contact of the twin (the model's own is 0.9)
+    contacts = twin._nominal.contact_geoms
+    np.testing.assert_allclose(twin.model.geom_friction[contacts, 0], 0.5)
+
+
+def test_cli_refuses_an_existing_out_file_in_one_line(tmp_path):
+    out = tmp_path / "mine.json"
+    out.write_text("{}")
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.reach", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [f"reach: {out} exists; give another --out or "
+                                                "remove it"]
+    assert out.read_text() == "{}"
+
+
+def test_start_from_refuses_a_file_that_is_not_a_search_of_this_env(tmp_path, capsys):
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"env": {"hold_steps": 7, "episode_steps": 150}}))
+    junk = tmp_path / "junk.json"
+    junk.write_text("[1, 2]")
+    for path, says in ((other, "searched with a hold of 7 and 150 steps, this env has 0"),
+                       (junk, "is not a reach search's JSON")):
+        assert reach.run(reach.ReachConfig(start_from=path, out=tmp_path / "out.json")) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+        assert not (tmp_path / "out.json").exists()
