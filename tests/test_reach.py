@@ -49,7 +49,7 @@ def test_score_puts_every_bad_episode_below_every_good_one():
 
 def test_tiny_search_saves_a_sequence_that_replays_to_its_measures(tmp_path):
     cfg = reach.ReachConfig(friction=0.5, iterations=1, population=2, elites=1, workers=1,
-                            knots=(0, 10), out=tmp_path / "reach.json")
+                            knots=(0, 10), check_frictions=(0.5, 0.9), out=tmp_path / "reach.json")
     assert reach.run(cfg) == 0
     result = json.loads(cfg.out.read_text())
     best = result["best"]
@@ -61,6 +61,12 @@ def test_tiny_search_saves_a_sequence_that_replays_to_its_measures(tmp_path):
     assert replay["travelled_x"] == pytest.approx(best["metrics"]["travelled_x"], abs=1e-5)
     assert replay["error_cm"] == pytest.approx(best["metrics"]["error_cm"], abs=1e-3)
     assert reach.score(replay, "reach") == pytest.approx(best["score"], abs=1e-5)
+    # the replay at the search's own friction is the best episode again; the table shows the other
+    same, other = result["across_friction"]
+    assert same["friction"] == 0.5 and same["error_cm"] == pytest.approx(replay["error_cm"])
+    row = reach.table_markdown({"tiny": result}).splitlines()[-1]
+    assert row.startswith("| tiny | flat 70 cm | 0 | 0.5 | scripted | reach |")
+    assert f"0.9: {other['error_cm']:.1f} cm" in row and "0.5:" not in row
     # the study's friction reached every contact of the twin (the model's own is 0.9)
     contacts = twin._nominal.contact_geoms
     np.testing.assert_allclose(twin.model.geom_friction[contacts, 0], 0.5)

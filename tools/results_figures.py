@@ -6,6 +6,7 @@
     python tools/results_figures.py curves LABEL=RUN_DIR ... --out docs/img/curve.png
     python tools/results_figures.py compare-extras COMPARE_OUT
     python tools/results_figures.py eval-table EVAL.json ...
+    python tools/results_figures.py reach-table REACH.json ...
 
 roll-energy: ``EVAL.json`` is an ``eval.py --json`` file, ``CSV`` one trajectory of it
 (``eval.py --csv``) drawn in the roll figure; writes ``results_roll.png`` and
@@ -98,6 +99,12 @@ def miss_table(args) -> None:
         raise SystemExit(f"miss-table: {err}") from err
 
 
+def reach_table(args) -> None:
+    from locust_mjx.evaluate import reach
+
+    print(reach.table_markdown({path.stem: json.loads(path.read_text()) for path in args.files}))
+
+
 def main() -> None:
     top = argparse.ArgumentParser(description=__doc__,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -119,6 +126,9 @@ def main() -> None:
     s.add_argument("a", type=Path, metavar="EVAL_JSON")
     s.add_argument("b", type=Path, metavar="OTHER_EVAL_JSON")
     s.set_defaults(func=episode_shift)
+    r = sub.add_parser("reach-table", help="the searches of python -m locust_mjx.evaluate.reach")
+    r.add_argument("files", nargs="+", type=Path, metavar="REACH_JSON")
+    r.set_defaults(func=reach_table)
     p = sub.add_parser("roll-energy", help="JCA vs JCA* roll, walking vs jumping energy")
     p.set_defaults(func=roll_energy)
     p.add_argument("--jca", nargs=2, type=Path, required=True, metavar=("EVAL_JSON", "CSV"))

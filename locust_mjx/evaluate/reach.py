@@ -87,6 +87,9 @@ class ReachConfig:
     """seed of the candidates' draws"""
     workers: int = 2
     """processes that replay candidates side by side"""
+    check_frictions: tuple[float, ...] = (0.5, 0.7, 0.9, 1.4)
+    """the best sequence is replayed at each of these frictions too (the other factors as set):
+    how much an open-loop sequence depends on the floor"""
     verbose: bool = True
     """print each iteration's scores"""
     out: Path | None = None
@@ -205,12 +208,15 @@ def search(cfg: ReachConfig) -> dict:
                 print(f"iteration {len(history)}: best {history[-1]['best']:.4f}, elites' mean "
                       f"{history[-1]['elite_mean']:.4f}, best so far {best[0]:.4f}", flush=True)
     actions = np.clip(base + residual(best[1], cfg.knots, steps, hold), -1.0, 1.0)
+    across = [{"friction": f, **play(actions, CpuLocustEnv(env_config(
+                  dataclasses.replace(cfg, friction=f), policy)), task, cfg.seed)}
+              for f in cfg.check_frictions]
     return {"format": "locust-mjx reach 1", "config": json.loads(json.dumps(
                 dataclasses.asdict(cfg), default=str)),
             "env": {"hold_steps": hold, "episode_steps": steps, "control_dt": env_cfg.control_dt},
             "base": {"score": base_score, "metrics": base_metrics},
             "best": {"score": best[0], "metrics": best[2], "actions": actions.round(6).tolist()},
-            "history": history}
+            "history": history, "across_friction": across}
 
 
 def summary_line(result: dict) -> str:
@@ -223,6 +229,31 @@ def summary_line(result: dict) -> str:
             f"{100 * m['travelled_x']:.1f} cm (error {m['error_cm']:.2f} cm, touchdown at "
             f"{100 * m['touchdown_travelled_x']:.1f} cm"
             f"{', ' + ', '.join(bad) if bad else ''}) after {len(result['history'])} iterations")
+
+
+def _verdict(m: dict) -> str:
+    bad = [k.replace("_", " ") for k in ("flipped", "torso_hit", "diverged") if m[k]]
+    return ", ".join(bad) if bad else "upright"
+
+
+def table_markdown(results: dict[str, dict]) -> str:
+    """One row per search (``{label: the search's JSON}``): the task and physics, what it started
+    from, its best sequence's rest point and landing error, and the same sequence's landing error
+    at the other frictions it was replayed at."""
+    head = ("| search | task | start seed | friction | base | objective | rest, from the start "
+            "| landing error | best episode | same actions at friction ... |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for label, r in results.items():
+        c, m = r["config"], r["best"]["metrics"]
+        base = Path(c["start_from"]).stem if c.get("start_from") else c.get("base", "scripted")
+        others = "; ".join(f"{a['friction']:g}: {a['error_cm']:.1f} cm, {_verdict(a)}"
+                           for a in r.get("across_friction", []) if a["friction"] != c["friction"])
+        rows.append(f"| {label} | {c['kind']} {100 * c['distance']:.0f} cm | {c['seed']} | "
+                    f"{c['friction']:g} | {base} | {c['objective']} | "
+                    f"{100 * m['travelled_x']:.1f} cm | {m['error_cm']:.2f} cm | {_verdict(m)} | "
+                    f"{others or '-'} |")
+    return "\n".join([head, *rows])
 
 
 def check_start_from(cfg: ReachConfig) -> None:
