@@ -88,7 +88,8 @@ def test_readme_shows_the_report_table_and_the_curve(run):
     assert analysis.accuracy_table_markdown(aimed["summary"]) in readme
 
 
-PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100", 0)}
+PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100", 0),
+               "gpu_fast_c51_s1_h100": ("H100", 1)}
 
 
 @pytest.mark.parametrize("run", PRESET_RUNS)
@@ -142,25 +143,43 @@ def test_the_heading_run_is_the_preset_with_the_heading_frame():
     assert "H100" in (run / "card.txt").read_text()
 
 
-ONE_CHANGE = {  # run: the recipe it changed, with the one change it measured
-    "gpu_fast_c51_h100": dataclasses.replace(SCALAR, sac=dataclasses.replace(SCALAR.sac,
-                                                                           distributional=True)),
-    "gpu_fast_bearing_h100": dataclasses.replace(SCALAR, env=dataclasses.replace(
-        SCALAR.env, weights=dataclasses.replace(SCALAR.env.weights, bearing=1.0))),
+ONE_CHANGE = {  # run: (the recipe it changed, that recipe with the one change it measured)
+    "gpu_fast_c51_h100": (SCALAR, dataclasses.replace(SCALAR, sac=dataclasses.replace(
+        SCALAR.sac, distributional=True))),
+    "gpu_fast_bearing_h100": (SCALAR, dataclasses.replace(SCALAR, env=dataclasses.replace(
+        SCALAR.env, weights=dataclasses.replace(SCALAR.env.weights, bearing=1.0)))),
+    "gpu_fast_c51_trac10_h100": (dataclasses.replace(FAST, seed=1), dataclasses.replace(
+        FAST, seed=1, env=dataclasses.replace(FAST.env, weights=dataclasses.replace(
+            FAST.env.weights, traction=10.0)))),
 }
 
 
 @pytest.mark.parametrize("run", ONE_CHANGE)
 def test_a_one_change_run_is_the_preset_with_that_change(run):
     path = ROOT / "results" / run
-    config = saved(path)
-    assert dataclasses.replace(config, run_dir=None) == ONE_CHANGE[run] != SCALAR
+    base, changed = ONE_CHANGE[run]
+    assert dataclasses.replace(saved(path), run_dir=None) == changed != base
     assert "H100" in (path / "card.txt").read_text()
-    docs = (ROOT / "docs" / "training.md").read_text()
     rep = report(path)
     at, mean, over = block_numbers(rep["episodes"], rep["summary"])
     flips = sum(e["flipped"] for e in rep["episodes"])
-    assert f"| `{run}` |" in docs and f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |" in docs
+    assert training_row(run).endswith(f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |")
+
+
+def training_row(run: str) -> str:
+    """docs/training.md's row of ``run`` in its table of what each change did."""
+    rows = [line for line in (ROOT / "docs" / "training.md").read_text().splitlines()
+            if line.startswith(f"| `{run}` |")]
+    assert len(rows) == 1, run
+    return rows[0]
+
+
+def test_the_preset_runs_rows_in_training_docs_are_their_reports():
+    for run in PRESET_RUNS:
+        rep = report(ROOT / "results" / run)
+        at, mean, over = block_numbers(rep["episodes"], rep["summary"])
+        flips = sum(e["flipped"] for e in rep["episodes"])
+        assert training_row(run).endswith(f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |")
 
 
 def test_the_bearing_runs_readme_shows_its_table_and_its_hop():
@@ -292,8 +311,8 @@ def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
 
 def critic_table() -> str:
     """docs/results.md's table of the scalar against the categorical critic, seed 0 on an H100
-    and seed 1 on an H200, on both blocks of reporting starts, with and without each run's aim
-    where it has one, from the reports."""
+    and seed 1 on an H200 and an H100 (and with the traction term), on both blocks of reporting
+    starts, with and without each run's aim where it has one, from the reports."""
     lines = ["| critic | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
              "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
     none = (("none", "report", "report_10030"),)
@@ -302,7 +321,10 @@ def critic_table() -> str:
             ("gpu_fast_landing_h100", "scalar, seed 0, H100 (`gpu_fast_landing_h100`)", aimed),
             ("gpu_fast_c51_h100", "categorical, seed 0, H100 (`gpu_fast_c51_h100`)", aimed),
             ("gpu_fast_long_h200/chunk1", "scalar, seed 1, H200 (`gpu_fast_long_h200/chunk1`)", none),
-            ("gpu_fast_c51_s1_h200", "categorical, seed 1, H200 (`gpu_fast_c51_s1_h200`)", aimed)):
+            ("gpu_fast_c51_s1_h200", "categorical, seed 1, H200 (`gpu_fast_c51_s1_h200`)", aimed),
+            ("gpu_fast_c51_s1_h100", "categorical, seed 1, H100 (`gpu_fast_c51_s1_h100`)", aimed),
+            ("gpu_fast_c51_trac10_h100",
+             "categorical + `traction` 10, seed 1, H100 (`gpu_fast_c51_trac10_h100`)", aimed)):
         for aim, first, second in aims:
             a, b = (json.loads((ROOT / "results" / run / "eval" / f"{n}.json").read_text())
                     for n in (first, second))
@@ -335,3 +357,25 @@ def test_the_preset_runs_picked_policy_is_what_pick_ranked_first_and_its_readme_
         assert (a["aim"] is None) == (first == "report_picked")
         assert f"| {label} | {two_block_cells(a, b)} |" in readme
     assert analysis.accuracy_table_markdown(reports["report_picked"]["summary"]) in readme
+
+
+@pytest.mark.parametrize("run", ("gpu_fast_c51_s1_h100", "gpu_fast_c51_trac10_h100"))
+def test_the_h100_seed_1_runs_readmes_show_their_reports(run):
+    """The README of each run of seed 1 on an H100 (with and without the traction term) shows
+    its first block's table and both blocks' numbers with and without its aim, as the files
+    hold them; the traction run's also its traction table and its curve's points."""
+    path = ROOT / "results" / run
+    readme = (path / "README.md").read_text()
+    assert analysis.accuracy_table_markdown(report(path)["summary"]) in readme
+    for aim, first, second in (("none", "report", "report_10030"),
+                               ("`aim_cpu_xy.json`", "report_aim_cpu_xy", "report_aim_cpu_xy_10030")):
+        a, b = (json.loads((path / "eval" / f"{n}.json").read_text()) for n in (first, second))
+        assert (a["aim"] is None) == (b["aim"] is None) == (aim == "none")
+        assert f"| {aim} | {two_block_cells(a, b)} |" in readme
+    if run == "gpu_fast_c51_trac10_h100":
+        assert (path / "traction.md").read_text().strip() in readme
+        curve = json.loads((path / "curve" / "curve.json").read_text())
+        assert curve["run"] == f"results/{run}"
+        for p in curve["points"]:
+            assert (f"| {p['wall_s']:.0f} s | {p['env_steps'] / 1e6:.1f} M | "
+                    f"{p['rows_at_target']} / 12 | {p['mean_error_cm']:.2f} cm |") in readme

@@ -69,12 +69,13 @@ def test_comparison_by_hand_and_its_refusal():
 def test_docs_show_the_comparison_of_the_shipped_files():
     runs = {"shipped before (gpu_hold20_300m)": "gpu_hold20_300m", "gpu_dr_340m": "gpu_dr_340m",
             "gpu_fast_h100": "gpu_fast_h100", "gpu_fast_landing_h100": "gpu_fast_landing_h100",
-            "gpu_fast_c51_h100": "gpu_fast_c51_h100", "gpu_fast_c51_s1_h200": "gpu_fast_c51_s1_h200"}
+            "gpu_fast_c51_h100": "gpu_fast_c51_h100", "gpu_fast_c51_s1_h200": "gpu_fast_c51_s1_h200",
+            "gpu_fast_c51_trac10_h100": "gpu_fast_c51_trac10_h100"}
     named = {name: json.loads((ROOT / "results" / run / "robustness" / "robustness.json")
                               .read_text())["conditions"] for name, run in runs.items()}
     assert robustness.comparison_markdown(named) in (ROOT / "docs" / "robustness.md").read_text()
     for run in ("gpu_dr_340m", "gpu_fast_h100", "gpu_fast_landing_h100", "gpu_fast_c51_h100",
-                "gpu_fast_c51_s1_h200"):
+                "gpu_fast_c51_s1_h200", "gpu_fast_c51_trac10_h100"):
         table = (ROOT / "results" / run / "robustness" / "robustness.md").read_text().strip()
         assert table in (ROOT / "results" / run / "README.md").read_text(), run
     proc = subprocess.run([sys.executable, "tools/robustness_compare.py", "x=nope.json"], cwd=ROOT,
