@@ -102,7 +102,10 @@ def miss_table(args) -> None:
 def reach_table(args) -> None:
     from locust_mjx.evaluate import reach
 
-    print(reach.table_markdown({path.stem: json.loads(path.read_text()) for path in args.files}))
+    try:
+        print(reach.table_markdown({path.stem: json.loads(path.read_text()) for path in args.files}))
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SystemExit(f"reach-table: not a reach search's JSON ({type(err).__name__}: {err})") from None
 
 
 def main() -> None:

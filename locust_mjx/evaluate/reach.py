@@ -215,7 +215,7 @@ def search(cfg: ReachConfig) -> dict:
                 dataclasses.asdict(cfg), default=str)),
             "env": {"hold_steps": hold, "episode_steps": steps, "control_dt": env_cfg.control_dt},
             "base": {"score": base_score, "metrics": base_metrics},
-            "best": {"score": best[0], "metrics": best[2], "actions": actions.round(6).tolist()},
+            "best": {"score": best[0], "metrics": best[2], "actions": actions.tolist()},
             "history": history, "across_friction": across}
 
 
@@ -233,7 +233,7 @@ def summary_line(result: dict) -> str:
 
 def _verdict(m: dict) -> str:
     bad = [k.replace("_", " ") for k in ("flipped", "torso_hit", "diverged") if m[k]]
-    return ", ".join(bad) if bad else "upright"
+    return ", ".join(bad) if bad else "no flip"
 
 
 def table_markdown(results: dict[str, dict]) -> str:
