@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ from locust_mjx import constants as C
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import reach
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_residual_is_linear_between_knots_and_zero_during_the_hold():
@@ -58,9 +61,11 @@ def test_tiny_search_saves_a_sequence_that_replays_to_its_measures(tmp_path):
     twin = CpuLocustEnv(reach.env_config(cfg, None))
     replay = reach.play(np.array(best["actions"]), twin, FixedTask(kind="flat", distance=0.7),
                         cfg.seed)
-    assert replay["travelled_x"] == pytest.approx(best["metrics"]["travelled_x"], abs=1e-5)
-    assert replay["error_cm"] == pytest.approx(best["metrics"]["error_cm"], abs=1e-3)
-    assert reach.score(replay, "reach") == pytest.approx(best["score"], abs=1e-5)
+    # the saved sequence is the scored one (JSON keeps every float64 digit); a twin that ran
+    # other episodes before may differ from a fresh one in the last digits
+    assert replay["travelled_x"] == pytest.approx(best["metrics"]["travelled_x"], abs=1e-8)
+    assert replay["error_cm"] == pytest.approx(best["metrics"]["error_cm"], abs=1e-6)
+    assert reach.score(replay, "reach") == pytest.approx(best["score"], abs=1e-8)
     # the replay at the search's own friction is the best episode again; the table shows the other
     same, other = result["across_friction"]
     assert same["friction"] == 0.5 and same["error_cm"] == pytest.approx(replay["error_cm"])
@@ -94,3 +99,70 @@ def test_start_from_refuses_a_file_that_is_not_a_search_of_this_env(tmp_path, ca
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and says in err[0], err
         assert not (tmp_path / "out.json").exists()
+
+
+STUDY = ROOT / "results" / "reach_friction05"
+SEARCHES = ("flat70_farthest_f09", "flat70_farthest", "over70", "over70_seed1", "over40", "over50",
+            "over60", "up40", "up50", "up50_from_up60", "up60", "up70", "down40", "down50", "down60",
+            "down70")  # docs/robustness.md's order: each searched from the one it names
+
+
+def test_docs_show_the_friction_study_as_its_files_hold_it():
+    results = {name: json.loads((STUDY / f"{name}.json").read_text()) for name in SEARCHES}
+    assert reach.table_markdown(results) in (ROOT / "docs" / "robustness.md").read_text()
+    rows = [r for name, r in results.items() if not name.startswith("flat")]
+    within = [r["best"]["metrics"]["success"] for r in rows if r["config"]["seed"] == 0]
+    assert len({(r["config"]["kind"], r["config"]["distance"]) for r in rows}) == 12
+    # docs: 11 of the 12 rows within the target from seed 0's start, up 50 the one missed
+    assert sum(within) == 11 and not results["up50"]["best"]["metrics"]["success"]
+    assert "within the target on 11 of the 12 rows" in (ROOT / "docs" / "robustness.md").read_text()
+    for name, r in results.items():
+        start_from = r["config"]["start_from"]
+        assert start_from is None or Path(start_from).parent == STUDY.relative_to(ROOT), name
+        assert r["config"]["policy"] == "results/gpu_fast_c51_s1_h200/policy", name
+
+
+@pytest.mark.parametrize("name", ("over70", "up40", "down60"))
+def test_a_searched_sequence_lands_at_the_target_on_a_floor_of_friction_half(name):
+    """Replayed afresh in the CPU twin at friction 0.5, the saved open-loop sequence lands
+    where the file says: within 3% of the distance, no flip, no torso hit."""
+    from locust_mjx.learn.policy import Policy
+
+    r = json.loads((STUDY / f"{name}.json").read_text())
+    c = r["config"]
+    cfg = reach.ReachConfig(friction=c["friction"])
+    twin = CpuLocustEnv(reach.env_config(cfg, Policy(ROOT / c["policy"])))
+    task = FixedTask(kind=c["kind"], distance=c["distance"])
+    m = reach.play(np.array(r["best"]["actions"]), twin, task, c["seed"])
+    # another machine's float rounding moves a jump's landing a little (ERROR_TOLERANCE_CM)
+    assert m["error_cm"] == pytest.approx(r["best"]["metrics"]["error_cm"], abs=0.5)
+    assert m["error_cm"] < 3.0 * c["distance"] and m["success"]
+    assert not (m["flipped"] or m["torso_hit"] or m["diverged"])
+
+
+def test_the_policy_base_replays_open_loop_to_the_policys_own_episode():
+    """A deterministic policy's actions on a start, played back open loop from the same start,
+    give eval.py's episode of that policy (evaluation.run_episode) again."""
+    from locust_mjx.evaluate.evaluation import run_episode
+    from locust_mjx.learn.policy import Policy
+
+    policy = Policy(ROOT / "results" / "gpu_fast_c51_s1_h200" / "policy")
+    cfg = reach.ReachConfig(friction=0.9)
+    task = FixedTask(kind="over", distance=0.5)
+    twin = CpuLocustEnv(reach.env_config(cfg, policy, nominal=True))
+    base = reach.policy_base(twin, policy, task, seed=3)
+    assert base.shape == (twin.cfg.episode_steps(), C.NUM_ACTUATORS)
+    closed = run_episode(twin, policy, task, 3).metrics
+    opened = reach.play(base, twin, task, 3)
+    assert opened["error_cm"] == pytest.approx(closed.error_cm, abs=1e-6)
+    assert opened["flipped"] == closed.flipped
+
+
+def test_reach_table_refuses_a_file_that_is_not_a_search_in_one_line(tmp_path):
+    junk = tmp_path / "junk.json"
+    junk.write_text('{"config": {}}')
+    proc = subprocess.run([sys.executable, "tools/results_figures.py", "reach-table", str(junk)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith("reach-table: not a reach search's JSON")
+
