@@ -111,10 +111,11 @@ def test_docs_show_the_friction_study_as_its_files_hold_it():
     results = {name: json.loads((STUDY / f"{name}.json").read_text()) for name in SEARCHES}
     assert reach.table_markdown(results) in (ROOT / "docs" / "robustness.md").read_text()
     rows = [r for name, r in results.items() if not name.startswith("flat")]
-    within = [r["best"]["metrics"]["success"] for r in rows if r["config"]["seed"] == 0]
     assert len({(r["config"]["kind"], r["config"]["distance"]) for r in rows}) == 12
+    within = {(r["config"]["kind"], r["config"]["distance"]) for r in rows
+              if r["config"]["seed"] == 0 and r["best"]["metrics"]["success"]}
     # docs: 11 of the 12 rows within the target from seed 0's start, up 50 the one missed
-    assert sum(within) == 11 and not results["up50"]["best"]["metrics"]["success"]
+    assert len(within) == 11 and ("up", 0.5) not in within
     assert "within the target on 11 of the 12 rows" in (ROOT / "docs" / "robustness.md").read_text()
     for name, r in results.items():
         start_from = r["config"]["start_from"]
