@@ -33,6 +33,7 @@ import numpy as np
 
 from locust_mjx import constants as C
 from locust_mjx.core.cli_help import run_command
+from locust_mjx.core.serialize import to_json
 from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import FixedTask
@@ -138,9 +139,14 @@ def residual(params: np.ndarray, knots: tuple[int, ...], steps: int, hold: int) 
     return np.where((t >= 0)[:, None], out, 0.0)
 
 
+def faults(m: dict) -> list[str]:
+    """What disqualifies an episode's measures ``m``: a flip, a torso hit, a divergence."""
+    return [k for k in ("flipped", "torso_hit", "diverged") if m[k]]
+
+
 def score(m: dict, objective: str) -> float:
     value = m["travelled_x"] if objective == "reach" else -m["error_cm"]
-    return value + (BAD if (m["flipped"] or m["torso_hit"] or m["diverged"]) else 0.0)
+    return value + (BAD if faults(m) else 0.0)
 
 
 _WORKER: dict = {}
@@ -171,9 +177,11 @@ def _candidate(params: np.ndarray) -> tuple[float, dict]:
     return score(m, cfg.objective), m
 
 
-def search(cfg: ReachConfig) -> dict:
-    """The cross-entropy search; returns what ``--out`` writes."""
-    policy = Policy(cfg.policy) if cfg.policy is not None else None
+def search(cfg: ReachConfig, policy: Policy | None = None) -> dict:
+    """The cross-entropy search (``policy``: the one ``cfg.policy`` names, loaded); returns what
+    ``--out`` writes."""
+    if policy is None and cfg.policy is not None:
+        policy = Policy(cfg.policy)
     env_cfg = env_config(cfg, policy)
     task = FixedTask(kind=cfg.kind, distance=cfg.distance)
     steps, hold = env_cfg.episode_steps(), env_cfg.hold_steps
@@ -211,8 +219,7 @@ def search(cfg: ReachConfig) -> dict:
     across = [{"friction": f, **play(actions, CpuLocustEnv(env_config(
                   dataclasses.replace(cfg, friction=f), policy)), task, cfg.seed)}
               for f in cfg.check_frictions]
-    return {"format": "locust-mjx reach 1", "config": json.loads(json.dumps(
-                dataclasses.asdict(cfg), default=str)),
+    return {"format": "locust-mjx reach 1", "config": to_json(cfg),
             "env": {"hold_steps": hold, "episode_steps": steps, "control_dt": env_cfg.control_dt},
             "base": {"score": base_score, "metrics": base_metrics},
             "best": {"score": best[0], "metrics": best[2], "actions": actions.tolist()},
@@ -221,7 +228,7 @@ def search(cfg: ReachConfig) -> dict:
 
 def summary_line(result: dict) -> str:
     c, b, m = result["config"], result["base"]["metrics"], result["best"]["metrics"]
-    bad = [k for k in ("flipped", "torso_hit", "diverged") if m[k]]
+    bad = faults(m)
     return (f"{c['kind']} {100 * c['distance']:.0f} cm at friction {c['friction']:g}, mass x"
             f"{c['mass_scale']:g}, motor x{c['motor_scale']:g}, seed {c['seed']}: "
             f"{c['start_from'] or c['base']} base's rest "
@@ -232,7 +239,7 @@ def summary_line(result: dict) -> str:
 
 
 def _verdict(m: dict) -> str:
-    bad = [k.replace("_", " ") for k in ("flipped", "torso_hit", "diverged") if m[k]]
+    bad = [k.replace("_", " ") for k in faults(m)]
     return ", ".join(bad) if bad else "no flip"
 
 
@@ -256,13 +263,13 @@ def table_markdown(results: dict[str, dict]) -> str:
     return "\n".join([head, *rows])
 
 
-def check_start_from(cfg: ReachConfig) -> None:
+def check_start_from(cfg: ReachConfig, policy: Policy | None) -> None:
     """Refuse a --start-from file that is not a search of this env (one line, no traceback)."""
     try:
         env = json.loads(cfg.start_from.read_text())["env"]
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise ValueError(f"--start-from {cfg.start_from} is not a reach search's JSON ({err})") from None
-    have = env_config(cfg, Policy(cfg.policy) if cfg.policy is not None else None)
+    have = env_config(cfg, policy)
     if (env["hold_steps"], env["episode_steps"]) != (have.hold_steps, have.episode_steps()):
         raise ValueError(f"--start-from {cfg.start_from} was searched with a hold of "
                          f"{env['hold_steps']} and {env['episode_steps']} steps, this env has "
@@ -272,9 +279,8 @@ def check_start_from(cfg: ReachConfig) -> None:
 def run(cfg: ReachConfig) -> int:
     try:
         FixedTask(kind=cfg.kind, distance=cfg.distance)
-        if cfg.policy is not None:
-            Policy(cfg.policy)
-        elif cfg.base == "policy":
+        policy = Policy(cfg.policy) if cfg.policy is not None else None
+        if policy is None and cfg.base == "policy":
             raise ValueError("--base policy needs --policy POLICY")
         if not 0 < cfg.elites <= cfg.population:
             raise ValueError(f"--elites must be 1 to --population ({cfg.population}), not {cfg.elites}")
@@ -283,13 +289,13 @@ def run(cfg: ReachConfig) -> int:
         if list(cfg.knots) != sorted(set(cfg.knots)) or cfg.knots[0] < 0:
             raise ValueError(f"--knots must be increasing control steps from 0, not {cfg.knots}")
         if cfg.start_from is not None:
-            check_start_from(cfg)
+            check_start_from(cfg, policy)
         if cfg.out is not None and cfg.out.exists():
             raise ValueError(f"{cfg.out} exists; give another --out or remove it")
     except (PolicyError, ValueError) as err:
         print(f"reach: {err}", file=sys.stderr)
         return 2
-    result = search(cfg)
+    result = search(cfg, policy)
     print(summary_line(result))
     if cfg.out is not None:
         cfg.out.parent.mkdir(parents=True, exist_ok=True)
