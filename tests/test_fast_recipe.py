@@ -307,6 +307,7 @@ def test_fast_preset_is_gpu_with_the_pieces_on_and_defaults_off():
     assert fast.sac.batch_size > GPU.sac.batch_size
     assert fast.loop.updates_per_step > GPU.loop.updates_per_step
     assert (fast.env.hold_steps, GPU.env.hold_steps) == (20, 0)
+    assert (fast.checkpoint_every, GPU.checkpoint_every) == (0, 10)  # only the one at the end
     assert (fast.env.weights.landing, GPU.env.weights.landing) == (1.0, 0.0)
     assert dataclasses.replace(fast.env.weights, landing=0.0) == GPU.env.weights
     assert (dataclasses.replace(fast.env, hold_steps=0, weights=GPU.env.weights), fast.eval_tasks,

@@ -23,7 +23,16 @@ from locust_mjx.run import config as run_config
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ("gpu_fast_c51_s1_h200", "gpu_fast_c51_h100", "gpu_fast_landing_h100", "gpu_fast_h100",
         "gpu_fast_heading_h100")
-FAST, SCALAR = run_config.PRESETS["fast"][1], run_config.FAST_SCALAR
+
+
+def as_made(cfg: run_config.TrainConfig) -> run_config.TrainConfig:
+    """A preset as these runs used it: a checkpoint every 10 epochs, where the preset now
+    writes one only at the end (which changes nothing the run learns)."""
+    assert cfg.checkpoint_every == 0
+    return dataclasses.replace(cfg, checkpoint_every=10)
+
+
+FAST, SCALAR = as_made(run_config.PRESETS["fast"][1]), as_made(run_config.FAST_SCALAR)
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from test_fast_run import as_made
 
 from locust_mjx.evaluate import analysis
 from locust_mjx.run import config as run_config
@@ -25,7 +26,7 @@ def at_steps(rows: list[dict], steps: int) -> dict:
 
 def test_the_run_is_the_preset_with_the_held_action_stored():
     saved = run_config.saved_config(json.loads((RUN / "config.json").read_text()))
-    fast = run_config.FAST_SCALAR  # the preset when it ran, before the categorical critic
+    fast = as_made(run_config.FAST_SCALAR)  # the preset when it ran, before the categorical critic
     assert saved.loop.store_held_action and not fast.loop.store_held_action
     held = dataclasses.replace(fast, loop=dataclasses.replace(fast.loop, store_held_action=True))
     assert dataclasses.replace(saved, run_dir=None) == held

@@ -153,6 +153,22 @@ def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: 
         Run(dataclasses.replace(run.cfg, resume=run.run_dir)).train()
 
 
+@pytest.mark.timeout(900)
+def test_the_evaluation_compiled_beside_training_is_the_jitted_one_and_checkpoint_every_0(tmp_path):
+    run = Run(dataclasses.replace(tiny(tmp_path / "r", 2), checkpoint_every=0))
+    run.train()
+    # checkpoint_every 0: one checkpoint, at the end; the evaluation ran from the program
+    # compiled in its own thread, and gives what the jitted function gives
+    assert sorted(Checkpointer(tmp_path / "r" / "checkpoints").manager.all_steps()) == [2]
+    assert run._evaluate_compiled.done()
+    carry = run.trainer.init(jax.random.PRNGKey(3))
+    compiled = run.evaluate(carry)
+    run._evaluate_compiled = None
+    assert run.evaluate(carry) == compiled
+    with pytest.raises(ValueError, match="checkpoint_every, eval_every"):
+        dataclasses.replace(tiny(None, 1), checkpoint_every=-1)
+
+
 def test_a_checkpoint_of_another_training_state_is_named(tmp_path):
     from locust_mjx.run.checkpoint import CheckpointError
 

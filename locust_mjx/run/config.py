@@ -66,7 +66,8 @@ class TrainConfig:
     eval_tasks: tuple[FixedTask, ...] = DEFAULT_EVAL_TASKS
     """the fixed tasks of evaluation"""
     checkpoint_every: int = 10
-    """epochs between checkpoints (and one at the end)"""
+    """epochs between checkpoints (and one at the end; 0: only at the end). A checkpoint holds
+    the replay buffer: at 4M transitions writing one holds training up some 10 s on a GPU"""
     keep_top: int = 0
     """also keep the policies of this many best in-training evaluations, each in
     ``policy-top/<env steps>/`` (0: none): the evaluation's few noisy MJX starts rank them
@@ -106,6 +107,10 @@ class TrainConfig:
     threads: int | None = None
     """CPU threads that step the envs under env.impl 'mujoco' (None: every core this process
     may use; the learner's JAX uses them too, between env steps)"""
+    compile_ahead: bool = True
+    """compile the evaluation and the training epoch in threads of their own while the
+    prefill compiles and runs (off: each program compiles when first called, one after
+    another); ``tools/compile_ahead_bench.py`` measures the difference"""
 
     sweep: tuple[str, ...] = ()
     """train several variants side by side in one compiled program on one device, each a run
@@ -149,9 +154,9 @@ class TrainConfig:
                              "core)")
         if self.devices is not None and self.devices < 1:
             raise ValueError(f"TrainConfig.devices = {self.devices} must be >= 1 (or None: all)")
-        if (self.eval_seeds < 1 or self.checkpoint_every < 1 or self.eval_every < 0
+        if (self.eval_seeds < 1 or self.checkpoint_every < 0 or self.eval_every < 0
                 or self.keep_top < 0 or not self.snapshot_every_s >= 0):
-            raise ValueError("TrainConfig: eval_seeds and checkpoint_every must be >= 1, "
+            raise ValueError("TrainConfig: eval_seeds must be >= 1, checkpoint_every, "
                              "eval_every, keep_top and snapshot_every_s >= 0 (got "
                              f"{self.eval_seeds}, {self.checkpoint_every}, {self.eval_every}, "
                              f"{self.keep_top}, {self.snapshot_every_s})")
@@ -253,11 +258,15 @@ GPU = TrainConfig(
 #   seed and card it lands over 3 cm in fewer of the 720 reporting starts than the scalar critic,
 #   3.2% against 3.9% (seed 0, H100) and 0.7% against 9.6% (seed 1, H200), on 2-15% fewer env
 #   steps in the same time (each update costs more).
+# - a checkpoint only at the end (``checkpoint_every`` 0): writing one of the 4M-transition
+#   replay buffer holds training up 8-10 s on one H100 (the epoch after it takes 18-22 s, against
+#   9.5 s; results/gpu_fast_c51_s2_h100/metrics.jsonl), some 4 epochs of a run at every 10; the
+#   runs below checkpointed every 10 epochs, the one setting in which they differ from the preset.
 # Measured: results/gpu_fast_c51_h100 and results/gpu_fast_c51_s1_h200; with the scalar critic
 # (FAST_SCALAR), results/gpu_fast_landing_h100 and results/gpu_fast_long_h200/chunk1, and without
 # the landing term, results/gpu_fast_h100 (docs/training.md, "Time to target").
 FAST_SCALAR = dataclasses.replace(
-    GPU, time_limit_min=8.8,
+    GPU, time_limit_min=8.8, checkpoint_every=0,
     env=dataclasses.replace(JUMP, hold_steps=20, weights=RewardWeights(landing=1.0)),
     loop=dataclasses.replace(GPU.loop, updates_per_step=16, n_step=3),
     sac=dataclasses.replace(GPU.sac, batch_size=16384, critic_layer_norm=True, ema_decay=0.999))

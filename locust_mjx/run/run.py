@@ -8,6 +8,7 @@ import dataclasses
 import json
 import time
 import warnings
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -53,6 +54,14 @@ def check_warm_start(cfg: TrainConfig) -> None:
                          f"{meta['env_steps']} env steps ({meta['epoch']} epochs), as many as "
                          f"--total-env-steps {cfg.total_env_steps} asks for: raise it (it "
                          "counts the snapshot's steps too)")
+
+
+def _specs(tree, sharding=None):
+    """The shapes, dtypes and placements (``sharding``, else each array's own) to compile a
+    program for ahead of its first call."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(
+        x.shape, x.dtype, sharding=x.sharding if sharding is None else sharding,
+        weak_type=x.weak_type), tree)
 
 
 def eta_text(steady_dts: list[float], epochs_left: int) -> str:
@@ -120,6 +129,8 @@ class Run:
                     else LocustEnv(dataclasses.replace(cfg.env, physics=PhysicsRanges())))
         self._evaluate = jax.jit(lambda state, key: mjx_eval.greedy_episode_ends(
             eval_env, self.agent, state, self.eval_tasks, key, cfg.env.episode_steps()))
+        self._evaluate_compiled: Future | None = None
+        self._epoch_compiled: Future | None = None
 
     def make_agent(self):
         """The agent of the run's learner, with its settings."""
@@ -137,10 +148,13 @@ class Run:
         return self.learner.make_trainer(self.env, self.cfg.env.episode_steps(), self.agent,
                                          self.cfg, devices)
 
-    def _start(self) -> Start:
+    def _start(self, compile_epoch: bool = False) -> Start:
         """The carry to train on, its epoch, the wall-clock seconds already spent on it, and
-        whether it came from a checkpoint."""
+        whether it came from a checkpoint; with ``compile_epoch``, the epoch's program compiles
+        meanwhile (:meth:`_compile_ahead`)."""
         carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))
+        if self.cfg.compile_ahead:
+            self._compile_ahead(carry, compile_epoch)
         latest = self.checkpoints.latest_step()
         if latest is not None:
             if self.cfg.resume is None:
@@ -173,24 +187,45 @@ class Run:
                           network=self.net.to_json(),
                           progress={k: metrics[k] for k in ("epoch", "env_steps", "wall_s")})
 
+    def _evaluation_key(self, env_steps: int) -> jax.Array:
+        # fresh starts at every evaluation (keyed by the env steps done), so that policy-best is
+        # not the policy that happens to suit one fixed set of starts
+        return jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed + 1), env_steps % (2**31 - 1))
+
+    def _compile_ahead(self, carry, epoch: bool) -> None:
+        """Compile the evaluation, and with ``epoch`` the training epoch, in threads of their
+        own, beside the prefill's compile and run (the compiler leaves Python's lock): compiled
+        when first called, one after another, the three took 41-139 s before the first epoch
+        ended on one H100, and the evaluation's then held training up for another 20-45 s."""
+        pool = ThreadPoolExecutor(2, thread_name_prefix="compile")
+        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+        evaluation = _specs((carry.agent, self._evaluation_key(0)), device)
+        self._evaluate_compiled = pool.submit(lambda: self._evaluate.lower(*evaluation).compile())
+        # a loop that steps its envs on the host has no one program for its epoch
+        lower = getattr(self.trainer.epoch, "lower", None)
+        if epoch and lower is not None:
+            specs = _specs(carry)
+            self._epoch_compiled = pool.submit(lambda: lower(specs).compile())
+        pool.shutdown(wait=False)
+
     def evaluate(self, carry) -> dict:
         # evaluation is small: one local device runs it, whatever the training layout
         agent = jax.device_put(carry.agent, jax.local_devices()[0])
-        # fresh starts at every evaluation (keyed by the env steps done), so that policy-best is
-        # not the policy that happens to suit one fixed set of starts
-        steps = int(getattr(carry, "env_steps", 0))
-        key = jax.random.fold_in(jax.random.PRNGKey(self.cfg.seed + 1), steps % (2**31 - 1))
-        out = jax.device_get(self._evaluate(agent, key))
+        key = self._evaluation_key(int(getattr(carry, "env_steps", 0)))
+        evaluate = (self._evaluate if self._evaluate_compiled is None
+                    else self._evaluate_compiled.result())
+        out = jax.device_get(evaluate(agent, key))
         return mjx_eval.summarize(out, [t.distance for t in self.cfg.eval_tasks], self.cfg.eval_seeds)
 
     def train(self) -> Path:
         if self.learner.own_loop is not None:
             return self.learner.own_loop(self)
-        p = self.open()
+        p = self.open(compile_epoch=True)
+        epoch = self.trainer.epoch if self._epoch_compiled is None else self._epoch_compiled.result()
         try:
             while p.epoch < p.epochs:
                 t0 = time.perf_counter()
-                p.carry, metrics = self.trainer.epoch(p.carry)
+                p.carry, metrics = epoch(p.carry)
                 metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
                 self.end_epoch(p, metrics, time.perf_counter() - t0, self.out_of_time(p))
                 if p.stopped:
@@ -199,15 +234,16 @@ class Run:
             self.close(p)
         return self.run_dir
 
-    def open(self) -> Progress:
-        """Start or restore the carry, and open the logs: what :meth:`end_epoch` continues."""
+    def open(self, compile_epoch: bool = False) -> Progress:
+        """Start or restore the carry, and open the logs: what :meth:`end_epoch` continues
+        (``compile_epoch``: for :meth:`train`, which steps ``trainer.epoch``)."""
         cfg, t_start = self.cfg, time.perf_counter()
         self.kept = Kept(self.run_dir, cfg.keep_top, self.export) if self.main_process else None
         if self.main_process:
             print(f"run directory: {self.run_dir}", flush=True)
             if cfg.resume is None:
                 print(COMPILING, flush=True)
-        carry, epoch, wall_before, restored = self._start()
+        carry, epoch, wall_before, restored = self._start(compile_epoch)
         self._next_snapshot_s = cfg.snapshot_every_s  # a resumed run's next one may be due now
         # a run restored from a checkpoint may have nothing left to do; a new one (warm-started
         # or not) trains at least one epoch
@@ -253,7 +289,7 @@ class Run:
             if self.main_process:
                 self.kept.keep_if_best(carry, metrics)
                 self.kept.keep_if_top(carry, metrics)
-        if epoch % cfg.checkpoint_every == 0 or last:
+        if (cfg.checkpoint_every and epoch % cfg.checkpoint_every == 0) or last:
             self.checkpoints.save(epoch, self.trainer.to_saved(carry))
             if self.main_process:
                 self.export(carry)
