@@ -98,7 +98,7 @@ def test_readme_shows_the_report_table_and_the_curve(run):
 
 
 PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100", 0),
-               "gpu_fast_c51_s1_h100": ("H100", 1)}
+               "gpu_fast_c51_s1_h100": ("H100", 1), "gpu_fast_c51_s2_h100": ("H100", 2)}
 
 
 @pytest.mark.parametrize("run", PRESET_RUNS)
@@ -152,14 +152,22 @@ def test_the_heading_run_is_the_preset_with_the_heading_frame():
     assert "H100" in (run / "card.txt").read_text()
 
 
+def traction(cfg, **changes):
+    """``cfg`` with ``changes`` and the traction term at weight 10."""
+    weights = dataclasses.replace(cfg.env.weights, traction=10.0)
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, weights=weights), **changes)
+
+
 ONE_CHANGE = {  # run: (the recipe it changed, that recipe with the one change it measured)
     "gpu_fast_c51_h100": (SCALAR, dataclasses.replace(SCALAR, sac=dataclasses.replace(
         SCALAR.sac, distributional=True))),
     "gpu_fast_bearing_h100": (SCALAR, dataclasses.replace(SCALAR, env=dataclasses.replace(
         SCALAR.env, weights=dataclasses.replace(SCALAR.env.weights, bearing=1.0)))),
-    "gpu_fast_c51_trac10_h100": (dataclasses.replace(FAST, seed=1), dataclasses.replace(
-        FAST, seed=1, env=dataclasses.replace(FAST.env, weights=dataclasses.replace(
-            FAST.env.weights, traction=10.0)))),
+    "gpu_fast_c51_trac10_h100": (dataclasses.replace(FAST, seed=1), traction(FAST, seed=1)),
+    "gpu_fast_c51_s2_trac10_h100": (dataclasses.replace(FAST, seed=2), traction(FAST, seed=2)),
+    "gpu_fast_c51_s3_trac10_h100_8min": (
+        dataclasses.replace(FAST, seed=3, time_limit_min=8.0),
+        traction(FAST, seed=3, time_limit_min=8.0)),
 }
 
 
@@ -319,9 +327,10 @@ def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
 
 
 def critic_table() -> str:
-    """docs/results.md's table of the scalar against the categorical critic, seed 0 on an H100
-    and seed 1 on an H200 and an H100 (and with the traction term), on both blocks of reporting
-    starts, with and without each run's aim where it has one, from the reports."""
+    """docs/results.md's table of the scalar against the categorical critic, seed 0 on an H100,
+    seed 1 on an H200 and an H100, seed 2 on an H100, and the traction term's three seeds on an
+    H100, on both blocks of reporting starts, with and without each run's aim where it has one,
+    from the reports."""
     lines = ["| critic | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
              "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
     none = (("none", "report", "report_10030"),)
@@ -333,7 +342,12 @@ def critic_table() -> str:
             ("gpu_fast_c51_s1_h200", "categorical, seed 1, H200 (`gpu_fast_c51_s1_h200`)", aimed),
             ("gpu_fast_c51_s1_h100", "categorical, seed 1, H100 (`gpu_fast_c51_s1_h100`)", aimed),
             ("gpu_fast_c51_trac10_h100",
-             "categorical + `traction` 10, seed 1, H100 (`gpu_fast_c51_trac10_h100`)", aimed)):
+             "categorical + `traction` 10, seed 1, H100 (`gpu_fast_c51_trac10_h100`)", aimed),
+            ("gpu_fast_c51_s2_h100", "categorical, seed 2, H100 (`gpu_fast_c51_s2_h100`)", aimed),
+            ("gpu_fast_c51_s2_trac10_h100",
+             "categorical + `traction` 10, seed 2, H100 (`gpu_fast_c51_s2_trac10_h100`)", aimed),
+            ("gpu_fast_c51_s3_trac10_h100_8min", "categorical + `traction` 10, seed 3, H100, "
+             "8.0 minutes (`gpu_fast_c51_s3_trac10_h100_8min`)", aimed)):
         for aim, first, second in aims:
             a, b = (json.loads((ROOT / "results" / run / "eval" / f"{n}.json").read_text())
                     for n in (first, second))
@@ -368,11 +382,16 @@ def test_the_preset_runs_picked_policy_is_what_pick_ranked_first_and_its_readme_
     assert analysis.accuracy_table_markdown(reports["report_picked"]["summary"]) in readme
 
 
-@pytest.mark.parametrize("run", ("gpu_fast_c51_s1_h100", "gpu_fast_c51_trac10_h100"))
-def test_the_h100_seed_1_runs_readmes_show_their_reports(run):
-    """The README of each run of seed 1 on an H100 (with and without the traction term) shows
-    its first block's table and both blocks' numbers with and without its aim, as the files
-    hold them; the traction run's also its traction table and its curve's points."""
+H100_RUNS = ("gpu_fast_c51_s1_h100", "gpu_fast_c51_trac10_h100", "gpu_fast_c51_s2_h100",
+             "gpu_fast_c51_s2_trac10_h100", "gpu_fast_c51_s3_trac10_h100_8min")
+
+
+@pytest.mark.parametrize("run", H100_RUNS)
+def test_the_h100_preset_and_traction_runs_readmes_show_their_reports(run):
+    """The README of each run of the preset and of the traction term on an H100 since seed 1
+    shows its first block's table and both blocks' numbers with and without its aim, as the
+    files hold them; each run with a curve also its points, the traction run of seed 1 its
+    traction table."""
     path = ROOT / "results" / run
     readme = (path / "README.md").read_text()
     assert analysis.accuracy_table_markdown(report(path)["summary"]) in readme
@@ -383,6 +402,7 @@ def test_the_h100_seed_1_runs_readmes_show_their_reports(run):
         assert f"| {aim} | {two_block_cells(a, b)} |" in readme
     if run == "gpu_fast_c51_trac10_h100":
         assert (path / "traction.md").read_text().strip() in readme
+    if (path / "curve").is_dir():
         curve = json.loads((path / "curve" / "curve.json").read_text())
         assert curve["run"] == f"results/{run}"
         for p in curve["points"]:

@@ -155,7 +155,7 @@ def check_policy_best_is_kept_only_for_a_better_evaluation(run: Run, best_json: 
 
 @pytest.mark.timeout(900)
 def test_the_evaluation_compiled_beside_training_is_the_jitted_one_and_checkpoint_every_0(tmp_path):
-    run = Run(dataclasses.replace(tiny(tmp_path / "r", 2), checkpoint_every=0))
+    run = Run(dataclasses.replace(tiny(tmp_path / "r", 2), checkpoint_every=0, compile_ahead=True))
     run.train()
     # checkpoint_every 0: one checkpoint, at the end; the evaluation ran from the program
     # compiled in its own thread, and gives what the jitted function gives
@@ -165,6 +165,8 @@ def test_the_evaluation_compiled_beside_training_is_the_jitted_one_and_checkpoin
     compiled = run.evaluate(carry)
     run._evaluate_compiled = None
     assert run.evaluate(carry) == compiled
+    # off by default on a CPU backend, where the compiles would only compete for its cores
+    assert not tiny(None, 1).compiles_ahead() and jax.default_backend() == "cpu"
     with pytest.raises(ValueError, match="checkpoint_every, eval_every"):
         dataclasses.replace(tiny(None, 1), checkpoint_every=-1)
 

@@ -1,4 +1,4 @@
-"""Training with and without compiling ahead (``TrainConfig.compile_ahead``), side by side in
+"""Training without and with compiling ahead (``TrainConfig.compile_ahead``), side by side in
 one run on one machine: each a fresh ``train.py`` process with an empty compilation cache of
 its own, the two modes taking turns.
 
@@ -53,7 +53,7 @@ def run_one(args, ahead: bool, work: Path, k: int) -> dict:
     run_dir, cache = work / f"{mode}{k}", work / f"cache-{mode}{k}"
     env = {**os.environ, "LOCUST_MJX_JAX_CACHE": str(cache)}
     cmd = [sys.executable, str(ROOT / "train.py"), *train_args(args.preset, args.epochs, args.eval_every),
-           "--run-dir", str(run_dir), "--compile-ahead" if ahead else "--no-compile-ahead"]
+           "--run-dir", str(run_dir), "--compile-ahead", str(ahead)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:

@@ -67,7 +67,7 @@ class TrainConfig:
     """the fixed tasks of evaluation"""
     checkpoint_every: int = 10
     """epochs between checkpoints (and one at the end; 0: only at the end). A checkpoint holds
-    the replay buffer: at 4M transitions writing one holds training up some 10 s on a GPU"""
+    the replay buffer: at 4M transitions writing one holds training up 7-11 s on one H100"""
     keep_top: int = 0
     """also keep the policies of this many best in-training evaluations, each in
     ``policy-top/<env steps>/`` (0: none): the evaluation's few noisy MJX starts rank them
@@ -107,10 +107,18 @@ class TrainConfig:
     threads: int | None = None
     """CPU threads that step the envs under env.impl 'mujoco' (None: every core this process
     may use; the learner's JAX uses them too, between env steps)"""
-    compile_ahead: bool = True
+    compile_ahead: bool | None = None
     """compile the evaluation and the training epoch in threads of their own while the
-    prefill compiles and runs (off: each program compiles when first called, one after
-    another); ``tools/compile_ahead_bench.py`` measures the difference"""
+    prefill compiles and runs (False: each program compiles when first called, one after
+    another); None: where JAX's default backend is an accelerator, whose host cores are
+    otherwise idle while it compiles (on 2 CPU cores the compiles only compete).
+    ``tools/compile_ahead_bench.py`` measures the difference"""
+
+    def compiles_ahead(self) -> bool:
+        """Whether the run compiles ahead (``compile_ahead``, None resolved for this machine)."""
+        import jax  # the config itself stays importable without initialising a backend
+
+        return jax.default_backend() != "cpu" if self.compile_ahead is None else self.compile_ahead
 
     sweep: tuple[str, ...] = ()
     """train several variants side by side in one compiled program on one device, each a run
@@ -259,8 +267,9 @@ GPU = TrainConfig(
 #   3.2% against 3.9% (seed 0, H100) and 0.7% against 9.6% (seed 1, H200), on 2-15% fewer env
 #   steps in the same time (each update costs more).
 # - a checkpoint only at the end (``checkpoint_every`` 0): writing one of the 4M-transition
-#   replay buffer holds training up 8-10 s on one H100 (the epoch after it takes 18-22 s, against
-#   9.5 s; results/gpu_fast_c51_s2_h100/metrics.jsonl), some 4 epochs of a run at every 10; the
+#   replay buffer holds training up 7-11 s on one H100 (the epoch after a checkpoint and an
+#   evaluation takes 18-22 s, after an evaluation alone 11 s; results/gpu_fast_c51_s2_h100/
+#   metrics.jsonl), some 3-4 epochs of a run at every 10; the
 #   runs below checkpointed every 10 epochs, the one setting in which they differ from the preset.
 # Measured: results/gpu_fast_c51_h100 and results/gpu_fast_c51_s1_h200; with the scalar critic
 # (FAST_SCALAR), results/gpu_fast_landing_h100 and results/gpu_fast_long_h200/chunk1, and without

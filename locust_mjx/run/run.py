@@ -153,7 +153,7 @@ class Run:
         whether it came from a checkpoint; with ``compile_epoch``, the epoch's program compiles
         meanwhile (:meth:`_compile_ahead`)."""
         carry = self.trainer.init(jax.random.PRNGKey(self.cfg.seed))
-        if self.cfg.compile_ahead:
+        if self.cfg.compiles_ahead():
             self._compile_ahead(carry, compile_epoch)
         latest = self.checkpoints.latest_step()
         if latest is not None:
@@ -195,8 +195,9 @@ class Run:
     def _compile_ahead(self, carry, epoch: bool) -> None:
         """Compile the evaluation, and with ``epoch`` the training epoch, in threads of their
         own, beside the prefill's compile and run (the compiler leaves Python's lock): compiled
-        when first called, one after another, the three took 41-139 s before the first epoch
-        ended on one H100, and the evaluation's then held training up for another 20-45 s."""
+        when first called, one after another, the prefill's and the epoch's took 41-139 s
+        before the first epoch ended on one H100, and the evaluation's held training up 11-37 s
+        more at the first evaluation."""
         pool = ThreadPoolExecutor(2, thread_name_prefix="compile")
         device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         evaluation = _specs((carry.agent, self._evaluation_key(0)), device)
