@@ -269,8 +269,8 @@ GPU = TrainConfig(
 # - a checkpoint only at the end (``checkpoint_every`` 0): writing one of the 4M-transition
 #   replay buffer holds training up 7-11 s on one H100 (the epoch after a checkpoint and an
 #   evaluation takes 18-22 s, after an evaluation alone 11 s; results/gpu_fast_c51_s2_h100/
-#   metrics.jsonl), some 3-4 epochs of a run at every 10; the
-#   runs below checkpointed every 10 epochs, the one setting in which they differ from the preset.
+#   metrics.jsonl), some 3-4 epochs of a run at every 10. The runs below checkpointed every 10
+#   epochs, the one setting in which they differ from the preset.
 # Measured: results/gpu_fast_c51_h100 and results/gpu_fast_c51_s1_h200; with the scalar critic
 # (FAST_SCALAR), results/gpu_fast_landing_h100 and results/gpu_fast_long_h200/chunk1, and without
 # the landing term, results/gpu_fast_h100 (docs/training.md, "Time to target").
