@@ -105,3 +105,72 @@ def test_the_categorical_critics_readme_shows_its_rows_from_touch_down_to_rest()
     run = Path(__file__).resolve().parents[1] / "results" / "gpu_fast_c51_h100"
     eps = json.loads((run / "eval" / "report.json").read_text())["episodes"]
     assert spread.rows_markdown(spread.touchdown_to_rest(eps)) in (run / "README.md").read_text()
+
+
+def test_misses_by_yaw_by_hand():
+    yaws = {0: np.radians(0.5), 1: np.radians(-1.5), 2: np.radians(3.5), 3: np.radians(-0.2)}
+
+    def landed(seed, error_cm, flipped=False, diverged=False):
+        return episode("over", 0.5, seed, error_cm, 0.0) | {
+            "error_cm": error_cm, "flipped": flipped, "diverged": diverged}
+
+    eps = [landed(0, 1.0), landed(0, 3.0), landed(1, 2.9), landed(1, 0.5, flipped=True),
+           landed(2, float("nan"), diverged=True), landed(2, 4.0), landed(3, 0.1)]
+    bins = spread.misses_by_yaw(eps, yaws)
+    # 0-1 deg: seeds 0 and 3, 3 landings, one at 3.0 cm; 1-2: seed 1, the flip; 2-3: none;
+    # 3 or more: seed 2, both
+    assert [(b.starts, b.landings, b.missed) for b in bins] == [(2, 3, 1), (1, 2, 1), (0, 0, 0),
+                                                                (1, 2, 2)]
+    table = spread.yaw_markdown(bins).splitlines()
+    assert table[2].startswith("| 0-1° | 2 | 3 | 1 | 33.3% (") and table[4] == "| 2-3° | 0 | 0 | 0 | - |"
+    assert table[5].startswith("| 3° or more | 1 | 2 | 2 | 100.0% (")
+    rho, p, n = spread.yaw_rank_correlation(eps, yaws)
+    assert n == 4 and rho > 0
+
+
+def test_the_hold_turns_the_start():
+    held = EnvConfig(hold_steps=20)
+    at_reset = spread.start_yaws([10005, 10049], held)
+    after = spread.start_yaws([10005, 10049], held, after_hold=True)
+    assert spread.start_yaws([10005], EnvConfig(hold_steps=0), after_hold=True)[10005] == at_reset[10005]
+    # the settling under the hold PD turns the body by degrees, more than the reset's noise
+    assert max(abs(np.degrees(after[s] - at_reset[s])) for s in after) > 1.0
+
+
+@pytest.mark.timeout(300)
+def test_by_yaw_counts_what_eval_counts_and_after_hold_refuses_an_old_report():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "results"
+    names = [root / "gpu_fast_c51_s2_h100" / "eval" / n for n in ("report.json", "report_10030.json")]
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.spread", "--by-yaw",
+                           "--after-hold", *map(str, names)],
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    counted = sum(json.loads(n.read_text())["landings_over"]["missed"] for n in names)
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("| ") and "°" in line]
+    assert len(rows) == 4 and sum(int(r.split("|")[4]) for r in rows) == counted
+    assert sum(int(r.split("|")[3]) for r in rows) == 720
+    old = root / "gpu_fast_landing_h100" / "eval" / "report.json"
+    proc = subprocess.run([sys.executable, "-m", "locust_mjx.evaluate.spread", "--after-hold",
+                           str(old)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "replay it again" in proc.stderr
+
+
+def test_docs_show_the_misses_by_the_yaw_after_the_hold():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    runs = ("gpu_fast_c51_h100", "gpu_fast_c51_s1_h100", "gpu_fast_c51_s2_h100",
+            "gpu_fast_c51_trac10_h100", "gpu_fast_c51_s2_trac10_h100",
+            "gpu_fast_c51_s3_trac10_h100_8min", "gpu_fast_c51_s1_h200")
+    reports = [json.loads((root / "results" / r / "eval" / n).read_text())
+               for r in runs for n in ("report.json", "report_10030.json")]
+    env = spread.report_env(reports[0])
+    assert all(spread.report_env(r) == env for r in reports) and env.hold_steps == 20
+    pooled = [e for r in reports for e in r["episodes"]]
+    yaws = spread.start_yaws({e["seed"] for e in pooled}, env, after_hold=True)
+    docs = (root / "docs" / "eval.md").read_text()
+    assert spread.yaw_markdown(spread.misses_by_yaw(pooled, yaws)) in docs
+    rho, p, n = spread.yaw_rank_correlation(pooled, yaws)
+    assert f"over {n} starts: {rho:.2f} (p = {p:.1g})" in docs

@@ -13,6 +13,11 @@ the CPU twin's reset of its seed, the start every eval.py episode begins from.
 
 adds, per report and row, the same spread at the first touch-down and at rest: how much of
 the flight's miss the landing takes out.
+
+    python -m locust_mjx.evaluate.spread --by-yaw REPORT.json [REPORT.json ...]
+
+adds the landings over 3 cm (eval.py's per-landing bound) of all the reports together, by the
+size of their start's yaw, and the rank correlation of a start's yaw with its misses.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import tyro
 
 from locust_mjx.core.cli_help import run_command
 from locust_mjx.env import features as F
+from locust_mjx.evaluate import evaluation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,9 +51,11 @@ class Spread:
     """the across spread left once ``k x yaw x distance`` is taken out"""
 
 
-def start_yaws(seeds, cfg=None) -> dict[int, float]:
+def start_yaws(seeds, cfg=None, after_hold: bool = False) -> dict[int, float]:
     """Each seed's start yaw (rad), from the CPU twin's reset: the noise is drawn from the seed
-    alone, so it is the same for every task."""
+    alone, so it is the same for every task. ``after_hold``: the yaw once ``cfg.hold_steps``
+    control steps of the hold have passed, where the policy's first action comes (the start
+    settling under the hold PD turns it too)."""
     import jax
 
     from locust_mjx.env.cpu_env import CpuLocustEnv
@@ -58,8 +66,19 @@ def start_yaws(seeds, cfg=None) -> dict[int, float]:
     out = {}
     for seed in sorted(set(seeds)):
         twin.reset(jax.random.PRNGKey(seed), task)
+        for _ in range(twin.cfg.hold_steps if after_hold else 0):
+            twin.step(np.zeros(twin.model.nu))  # the hold PD drives the joints, not the action
         out[seed] = float(F.roll_pitch_yaw(twin.data.qpos[3:7].copy(), np)[2])
     return out
+
+
+def report_env(report: dict):
+    """The EnvConfig an eval.py report replayed in: its hold, start noise and physics."""
+    from locust_mjx.core.serialize import from_json
+    from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
+
+    return EnvConfig(hold_steps=report["hold_steps"], noise=from_json(InitNoise, report["noise"]),
+                     physics=from_json(PhysicsRanges, report["physics"]))
 
 
 def by_row(episodes: list[dict]) -> dict[tuple, list[dict]]:
@@ -146,31 +165,118 @@ def table_markdown(named: dict[str, Spread]) -> str:
     return "\n".join(lines)
 
 
+YAW_EDGES_DEG = (0.0, 1.0, 2.0, 3.0)
+"""the bins of ``--by-yaw``: |start yaw| from each edge to the next, the last one open"""
+
+
+@dataclasses.dataclass(frozen=True)
+class YawBin:
+    """The landings whose start's |yaw| lies in [``low_deg``, ``high_deg``)."""
+
+    low_deg: float
+    high_deg: float
+    """inf for the last bin"""
+    starts: int
+    """distinct seeds"""
+    landings: int
+    missed: int
+    """landings over 3 cm, flips and divergences (``evaluation.misses_bound``)"""
+    rate_low: float
+    rate_high: float
+    """the Wilson 95% interval of missed / landings"""
+
+
+def misses_by_yaw(episodes: list[dict], yaws: dict[int, float],
+                  edges: tuple[float, ...] = YAW_EDGES_DEG) -> list[YawBin]:
+    """``episodes`` (of any reports, pooled) binned by their start's |yaw| in degrees."""
+    deg = np.array([abs(np.degrees(yaws[e["seed"]])) for e in episodes])
+    missed = np.array([evaluation.misses_bound(e["flipped"], e["diverged"], e["error_cm"])
+                       for e in episodes])
+    bins = []
+    for low, high in zip(edges, (*edges[1:], np.inf), strict=True):
+        inside = (deg >= low) & (deg < high)
+        n, k = int(inside.sum()), int(missed[inside].sum())
+        ci = evaluation.wilson_interval(k, n) if n else (float("nan"), float("nan"))
+        bins.append(YawBin(low, float(high), len({e["seed"] for e, i in zip(episodes, inside,
+                                                                           strict=True) if i}),
+                           n, k, *ci))
+    return bins
+
+
+def yaw_rank_correlation(episodes: list[dict], yaws: dict[int, float]) -> tuple[float, float, int]:
+    """Spearman's rho between a start's |yaw| and its misses (over every report and row), its
+    p-value and the number of starts."""
+    from scipy import stats
+
+    seeds = sorted({e["seed"] for e in episodes})
+    misses = dict.fromkeys(seeds, 0)
+    for e in episodes:
+        misses[e["seed"]] += evaluation.misses_bound(e["flipped"], e["diverged"], e["error_cm"])
+    rho, p = stats.spearmanr([abs(yaws[s]) for s in seeds], [misses[s] for s in seeds])
+    return float(rho), float(p), len(seeds)
+
+
+def yaw_markdown(bins: list[YawBin]) -> str:
+    lines = ["| start's yaw | starts | landings | over 3 cm | rate (95% interval) |",
+             "|---|---|---|---|---|"]
+    for b in bins:
+        span = f"{b.low_deg:g}-{b.high_deg:g}°" if np.isfinite(b.high_deg) else f"{b.low_deg:g}° or more"
+        rate = (f"{100 * b.missed / b.landings:.1f}% ({100 * b.rate_low:.1f}-{100 * b.rate_high:.1f}%)"
+                if b.landings else "-")
+        lines.append(f"| {span} | {b.starts} | {b.landings} | {b.missed} | {rate} |")
+    return "\n".join(lines)
+
+
 @dataclasses.dataclass
 class SpreadConfig:
     reports: Annotated[tuple[Path, ...], tyro.conf.Positional]
     """eval.py --json reports (every episode)"""
     rows: bool = False
     """also each report's per-row spread at the first touch-down and at rest"""
+    by_yaw: bool = False
+    """also the landings over 3 cm of all the reports together by the size of the start's yaw"""
+    after_hold: bool = False
+    """each start's yaw where the policy first acts, after the reports' hold (their hold, start
+    noise and physics, which must agree), instead of at the reset"""
 
 
 def run(cfg: SpreadConfig) -> int:
-    loaded = {}
+    loaded, envs = {}, {}
     for path in cfg.reports:
         try:
-            episodes = json.loads(path.read_text())["episodes"]
+            report = json.loads(path.read_text())
+            episodes = report["episodes"]
             if not episodes or "landing_y" not in episodes[0]:
                 raise ValueError("no episodes with landing points")
+            if cfg.after_hold and not {"hold_steps", "noise", "physics"} <= report.keys():
+                print(f"spread: {path} does not record its hold, start noise and physics (an "
+                      "older eval.py wrote it): replay it again for --after-hold", file=sys.stderr)
+                return 2
+            envs[str(path)] = report_env(report) if cfg.after_hold else None
         except (OSError, ValueError, KeyError, TypeError) as err:
             print(f"spread: {path} is not an eval.py --json report ({err})", file=sys.stderr)
             return 2
         loaded[str(path)] = episodes
-    yaws = start_yaws({e["seed"] for eps in loaded.values() for e in eps})
+    (first, env), *others = envs.items()
+    for other, other_env in others:
+        if other_env != env:
+            print(f"spread: --after-hold needs reports replayed with one hold, start noise and "
+                  f"physics; {first} and {other} differ", file=sys.stderr)
+            return 2
+    yaws = start_yaws({e["seed"] for eps in loaded.values() for e in eps}, env,
+                      after_hold=cfg.after_hold)
     print(table_markdown({name: spread(eps, yaws) for name, eps in loaded.items()}))
     if cfg.rows:
         for name, eps in loaded.items():
             print(f"\n{name}: spread at the first touch-down and at rest, per row\n")
             print(rows_markdown(touchdown_to_rest(eps)))
+    if cfg.by_yaw:
+        pooled = [e for eps in loaded.values() for e in eps]
+        rho, p, n = yaw_rank_correlation(pooled, yaws)
+        print(f"\nlandings over 3 cm by the start's |yaw|, the {len(loaded)} reports together\n")
+        print(yaw_markdown(misses_by_yaw(pooled, yaws)))
+        print(f"\nSpearman's rho of a start's |yaw| with its misses over {n} starts: {rho:.2f} "
+              f"(p = {p:.1g})")
     return 0
 
 
