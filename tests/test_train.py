@@ -160,7 +160,13 @@ def test_the_evaluation_compiled_beside_training_is_the_jitted_one_and_checkpoin
     # checkpoint_every 0: one checkpoint, at the end; the evaluation ran from the program
     # compiled in its own thread, and gives what the jitted function gives
     assert sorted(Checkpointer(tmp_path / "r" / "checkpoints").manager.all_steps()) == [2]
-    assert run._evaluate_compiled.done()
+    assert run._evaluate_compiled.done() and run._epoch_compiled.done()
+    # the programs compiled ahead train what the ones compiled at their first call train
+    plain = Run(dataclasses.replace(tiny(tmp_path / "p", 2), checkpoint_every=0, compile_ahead=False))
+    plain.train()
+    assert plain._epoch_compiled is None
+    assert ((tmp_path / "r" / "policy" / "policy.msgpack").read_bytes()
+            == (tmp_path / "p" / "policy" / "policy.msgpack").read_bytes())
     carry = run.trainer.init(jax.random.PRNGKey(3))
     compiled = run.evaluate(carry)
     run._evaluate_compiled = None
