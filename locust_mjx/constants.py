@@ -40,6 +40,7 @@ ROBOT_XML = XML_DIR / "locust.xml"
 SCENE_XML = XML_DIR / "scene.xml"
 MJX_IMPLS = ("jax", "warp")  # MJX's physics back ends (EnvConfig.impl; Warp needs warp-lang)
 TARGET_FRAMES = ("world", "heading")  # frames of the observation's target (EnvConfig.target_frame)
+HOLD_TARGETS = ("home", "start")  # where the start's hold drives the joints (EnvConfig.hold_target)
 
 TORSO = "torso"
 FORELIMBS = ("fore0", "fore1", "fore2", "fore3")  # front-left, front-right, mid-left, mid-right

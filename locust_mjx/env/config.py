@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
-from locust_mjx.constants import MJX_IMPLS, TARGET_FRAMES
+from locust_mjx.constants import HOLD_TARGETS, MJX_IMPLS, TARGET_FRAMES
 from locust_mjx.env.tasks import FixedTask, TaskRanges
 
 CPU_IMPL = "mujoco"  # CPU MuJoCo in threads (locust_mjx.env.host_env): EnvConfig.impl's non-MJX back end
@@ -191,6 +191,14 @@ class EnvConfig:
     crouch) drives the joints instead of the policy, so that the noisy start comes down onto
     its feet before the policy acts; the observation's stage slots are all 0 meanwhile
     (0: the policy acts from the first step, as every policy trained before this field)"""
+    hold_target: str = "home"
+    """where the hold PD drives the actuated joints: 'home', the home crouch (every policy
+    trained before this field); 'start', the start's own noisy angles, so that the stance holds
+    still instead of moving under planted feet. Driving noisy joints home turns the body: in
+    CPU MuJoCo, over seeds 10000-10059, the 20-step hold turns it by 1.07 degrees (sd; up to
+    3.6) toward home and by 0.31 (up to 0.84) holding the start's angles, and the starts left
+    turned 3 degrees or more are the ones that miss most (docs/eval.md, "Where the landings
+    scatter")"""
     target_frame: str = "world"
     """frame of the observation's target and obstacle vectors: 'world' (every policy trained
     before this field), or 'heading', turned about z into the torso's heading, so that a start
@@ -218,6 +226,9 @@ class EnvConfig:
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
             raise ValueError(f"EnvConfig.mode = {self.mode!r}: choose 'jump' or 'walk'")
+        if self.hold_target not in HOLD_TARGETS:
+            raise ValueError(f"EnvConfig.hold_target = {self.hold_target!r}: choose one of "
+                             f"{HOLD_TARGETS}")
         if self.target_frame not in TARGET_FRAMES:
             raise ValueError(f"EnvConfig.target_frame = {self.target_frame!r}: choose one of "
                              f"{TARGET_FRAMES}")

@@ -58,15 +58,17 @@ def initial_state(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv
 
 
 def initial_info(key, task: Task, lay: scene.Layout, qpos, hold_steps: int = 0,
-                 ranges: PhysicsRanges | None = None, walk: bool = False) -> dict:
+                 ranges: PhysicsRanges | None = None, walk: bool = False,
+                 hold_q=None) -> dict:
     """The per-episode bookkeeping that ``step`` reads and updates. ``hold_left`` counts the
     hold's steps down (0 throughout without a hold). ``air_steps`` (per foot, the control steps
     it has been in the air; the walking task's ``stride`` term reads it) is there only with
     ``walk``, so that the jump's state is as it was. ``physics`` (the episode's draw,
     :func:`locust_mjx.env.physics.draw`) and ``pending`` (the action a latency holds back) are there
     only with randomised ``ranges``: without them every env steps the one compiled model, not a
-    model of its own."""
-    randomised = {}
+    model of its own. ``hold_q`` (the angles the hold drives the actuated joints to) is there
+    only when it is given, under ``EnvConfig.hold_target`` 'start': the home crouch needs none."""
+    randomised = {} if hold_q is None else {"hold_q": hold_q}
     if ranges is not None and not ranges.is_nominal():
         # a key of its own (a large fold-in, apart from the split keys of this episode), so
         # that the other draws stay as they are without randomisation
@@ -89,8 +91,9 @@ def start(key, task: Task, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
     (JAX; the CPU back ends evaluate it jitted and copy it into MuJoCo)."""
     k_init, k_next = jax.random.split(key)
     qpos, qvel, lay = initial_state(k_init, task, cfg, frame, home_qpos, nv)
+    hold_q = qpos[jnp.asarray(frame.act_qadr)] if cfg.hold_target == "start" else None
     return qpos, qvel, lay, initial_info(k_next, task, lay, qpos, cfg.hold_steps, cfg.physics,
-                                         walk=cfg.mode == "walk")
+                                         walk=cfg.mode == "walk", hold_q=hold_q)
 
 
 def sampled_start(key, cfg: EnvConfig, frame: F.Frame, home_qpos, nv: int):
@@ -113,14 +116,15 @@ def observe(snap: F.Snapshot, info: dict, frame: F.Frame, xp, target_frame: str 
                          target_frame)
 
 
-def hold_override(action, qpos, qvel, hold_left, frame: F.Frame, xp):
+def hold_override(action, qpos, qvel, hold_left, frame: F.Frame, xp, hold_q=None):
     """``action``, or the hold PD's action on a step of the start's hold (``hold_left`` > 0),
     per env or a batch along the leading axes. What the motors get while a hold lasts
     (:func:`applied_action`), and what a replay row holds for such a step with
     ``LoopConfig.store_held_action``: the policy's action had no effect there, so the critic
-    learns the value of what was done."""
+    learns the value of what was done. ``hold_q``: the angles it drives to (the episode's
+    ``info["hold_q"]``; None: the home crouch)."""
     hold = scripted.hold_action(qpos[..., frame.act_qadr], qvel[..., frame.act_dadr],
-                                frame.q_home, xp)
+                                frame.q_home if hold_q is None else hold_q, xp)
     return xp.where(xp.asarray(hold_left)[..., None] > 0, hold, action)
 
 
@@ -128,7 +132,7 @@ def applied_action(action, qpos, qvel, info: dict, frame: F.Frame, xp):
     """The policy's (clipped) action as the episode's latency delays it, or the hold PD's while
     the episode's hold lasts."""
     action = physics.delayed(xp.clip(action, -1.0, 1.0), info, xp)
-    return hold_override(action, qpos, qvel, info["hold_left"], frame, xp)
+    return hold_override(action, qpos, qvel, info["hold_left"], frame, xp, info.get("hold_q"))
 
 
 def remember_action(info: dict, action, xp) -> dict:

@@ -156,7 +156,7 @@ class HostBatchEnv:
         ph = self.physics
         return episode.hold_override(np.asarray(action), ph.qpos(state.physics),
                                      ph.qvel(state.physics), state.info["hold_left"], self.frame,
-                                     np).astype(np.float32)
+                                     np, state.info.get("hold_q")).astype(np.float32)
 
     # --- a control step ----------------------------------------------------------------------
     def advance(self, state: HostState, action) -> HostState:

@@ -171,7 +171,8 @@ class LocustEnv(Env):
         training wrappers' state) or one env: the policy's, or the hold's on a held step
         (:func:`episode.hold_override`)."""
         return episode.hold_override(action, state.data.qpos, state.data.qvel,
-                                     state.info["hold_left"], self.frame, jnp)
+                                     state.info["hold_left"], self.frame, jnp,
+                                     state.info.get("hold_q"))
 
     def _applied_action(self, state: State, action):
         return episode.applied_action(action, state.data.qpos, state.data.qvel, state.info,
