@@ -219,7 +219,7 @@ def test_aim_command_seeds_and_out_file(tmp_path, monkeypatch, capsys):
     seen = []
 
     def fit(policy, kinds, distances, seeds, rounds, seed, simulator, across_gain=None, pick="last",
-            yaw_rounds=0, yaw_share=None):
+            yaw_rounds=0, yaw_share=None, yaw_after_hold=False):
         seen.append((simulator, seed))
         return A.Aim({"down": (0.5,)}, {"down": (float(len(seen)),)},
                      {"simulator": simulator, "miss_m_per_round": [[0.0]], "tasks": [["down", 0.5]]})
@@ -258,7 +258,15 @@ def test_sideways_shifts_interpolate_round_trip_and_old_files_load(tmp_path):
     path = tmp_path / "aim.json"
     path.write_text(json.dumps(aim.to_json()))
     assert A.Aim.load(path) == aim
-    assert aim.to_json()["format"] == "locust-mjx-aim/3"
+    assert aim.to_json()["format"] == "locust-mjx-aim/4"
+    # a file of the third format (the yaw read at the reset) keeps its gain, read at the reset
+    third = {**aim.to_json(), "format": "locust-mjx-aim/3", "yaw_gain": -0.5,
+             "yaw_after_hold": True}
+    path.write_text(json.dumps(third))
+    assert (A.Aim.load(path).yaw_gain, A.Aim.load(path).yaw_after_hold) == (-0.5, False)
+    after = A.Aim({"up": (0.5,)}, {"up": (0.0,)}, {}, {}, -0.5, yaw_after_hold=True)
+    path.write_text(json.dumps(after.to_json()))
+    assert A.Aim.load(path) == after
     # a file of the first format (along x only) still loads, with no sideways shift
     old = {"format": "locust-mjx-aim/1", "fitted": {},
            "types": {"up": {"distance_m": [0.5], "offset_m": [0.01]}}}

@@ -9,8 +9,10 @@ linearly; beyond the ends it is held constant. The shifts are fitted with the de
 
 A fitted ``yaw_gain`` adds a sideways shift that depends on the start: ``yaw_gain x start yaw x
 distance``, the start yaw read from the episode's first observation (what a robot's IMU gives
-before the jump). A policy that corrects only part of a turned start's heading lands to that
-side in proportion to yaw x distance; showing it a target moved the other way takes that out.
+before the jump), or with ``yaw_after_hold`` from the first observation the policy acts on,
+after the start's hold (which turns the start too: docs/eval.md). A policy that corrects only
+part of a turned start's heading lands to that side in proportion to yaw x distance; showing it
+a target moved the other way takes that out.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ import numpy as np
 from locust_mjx.env import features as F
 from locust_mjx.env.tasks import FixedTask
 
-FORMAT = "locust-mjx-aim/3"
-# /1: along x only, before the sideways shift existed; /2: before the start yaw's shift
-FORMATS = ("locust-mjx-aim/1", "locust-mjx-aim/2", FORMAT)
+FORMAT = "locust-mjx-aim/4"
+# /1: along x only, before the sideways shift existed; /2: before the start yaw's shift; /3:
+# the start yaw read at the reset only
+FORMATS = ("locust-mjx-aim/1", "locust-mjx-aim/2", "locust-mjx-aim/3", FORMAT)
 AIM_NAME = "aim.json"
 # the x and y components of the observation's "target - torso" slot, and that slot's scale
 TARGET_X = F.slot_start("target")
@@ -70,6 +73,9 @@ class Aim:
     yaw_gain: float = 0.0
     """a further sideways shift of ``yaw_gain x start yaw (rad) x task distance (m)``, every
     type alike (0: none)"""
+    yaw_after_hold: bool = False
+    """the start yaw of ``yaw_gain`` read where the policy first acts, after the start's hold,
+    instead of at the reset (files before format /4: at the reset)"""
 
     def __post_init__(self):
         if set(self.distances) != set(self.offsets) or not self.distances:
@@ -126,6 +132,7 @@ class Aim:
                     **across}
 
         return {"format": FORMAT, "fitted": self.fitted, "yaw_gain": self.yaw_gain,
+                "yaw_after_hold": self.yaw_after_hold,
                 "types": {k: entry(k) for k in self.distances}}
 
     @classmethod
@@ -143,7 +150,9 @@ class Aim:
                        data.get("fitted", {}),
                        {k: tuple(map(float, v["across_m"])) for k, v in types.items()
                         if "across_m" in v and data["format"] != FORMATS[0]},
-                       float(data.get("yaw_gain", 0.0)) if data["format"] == FORMAT else 0.0)
+                       float(data.get("yaw_gain", 0.0)) if data["format"] in FORMATS[2:] else 0.0,
+                       bool(data.get("yaw_after_hold", False)) if data["format"] == FORMAT
+                       else False)
         except KeyError as err:
             raise AimError(f"{path} is not a usable aim file: it has no {err} entry") from err
         except (ValueError, TypeError, AttributeError) as err:  # AimError is a ValueError

@@ -145,11 +145,12 @@ def cpu_miss(policy, tasks: Sequence[FixedTask], seeds: int,
 
 
 def cpu_yaw_slope(policy, aim: Aim, tasks: Sequence[FixedTask], seeds: int,
-                  first_seed: int) -> Callable[[np.ndarray], np.ndarray]:
+                  first_seed: int, after_hold: bool = False) -> Callable[[np.ndarray], np.ndarray]:
     """``measure`` for :func:`fixed_point` of a yaw gain (a 1-element array): with ``aim``'s
     shifts and that gain, ``seeds`` new CPU episodes per task from ``first_seed`` on, and the
     share of a turned start's heading still uncorrected in their sideways misses
-    (:func:`~locust_mjx.evaluate.spread.spread`'s ``yaw_gain``)."""
+    (:func:`~locust_mjx.evaluate.spread.spread`'s ``yaw_gain``); ``after_hold``: the start yaw
+    where the policy first acts, for both."""
     from locust_mjx.env.cpu_env import CpuLocustEnv
     from locust_mjx.evaluate import evaluation, spread
 
@@ -162,11 +163,12 @@ def cpu_yaw_slope(policy, aim: Aim, tasks: Sequence[FixedTask], seeds: int,
         for task in tasks:
             dx, dy = aim.shift(task)
             for seed in range(start, start + seeds):
-                ep = evaluation.run_episode(twin, policy, task, seed, dx, dy, float(gain[0]))
+                ep = evaluation.run_episode(twin, policy, task, seed, dx, dy, float(gain[0]),
+                                            yaw_after_hold=after_hold)
                 if not np.isfinite(ep.metrics.landing_y):
                     raise AimError(f"aim: the CPU episode of {task} with seed {seed} diverged")
                 episodes.append(ep.to_dict())
-        yaws = spread.start_yaws(range(start, start + seeds), cfg)
+        yaws = spread.start_yaws(range(start, start + seeds), cfg, after_hold=after_hold)
         return np.array([spread.spread(episodes, yaws).yaw_gain])
 
     return measure
@@ -177,14 +179,16 @@ SIMULATORS = ("mjx", "cpu")
 
 def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, rounds: int,
         seed: int = 0, simulator: str = "mjx", across_gain: float | None = None,
-        pick: str = "last", yaw_rounds: int = 0, yaw_share: float | None = None) -> Aim:
+        pick: str = "last", yaw_rounds: int = 0, yaw_share: float | None = None,
+        yaw_after_hold: bool = False) -> Aim:
     """Fit the shifts of ``policy`` on every (kind, distance), default obstacle, in MJX (``seed``
     keys its noise) or in the CPU twin (``seed`` is the first episode seed); with
     ``across_gain``, the sideways shifts too, each round dividing the sideways miss by it;
     ``pick`` as in :func:`fixed_point`. ``yaw_rounds`` (CPU, with ``across_gain``) then fits
     the start yaw's gain with those shifts, on the next seeds, by rounds of
     :func:`cpu_yaw_slope` divided by ``yaw_share`` (default: ``across_gain``), the share of a
-    yaw-dependent sideways shift that the landing is taken to follow."""
+    yaw-dependent sideways shift that the landing is taken to follow; ``yaw_after_hold``: the
+    start yaw read where the policy first acts, after the hold."""
     if seeds < 2 or rounds < 1 or yaw_rounds < 0:
         raise ValueError(f"aim: seeds = {seeds} must be >= 2, rounds = {rounds} >= 1 and "
                          f"yaw_rounds = {yaw_rounds} >= 0")
@@ -199,6 +203,9 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
     if yaw_rounds and (simulator != "cpu" or across_gain is None):
         raise ValueError("aim: --yaw-rounds fits in the CPU twin, beside the sideways shifts: "
                          "give --simulator cpu and --across-gain")
+    if yaw_after_hold and not yaw_rounds:
+        raise ValueError("aim: --yaw-after-hold says where --yaw-rounds read the start's yaw: "
+                         "give --yaw-rounds too")
     ds = sorted(set(distances))
     tasks = [FixedTask(k, d, obstacle_x=GRID_OBSTACLE_X[k]) for k in kinds for d in ds]
     if simulator == "mjx":
@@ -237,13 +244,14 @@ def fit(policy, kinds: Sequence[str], distances: Sequence[float], seeds: int, ro
               per_kind(side) if side is not None else {})
     if not yaw_rounds:
         return aim
-    measure = cpu_yaw_slope(policy, aim, tasks, seeds, seed + seeds * rounds)
+    measure = cpu_yaw_slope(policy, aim, tasks, seeds, seed + seeds * rounds, yaw_after_hold)
     gain, slopes, picked = fixed_point(measure, np.zeros(1), yaw_rounds, gain=yaw_share,
                                        pick=pick)
     fitted = {**fitted, "yaw_rounds": yaw_rounds, "yaw_share": yaw_share,
               "yaw_slope_per_round": [float(k[0]) for k in slopes],
               "yaw_gain_round": int(picked[0]) + 1}
-    return dataclasses.replace(aim, fitted=fitted, yaw_gain=float(gain[0]))
+    return dataclasses.replace(aim, fitted=fitted, yaw_gain=float(gain[0]),
+                               yaw_after_hold=yaw_after_hold)
 
 
 def print_fit(aim: Aim) -> None:
@@ -301,6 +309,9 @@ def main(argv: list[str] | None = None) -> int:
     top.add_argument("--yaw-share", type=float, default=None,
                      help="the share of a yaw-dependent sideways shift that the landing is "
                           "taken to follow (0 < S <= 1; default: --across-gain)")
+    top.add_argument("--yaw-after-hold", action="store_true",
+                     help="read the start's yaw where the policy first acts, after its hold "
+                          "(which turns the start too), instead of at the reset")
     top.add_argument("--pick", choices=("last", "best"), default="last",
                      help="last: the shifts after the last round's update (not measured); best: "
                           "per task, the measured round's shift that missed least")
@@ -320,7 +331,8 @@ def main(argv: list[str] | None = None) -> int:
         seed = args.seed if args.seed is not None else (0 if args.simulator == "mjx" else 1000)
         aim = fit(policy, args.types, args.distances, args.seeds, args.rounds, seed,
                   args.simulator, across_gain=args.across_gain, pick=args.pick,
-                  yaw_rounds=args.yaw_rounds, yaw_share=args.yaw_share)
+                  yaw_rounds=args.yaw_rounds, yaw_share=args.yaw_share,
+                  yaw_after_hold=args.yaw_after_hold)
     except (PolicyError, ValueError) as err:
         print(err if str(err).startswith("aim:") else f"aim: {err}", file=sys.stderr)
         return 2

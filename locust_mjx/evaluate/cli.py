@@ -145,7 +145,8 @@ def run(cfg: EvalConfig) -> int:
         if aim is not None:
             axes = "along x and across" if aim.across else "along x"
             if aim.yaw_gain:
-                axes += f", and across by {aim.yaw_gain:+.3f} x start yaw x distance"
+                axes += (f", and across by {aim.yaw_gain:+.3f} x start yaw x distance (the yaw "
+                         + ("after the hold)" if aim.yaw_after_hold else "at the reset)"))
             print(f"aim correction: {aim_path} (fitted in {aim.fitted.get('simulator', '?')}, "
                   f"{axes})")
             warn_seed_overlap(aim, cfg.seed_range)

@@ -100,22 +100,25 @@ def measure(traj: dict, info: dict, task: FixedTask) -> JumpMetrics:
 
 
 def run_episode(twin: CpuLocustEnv, policy, task: FixedTask, seed: int,
-                aim_dx: float = 0.0, aim_dy: float = 0.0, yaw_gain: float = 0.0) -> Episode:
+                aim_dx: float = 0.0, aim_dy: float = 0.0, yaw_gain: float = 0.0,
+                yaw_after_hold: bool = False) -> Episode:
     """One deterministic episode; ``aim_dx`` and ``aim_dy`` (m) move the target the policy is
     shown along x and across (an aim correction, :mod:`locust_mjx.evaluate.aim`), and
     ``yaw_gain`` across by ``yaw_gain x start yaw x distance`` more, the start yaw read from the
-    episode's first observation; the landing is measured from the real target."""
-    shift = []  # (dx, dy), set at the first observation
+    episode's first observation, or with ``yaw_after_hold`` from the first one the policy acts
+    on (the hold's actions are not the policy's, so what it is shown before does not matter);
+    the landing is measured from the real target."""
+    shift = []  # (dx, dy), set at the observation the start yaw is read from
 
     def act(obs):
-        if not shift:
+        if not shift and not (yaw_gain and yaw_after_hold and twin.info["hold_left"] > 0):
             yaw = start_yaw(obs) if yaw_gain else 0.0
             shift.append((aim_dx, aim_dy + yaw_gain * yaw * task.distance))
-        dx, dy = shift[0]
+        dx, dy = shift[0] if shift else (aim_dx, aim_dy)
         return policy(shift_target(obs, dx, dy) if (dx or dy) else obs)
 
     traj, info = record_episode(twin, act, task, seed, policy.net.obs_size)
-    aim_dx, aim_dy = shift[0]
+    aim_dx, aim_dy = shift[0] if shift else (aim_dx, aim_dy)
     metrics = measure(traj, info, task)
     lay = scene.Layout(box_pos=info["box_pos"], box_half=info["box_half"],
                        target_pos=info["target_pos"], start_z=info["start_pos"][2])
@@ -169,8 +172,8 @@ def run_grid(policy, tasks: list[FixedTask], seeds: int, env_cfg: EnvConfig | No
     # every shift first, so that a type the aim lacks stops the grid before its first episode
     shifts = [aim.shift(task) if aim else (0.0, 0.0) for task in tasks]
     twin = CpuLocustEnv(env_cfg or env_config_of(policy))
-    yaw_gain = aim.yaw_gain if aim else 0.0
-    return [run_episode(twin, policy, task, seed, dx, dy, yaw_gain)
+    yaw_gain, after_hold = (aim.yaw_gain, aim.yaw_after_hold) if aim else (0.0, False)
+    return [run_episode(twin, policy, task, seed, dx, dy, yaw_gain, after_hold)
             for task, (dx, dy) in zip(tasks, shifts, strict=True)
             for seed in range(first_seed, first_seed + seeds)]
 
