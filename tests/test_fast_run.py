@@ -16,6 +16,7 @@ from test_shipped_policy import ERROR_TOLERANCE_CM, episode_key, run_eval
 
 from locust_mjx.constants import REPORT_SEEDS
 from locust_mjx.env.config import PhysicsRanges
+from locust_mjx.env.tasks import FixedTask
 from locust_mjx.evaluate import analysis, spread
 from locust_mjx.evaluate.metrics import at_target
 from locust_mjx.run import config as run_config
@@ -408,3 +409,31 @@ def test_the_h100_preset_and_traction_runs_readmes_show_their_reports(run):
         for p in curve["points"]:
             assert (f"| {p['wall_s']:.0f} s | {p['env_steps'] / 1e6:.1f} M | "
                     f"{p['rows_at_target']} / 12 | {p['mean_error_cm']:.2f} cm |") in readme
+
+
+def yaw_after_hold_table() -> str:
+    """docs/eval.md's table of the aims with the start yaw read after the hold, beside each
+    run's per-task aim, on both blocks of reporting starts, from the reports."""
+    lines = ["| policy | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
+             "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
+    for run, label in (("gpu_fast_c51_h100", "seed 0, H100 (`gpu_fast_c51_h100`)"),
+                       ("gpu_fast_c51_s1_h200", "seed 1, H200 (`gpu_fast_c51_s1_h200`, shipped)")):
+        for aim, name in (("`aim_cpu_xy.json`", "aim_cpu_xy"),
+                          ("`aim_cpu_yawhold.json`: + the yaw after the hold", "aim_cpu_yawhold")):
+            a, b = (json.loads((ROOT / "results" / run / "eval" / f"report_{name}{n}.json")
+                               .read_text()) for n in ("", "_10030"))
+            lines.append(f"| {label} | {aim} | {two_block_cells(a, b)} |")
+    return "\n".join(lines)
+
+
+def test_the_yaw_after_hold_aims_are_what_docs_report():
+    from locust_mjx.evaluate.aim import Aim
+
+    for run in ("gpu_fast_c51_h100", "gpu_fast_c51_s1_h200"):
+        aim = Aim.load(ROOT / "results" / run / "aim_cpu_yawhold.json")
+        assert aim.yaw_after_hold and aim.yaw_gain < 0
+        assert aim.cpu_seeds() == range(1000, 1096)  # 6 rounds of 16, none a reporting seed
+        # its per-task shifts are the per-task aim's: the same rounds on the same seeds
+        assert aim.shift(FixedTask("up", 0.7)) == Aim.load(
+            ROOT / "results" / run / "aim_cpu_xy.json").shift(FixedTask("up", 0.7))
+    assert yaw_after_hold_table() in (ROOT / "docs" / "eval.md").read_text()
