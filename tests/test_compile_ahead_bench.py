@@ -47,3 +47,15 @@ def test_bad_arguments_get_one_line(tmp_path, argv, message):
                           cwd=tmp_path, capture_output=True, text=True)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
     assert (tmp_path / "EXISTS").read_text() == "mine"
+
+
+def test_the_performance_docs_table_is_the_benchmarks_json():
+    data = json.loads((ROOT / "docs" / "bench" / "cpu_compile_ahead.json").read_text())
+    off, on = data["mean"]["off"], data["mean"]["on"]
+    docs = (ROOT / "docs" / "performance.md").read_text()
+    for label, key in (("first epoch ends", "first_epoch_s"), ("last epoch ends", "last_epoch_s")):
+        assert (f"| {label} | {off[key]:.1f} s | {on[key]:.1f} s | "
+                f"{off[key] / on[key]:.2f} |") in docs
+    assert (f"| the first evaluation holds training up | {off['first_evaluation_hold_s']:.1f} s "
+            f"| {on['first_evaluation_hold_s']:.1f} s | |") in docs
+    assert data["args"]["preset"] == "smoke" and [r["mode"] for r in data["runs"]] == ["off", "on"]
