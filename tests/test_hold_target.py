@@ -74,3 +74,40 @@ def test_the_mjx_env_holds_the_same_angles():
     want = np.clip(scripted.HOLD_KP * (qpos[env.frame.act_qadr] - qpos[env.frame.act_qadr])
                    - scripted.HOLD_KD * qvel[env.frame.act_dadr], -1, 1)
     np.testing.assert_allclose(np.asarray(env.stored_action(state, action)), want, atol=1e-6)
+
+
+def scripted_jump_spread(target: str, seeds) -> tuple[float, float, float]:
+    """The scripted push (``scripted.jump_action``, forelimbs idle) from each seed's start after
+    the 20-step hold toward ``target``: the along-x travel's mean and sd (cm) over 1.0 s, and
+    the yaw's sd (deg) at its end."""
+    from locust_mjx import constants as C  # noqa: PLC0415
+
+    twin = CpuLocustEnv(EnvConfig(hold_steps=HOLD, hold_target=target))
+    m = twin.model
+    max_torque = float(m.actuator_gear[C.HIND_ACTUATOR_ID, 0])
+    max_power = scripted.POWER_PER_GRAM * scripted.total_mass(m) * 1e3
+    femur = twin.frame.act_dadr[-1]
+    xs, yaws = [], []
+    for seed in seeds:
+        twin.reset(jax.random.PRNGKey(seed), TASK.to_task())
+        for _ in range(HOLD):
+            twin.step(np.zeros(m.nu))
+        x0, t0 = twin.data.qpos[0], twin.data.time
+        for _ in range(100):
+            action = scripted.jump_action(twin.data.time - t0, twin.data.qvel[femur], max_torque,
+                                          max_power)
+            if any(twin.step(action)[2:4]):
+                break
+        xs.append(100 * (twin.data.qpos[0] - x0))
+        yaws.append(np.degrees(F.roll_pitch_yaw(twin.data.qpos[3:7].copy(), np)[2]))
+    return float(np.mean(xs)), float(np.std(xs)), float(np.std(yaws))
+
+
+@pytest.mark.timeout(300)
+def test_a_push_from_the_held_start_is_less_repeatable_as_docs_say():
+    from pathlib import Path  # noqa: PLC0415
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "env.md").read_text()
+    for target in ("home", "start"):
+        x, x_sd, yaw_sd = scripted_jump_spread(target, range(2000, 2030))
+        assert f"`{target}`: {x:.1f} ± {x_sd:.1f} cm, the yaw's sd {yaw_sd:.1f}°" in docs

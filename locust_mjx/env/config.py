@@ -198,7 +198,7 @@ class EnvConfig:
     CPU MuJoCo, over seeds 10000-10059, the 20-step hold turns it by 1.07 degrees (sd; up to
     3.6) toward home and by 0.31 (up to 0.84) holding the start's angles, and the starts left
     turned 3 degrees or more are the ones that miss most (docs/eval.md, "Where the landings
-    scatter")"""
+    scatter"); but a push from the noisy crouch it leaves is far less repeatable (docs/env.md)"""
     target_frame: str = "world"
     """frame of the observation's target and obstacle vectors: 'world' (every policy trained
     before this field), or 'heading', turned about z into the torso's heading, so that a start
