@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from locust_mjx.evaluate import evaluation
 from locust_mjx.evaluate import mjx as mjx_eval
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,7 +21,7 @@ _spec.loader.exec_module(sg)
 def test_the_cpu_count_is_eval_pys():
     for name in ("report.json", "report_10030.json"):
         report = json.loads((ROOT / "results" / "gpu_fast_long_h200" / "eval" / name).read_text())
-        missed = sum(map(sg.cpu_missed, report["episodes"]))
+        missed = sum(map(evaluation.episode_missed, report["episodes"]))
         assert missed == report["landings_over"]["missed"] and 0 < missed < len(report["episodes"])
 
 
@@ -51,7 +52,7 @@ def test_a_runs_table_has_eval_pys_cpu_side_and_the_readme_quotes_its_totals(nam
         eps = by[cells[0].lstrip("| ")]
         over = np.mean([100 * (e["landing_x"] - e["target_x"]) for e in eps])
         assert cells[2].startswith(f"{over:+.2f} ")
-        assert cells[8] == str(sum(map(sg.cpu_missed, eps)))
+        assert cells[8] == str(sum(map(evaluation.episode_missed, eps)))
     mjx = sum(int(cells[7]) for cells in rows)
     cpu = sum(int(cells[8]) for cells in rows)
     assert f"MJX {sg.rate(mjx, 360)}; CPU MuJoCo {sg.rate(cpu, 360)}" in text

@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from locust_mjx.env.tasks import FixedTask  # noqa: E402
 from locust_mjx.evaluate import mjx as mjx_eval  # noqa: E402
 from locust_mjx.evaluate.aim_fit import mjx_episodes  # noqa: E402
-from locust_mjx.evaluate.evaluation import misses_bound, wilson_interval  # noqa: E402
+from locust_mjx.evaluate.evaluation import episode_missed, wilson_interval  # noqa: E402
 from locust_mjx.learn.policy import Policy  # noqa: E402
 
 
@@ -43,11 +43,6 @@ def mjx_landings(policy: Policy, tasks: list[FixedTask], seeds: int, key) -> np.
     landed = [np.where(bad, np.nan, np.asarray(out[k])) for k in ("overshoot", "distance")]
     missed = mjx_eval.landings_over_mask(out).astype(np.float64)
     return np.stack([*landed, bad.astype(np.float64), missed], axis=1)
-
-
-def cpu_missed(episode: dict) -> bool:
-    """eval.py's per-landing bound on one episode of its JSON."""
-    return misses_bound(episode["flipped"], episode["diverged"], episode["error_cm"])
 
 
 def rate(k: int, n: int) -> str:
@@ -82,10 +77,10 @@ def main() -> None:
               f"| {cpu.mean():+.2f} +- {se_cpu:.2f} cm | {gap:+.2f} cm "
               f"| {abs(gap) / np.hypot(se_mjx, se_cpu):.1f} "
               f"| {mjx[:, 1].mean():.2f} cm | {cpu_err:.2f} cm | {int(rows[:, 3].sum())} "
-              f"| {sum(map(cpu_missed, by_task[task]))} | {int(rows[:, 2].sum())} |")
+              f"| {sum(map(episode_missed, by_task[task]))} | {int(rows[:, 2].sum())} |")
     cpu_all = [e for eps in by_task.values() for e in eps]
     print(f"\nlandings over 3 cm: MJX {rate(int(out[:, 3].sum()), len(out))}; "
-          f"CPU MuJoCo {rate(sum(map(cpu_missed, cpu_all)), len(cpu_all))}")
+          f"CPU MuJoCo {rate(sum(map(episode_missed, cpu_all)), len(cpu_all))}")
 
 
 if __name__ == "__main__":

@@ -234,6 +234,11 @@ def misses_bound(flipped, diverged, error_cm: float) -> bool:
     return bool(flipped or diverged or not error_cm < 100 * TARGET_MAX_ERROR)
 
 
+def episode_missed(episode: dict) -> bool:
+    """:func:`misses_bound` of one episode of eval.py's ``--json`` (its ``episodes`` entries)."""
+    return misses_bound(episode["flipped"], episode["diverged"], episode["error_cm"])
+
+
 def landings_over(episodes: list[Episode], level: float = 0.95) -> dict:
     """The landings that break the accuracy target's per-landing bound (3 cm, or a flip or a
     divergence, which are no landing): their count among ``episodes``, the rate and its Wilson

@@ -180,7 +180,7 @@ class YawBin:
     """distinct seeds"""
     landings: int
     missed: int
-    """landings over 3 cm, flips and divergences (``evaluation.misses_bound``)"""
+    """landings over 3 cm, flips and divergences (``evaluation.episode_missed``)"""
     rate_low: float
     rate_high: float
     """the Wilson 95% interval of missed / landings"""
@@ -190,8 +190,7 @@ def misses_by_yaw(episodes: list[dict], yaws: dict[int, float],
                   edges: tuple[float, ...] = YAW_EDGES_DEG) -> list[YawBin]:
     """``episodes`` (of any reports, pooled) binned by their start's |yaw| in degrees."""
     deg = np.array([abs(np.degrees(yaws[e["seed"]])) for e in episodes])
-    missed = np.array([evaluation.misses_bound(e["flipped"], e["diverged"], e["error_cm"])
-                       for e in episodes])
+    missed = np.array([evaluation.episode_missed(e) for e in episodes])
     bins = []
     for low, high in zip(edges, (*edges[1:], np.inf), strict=True):
         inside = (deg >= low) & (deg < high)
@@ -211,7 +210,7 @@ def yaw_rank_correlation(episodes: list[dict], yaws: dict[int, float]) -> tuple[
     seeds = sorted({e["seed"] for e in episodes})
     misses = dict.fromkeys(seeds, 0)
     for e in episodes:
-        misses[e["seed"]] += evaluation.misses_bound(e["flipped"], e["diverged"], e["error_cm"])
+        misses[e["seed"]] += evaluation.episode_missed(e)
     rho, p = stats.spearmanr([abs(yaws[s]) for s in seeds], [misses[s] for s in seeds])
     return float(rho), float(p), len(seeds)
 
