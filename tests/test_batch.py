@@ -44,6 +44,19 @@ def test_flat_contact_buffer_gives_each_env_its_own_touches(frame):
                                       0, n, frame)).sum() == 0
 
 
+def test_warp_contact_buffer_holds_every_pair_that_may_collide():
+    """Warp's broadphase puts its candidate pairs in the contact buffer and drops what does
+    not fit: a world's share must hold every geom pair that contype and conaffinity let
+    collide (none of the scene's are excluded or given explicitly)."""
+    m = scene.load_model()
+    assert m.npair == 0 and m.nexclude == 0
+    pairs = sum(bool((m.geom_contype[i] & m.geom_conaffinity[j])
+                     or (m.geom_contype[j] & m.geom_conaffinity[i]))
+                for i in range(m.ngeom) for j in range(i + 1, m.ngeom)
+                if m.geom_bodyid[i] != m.geom_bodyid[j])
+    assert 50 < pairs <= B.WARP_CONTACTS_PER_WORLD
+
+
 def test_select_takes_new_envs_where_asked():
     env = LocustEnv()
     reset = jax.jit(env.batch_reset)
@@ -121,6 +134,34 @@ def test_warp_env_steps_as_the_jax_env(warp, capfd):
     assert np.abs(jq - wq).max() < 5e-3
     np.testing.assert_array_equal(js, ws)  # the same stages, from each env's own contacts
     assert np.all(np.isfinite(wo))
+
+
+def test_warp_env_steps_each_envs_own_physics_as_the_jax_env(warp):
+    """The training presets' randomised physics under Warp, with one step of latency: each env's
+    draw becomes per-world model fields. The same keys give both back ends the same draws, and
+    the same open-loop actions the same motion to 0.005 in every qpos entry (m or rad) and 1 mm
+    in the torso's position (the env with 17% less armature parts most, during the hold), which
+    is not the nominal model's."""
+    import dataclasses  # noqa: PLC0415
+
+    from locust_mjx.run.config import PRESETS  # noqa: PLC0415
+
+    physics = dataclasses.replace(PRESETS["fast"][1].env.physics, latency_steps=(1, 1))
+    jq, _, js = open_loop(LocustEnv(EnvConfig(hold_steps=20, physics=physics)), 30)
+    wq, wo, ws = open_loop(LocustEnv(EnvConfig(hold_steps=20, physics=physics, impl="warp")), 30)
+    nq, _, _ = open_loop(LocustEnv(EnvConfig(hold_steps=20, impl="warp")), 30)
+    keys = jax.random.split(jax.random.PRNGKey(0), len(TASKS))
+    draws = [jax.jit(LocustEnv(EnvConfig(physics=physics, impl=impl)).batch_reset)(
+        keys, batch_tasks()).info["physics"] for impl in ("jax", "warp")]
+    for name in draws[0]:
+        np.testing.assert_array_equal(draws[0][name], draws[1][name])
+        want = len(TASKS) if name != "latency" else 1  # every env one step late
+        assert len(np.unique(np.asarray(draws[0][name]))) == want, name
+    assert np.abs(jq - wq).max() < 5e-3
+    assert np.abs(jq[..., :3] - wq[..., :3]).max() < 1e-3
+    np.testing.assert_array_equal(js, ws)
+    assert np.all(np.isfinite(wo))
+    assert np.abs(nq - wq).max() > 10 * np.abs(jq - wq).max()
 
 
 def test_warp_keeps_its_overflow_warnings_but_the_solver_caps(warp):

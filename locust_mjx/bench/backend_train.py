@@ -20,7 +20,7 @@ from locust_mjx.run.config import TrainConfig
 
 
 def impl_row(train: TrainConfig, impl: str, env_steps: int, repeats: int, sac_repeats: int) -> dict:
-    # the model as compiled (sac_rates.resolve): Warp's batch takes no per-env physics
+    # the model as compiled (sac_rates.resolve), on both back ends alike
     train = dataclasses.replace(train, env=dataclasses.replace(train.env, impl=impl))
     env = mjx_row(LocustEnv(train.env), train.loop.num_envs, env_steps, repeats)
     sac = sac_section(train, sac_repeats)

@@ -32,8 +32,8 @@ def resolve(cfg: SacBench) -> TrainConfig:
                                              if getattr(cfg, k) is not None})
     sac = base.sac if cfg.batch_size is None else dataclasses.replace(base.sac, batch_size=cfg.batch_size)
     hidden = {} if cfg.hidden is None else {"actor_hidden": cfg.hidden, "critic_hidden": cfg.hidden}
-    # the model as compiled: like for like with the benchmark's earlier rows and across back
-    # ends (Warp takes no per-env physics), whatever the preset randomises in training
+    # the model as compiled, whatever the preset randomises in training: like for like with
+    # the benchmark's earlier rows, which were all measured so
     env = dataclasses.replace(base.env, physics=PhysicsRanges())
     return dataclasses.replace(base, env=env, loop=loop, sac=sac, **hidden)
 

@@ -21,9 +21,12 @@ from locust_mjx.constants import MJX_IMPLS as IMPLS
 from locust_mjx.env import features as F
 
 # Warp allocates contacts and constraint rows up front: contacts for all worlds together (one
-# buffer the batch shares), rows per world. The scripted jump peaks at 8 contacts and 45 rows
-# (CPU MuJoCo); these leave room for noisy starts and a policy's landings.
-WARP_CONTACTS_PER_WORLD = 24
+# buffer the batch shares), rows per world. The buffer also takes the broadphase's candidate
+# pairs, and Warp drops what does not fit: 24 a world overflowed during the hold once the legs'
+# capsules collided, and 48 in a smoke run's flailing. The scene's geoms make 60 pairs that may
+# collide (tests/test_batch.py counts them), so 64 hold every candidate; a pair's narrowphase
+# can add more than one contact, which the scripted jump and the smoke runs never filled.
+WARP_CONTACTS_PER_WORLD = 64
 
 
 def require_impl(impl: str) -> None:

@@ -234,10 +234,6 @@ class EnvConfig:
                              f"{TARGET_FRAMES}")
         if self.impl not in ENV_IMPLS:
             raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {ENV_IMPLS}")
-        if self.impl == "warp" and not self.physics.is_nominal():
-            raise ValueError("EnvConfig.physics: randomised physics runs on impl='jax' only "
-                             "(Warp's batched model does not take per-env masses and gears "
-                             "here yet); pass --env.impl jax, or fixed nominal physics")
         if self.weights.traction != 0 and self.impl != "jax":
             raise ValueError(f"RewardWeights.traction reads the feet's contact forces at every "
                              f"physics substep, which impl={self.impl!r} does not yet: pass "

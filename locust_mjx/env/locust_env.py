@@ -126,12 +126,16 @@ class LocustEnv(Env):
         """One control step of every env of a batch."""
         if self.cfg.impl == "jax":
             return jax.vmap(self.step)(state, action)
-        action = jax.vmap(self._applied_action)(state, action)
+        applied = jax.vmap(self._applied_action)(state, action)
+        state = state.replace(info=episode.remember_action(state.info, action, jnp))
+        action = applied
         top_ok = episode.platform_top_allowed(state.info["task"].kind)
+        # each env's obstacle and physics: the model fields they change become batched under
+        # the vmap, which MJX's Warp calls take as per-world model fields
+        per_env = {k: state.info[k] for k in ("box_half", "physics") if k in state.info}
 
         def substep(data, _):
-            data = B.vmap_over(lambda d, half: mjx.step(self._model_for({"box_half": half}), d),
-                               data, state.info["box_half"])
+            data = B.vmap_over(lambda d, info: mjx.step(self._model_for(info), d), data, per_env)
             return data, (jax.vmap(self._power)(data.qvel, data.actuator_force),
                           B.warp_hits(data, top_ok, self.frame))
 
