@@ -214,7 +214,8 @@ def test_hold_steps_overrides_the_policys_own_hold(tmp_path, capsys):
     for name in ("gpu_all_150m/policy", "gpu_hold20_300m/policy-best"):
         out = tmp_path / name.replace("/", "_")
         assert run(EvalConfig(ROOT / "results" / name, **grid, csv=out, json=out / "e.json")) == 0
-        assert json.loads((out / "e.json").read_text())["hold_steps"] == 40
+        saved = json.loads((out / "e.json").read_text())
+        assert (saved["hold_steps"], saved["hold_target"]) == (40, "home")
         rows.append(np.loadtxt(out / "down_d0.40_h0.06_s0.csv", delimiter=",", skiprows=1))
     np.testing.assert_array_equal(rows[0][:40], rows[1][:40])
     assert not np.array_equal(rows[0][40:45], rows[1][40:45])

@@ -174,3 +174,10 @@ def test_docs_show_the_misses_by_the_yaw_after_the_hold():
     assert spread.yaw_markdown(spread.misses_by_yaw(pooled, yaws)) in docs
     rho, p, n = spread.yaw_rank_correlation(pooled, yaws)
     assert f"over {n} starts: {rho:.2f} (p = {p:.1g})" in docs
+
+
+def test_report_env_reads_the_hold_target():
+    """A report names the hold it replayed; one written before reports did held toward home."""
+    base = {"hold_steps": 20, "noise": {}, "physics": {}}
+    assert spread.report_env(base).hold_target == "home"
+    assert spread.report_env({**base, "hold_target": "start"}).hold_target == "start"

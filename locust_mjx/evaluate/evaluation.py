@@ -265,7 +265,7 @@ def report(policy_path, env_cfg: EnvConfig, episodes: list[Episode], aim: Aim | 
     """eval.py's ``--json`` report: the replay's settings, the summary, the landings over 3 cm
     and every episode."""
     return {"policy": str(policy_path), "hold_steps": env_cfg.hold_steps,
-            "physics": dataclasses.asdict(env_cfg.physics),
+            "hold_target": env_cfg.hold_target, "physics": dataclasses.asdict(env_cfg.physics),
             "noise": dataclasses.asdict(env_cfg.noise),
             "summary": summarize(episodes), "landings_over": landings_over(episodes),
             "aim": aim.to_json() if aim is not None else None,

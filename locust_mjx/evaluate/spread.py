@@ -73,11 +73,13 @@ def start_yaws(seeds, cfg=None, after_hold: bool = False) -> dict[int, float]:
 
 
 def report_env(report: dict):
-    """The EnvConfig an eval.py report replayed in: its hold, start noise and physics."""
+    """The EnvConfig an eval.py report replayed in: its hold (reports written before they
+    recorded the hold's target held toward home), start noise and physics."""
     from locust_mjx.core.serialize import from_json
     from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
 
-    return EnvConfig(hold_steps=report["hold_steps"], noise=from_json(InitNoise, report["noise"]),
+    return EnvConfig(hold_steps=report["hold_steps"], hold_target=report.get("hold_target", "home"),
+                     noise=from_json(InitNoise, report["noise"]),
                      physics=from_json(PhysicsRanges, report["physics"]))
 
 
