@@ -32,7 +32,8 @@ def as_made(cfg: run_config.TrainConfig) -> run_config.TrainConfig:
     return dataclasses.replace(cfg, checkpoint_every=10)
 
 
-FAST, SCALAR = as_made(run_config.PRESETS["fast"][1]), as_made(run_config.FAST_SCALAR)
+NOW = run_config.PRESETS["fast"][1]  # the runs since seed 3 used the preset as it is
+FAST, SCALAR = as_made(NOW), as_made(run_config.FAST_SCALAR)
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 
 
@@ -97,15 +98,16 @@ def test_readme_shows_the_report_table_and_the_curve(run):
     assert analysis.accuracy_table_markdown(aimed["summary"]) in readme
 
 
-PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1), "gpu_fast_c51_h100": ("H100", 0),
-               "gpu_fast_c51_s1_h100": ("H100", 1), "gpu_fast_c51_s2_h100": ("H100", 2)}
+PRESET_RUNS = {"gpu_fast_c51_s1_h200": ("H200", 1, FAST), "gpu_fast_c51_h100": ("H100", 0, FAST),
+               "gpu_fast_c51_s1_h100": ("H100", 1, FAST), "gpu_fast_c51_s2_h100": ("H100", 2, FAST),
+               "gpu_fast_c51_s3_h100": ("H100", 3, NOW)}
 
 
 @pytest.mark.parametrize("run", PRESET_RUNS)
 def test_the_categorical_runs_are_the_preset_as_it_is(run):
-    card, seed = PRESET_RUNS[run]
+    card, seed, preset = PRESET_RUNS[run]
     assert dataclasses.replace(saved(ROOT / "results" / run), run_dir=None) == dataclasses.replace(
-        FAST, seed=seed)
+        preset, seed=seed)
     assert card in (ROOT / "results" / run / "card.txt").read_text()
 
 
@@ -168,6 +170,8 @@ ONE_CHANGE = {  # run: (the recipe it changed, that recipe with the one change i
     "gpu_fast_c51_s3_trac10_h100_8min": (
         dataclasses.replace(FAST, seed=3, time_limit_min=8.0),
         traction(FAST, seed=3, time_limit_min=8.0)),
+    "gpu_fast_c51_s3_holdstart_h100": (dataclasses.replace(NOW, seed=3), dataclasses.replace(
+        NOW, seed=3, env=dataclasses.replace(NOW.env, hold_target="start"))),
 }
 
 
@@ -178,6 +182,7 @@ def test_a_one_change_run_is_the_preset_with_that_change(run):
     assert dataclasses.replace(saved(path), run_dir=None) == changed != base
     assert "H100" in (path / "card.txt").read_text()
     rep = report(path)
+    assert rep.get("hold_target", "home") == changed.env.hold_target  # replayed with its hold
     at, mean, over = block_numbers(rep["episodes"], rep["summary"])
     flips = sum(e["flipped"] for e in rep["episodes"])
     assert training_row(run).endswith(f"| {at} / 12 | {mean:.2f} cm | {over} / 360 | {flips} |")

@@ -64,9 +64,9 @@ def test_the_aim_corrections_on_both_blocks_are_what_docs_report():
 
 def critic_table() -> str:
     """docs/results.md's table of the scalar against the categorical critic, seed 0 on an H100,
-    seed 1 on an H200 and an H100, seed 2 on an H100, and the traction term's three seeds on an
-    H100, on both blocks of reporting starts, with and without each run's aim where it has one,
-    from the reports."""
+    seed 1 on an H200 and an H100, seeds 2 and 3 on an H100, the traction term's three seeds
+    and the hold toward the start's angles on an H100, on both blocks of reporting starts, with
+    and without each run's aim where it has one, from the reports."""
     lines = ["| critic | aim | rows, seeds 10000-10029 | rows, 10030-10059 | rows, both "
              "| grid mean, both | landings over 3 cm, both |", "|---" * 7 + "|"]
     none = (("none", "report", "report_10030"),)
@@ -83,7 +83,10 @@ def critic_table() -> str:
             ("gpu_fast_c51_s2_trac10_h100",
              "categorical + `traction` 10, seed 2, H100 (`gpu_fast_c51_s2_trac10_h100`)", aimed),
             ("gpu_fast_c51_s3_trac10_h100_8min", "categorical + `traction` 10, seed 3, H100, "
-             "8.0 minutes (`gpu_fast_c51_s3_trac10_h100_8min`)", aimed)):
+             "8.0 minutes (`gpu_fast_c51_s3_trac10_h100_8min`)", aimed),
+            ("gpu_fast_c51_s3_h100", "categorical, seed 3, H100 (`gpu_fast_c51_s3_h100`)", aimed),
+            ("gpu_fast_c51_s3_holdstart_h100", "categorical + `--env.hold-target start`, seed 3, "
+             "H100 (`gpu_fast_c51_s3_holdstart_h100`)", aimed)):
         for aim, first, second in aims:
             a, b = blocks(ROOT / "results" / run, first, second)
             assert {e["seed"] for e in b["episodes"]} == set(range(10030, 10060))
@@ -118,7 +121,8 @@ def test_the_preset_runs_picked_policy_is_what_pick_ranked_first_and_its_readme_
 
 
 H100_RUNS = ("gpu_fast_c51_s1_h100", "gpu_fast_c51_trac10_h100", "gpu_fast_c51_s2_h100",
-             "gpu_fast_c51_s2_trac10_h100", "gpu_fast_c51_s3_trac10_h100_8min")
+             "gpu_fast_c51_s2_trac10_h100", "gpu_fast_c51_s3_trac10_h100_8min",
+             "gpu_fast_c51_s3_h100", "gpu_fast_c51_s3_holdstart_h100")
 
 
 @pytest.mark.parametrize("run", H100_RUNS)
