@@ -77,6 +77,8 @@ HOME_KEY = "home"
 FLOOR_GEOM = "floor"
 OBSTACLE_BODY = "obstacle"  # mocap: the box to jump over, the platform to jump down from or up on
 OBSTACLE_GEOM = "obstacle_box"
+# the custom numeric MJX's JAX collision reads: how many of the candidate contacts it keeps
+MAX_CONTACTS_NUMERIC = "max_contact_points"
 TARGET_BODY = "target"  # mocap, visual only
 
 # a run directory's files (read by analysis and the notebooks without importing the training code)

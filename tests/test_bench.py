@@ -20,7 +20,8 @@ from locust_mjx.env.scene import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
-        "backend", "backend_train", "randomisation", "--backend-envs", "4", "--backend-steps", "5",
+        "backend", "backend_train", "randomisation", "contacts", "--backend-envs", "4",
+        "--backend-steps", "5", "--contact-caps", "24", "4", "--contact-envs", "8",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -142,6 +143,31 @@ def test_randomisation_is_timed_beside_the_model_as_compiled(bench):
     assert "randomised physics, envs" in stdout
 
 
+def test_contact_caps_are_timed_and_checked(bench):
+    """The default cap against one below the 6 feet the robot stands on: fewer solver rows,
+    and the scripted jump replayed in MJX moves, where the default's is MJX's usual one."""
+    result, stdout = bench
+    kept, starved = result["contacts"]
+    assert (kept["max_contacts"], kept["contacts"], kept["constraint_rows"]) == (24, 24, 119)
+    assert (starved["max_contacts"], starved["contacts"]) == (4, 4)
+    assert starved["constraint_rows"] == kept["constraint_rows"] - 4 * 20
+    assert kept["speed_vs_first"] == 1.0 and positive(starved["speed_vs_first"])
+    assert kept["envs"] == 8 and positive(kept["env_steps_per_s"])
+    assert kept["distance_vs_first_cm"] == 0.0 and abs(kept["distance_change_cm"]) < 1.0
+    moved = max(abs(starved[f"{k}_vs_first_cm"]) for k in ("distance", "height", "apex"))
+    assert moved > 0.1, starved
+    assert "contacts 24" in stdout and "max contacts" in stdout
+
+
+def test_contact_caps_name_a_mistake():
+    from locust_mjx.bench.config import BenchConfig, parse_cap
+
+    assert [parse_cap(c) for c in ("none", "None", "24")] == [None, None, 24]
+    for bad in (["0"], ["x"], []):
+        with pytest.raises(ValueError, match="contact_caps"):
+            BenchConfig(contact_caps=bad)
+
+
 def test_backend_names_an_unknown_impl():
     from locust_mjx.bench.config import BenchConfig
 
@@ -261,7 +287,10 @@ def test_sac_variants_parse_and_name_mistakes():
     assert parse_sac_variant("hidden=128x64,batch_size=2048,precision=highest") == (
         {"hidden": (128, 64), "batch_size": 2048}, "highest")
     assert parse_sac_variant("precision=bf16") == ({}, "bf16")
-    for bad in ("batch=2048", "batch_size=big", "precision=int8", "precision=bfloat16", "hidden"):
+    assert parse_sac_variant("max_contacts=none,batch_size=64") == (
+        {"max_contacts": None, "batch_size": 64}, None)
+    for bad in ("batch=2048", "batch_size=big", "precision=int8", "precision=bfloat16", "hidden",
+                "max_contacts=0"):
         with pytest.raises(ValueError, match="is not one of num_envs"):
             parse_sac_variant(bad)
     # an override reaches the trainer's settings (the bench run above only repeats the preset)

@@ -25,14 +25,20 @@ RUNS = ("gpu_fast_c51_s1_h200", "gpu_fast_c51_h100", "gpu_fast_landing_h100", "g
         "gpu_fast_heading_h100")
 
 
+def uncapped(cfg: run_config.TrainConfig) -> run_config.TrainConfig:
+    """A preset as every run here used it: MJX solving all of its candidate contacts
+    (EnvConfig.max_contacts came after them; their config.json reads as None)."""
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, max_contacts=None))
+
+
 def as_made(cfg: run_config.TrainConfig) -> run_config.TrainConfig:
     """A preset as these runs used it: a checkpoint every 10 epochs, where the preset now
-    writes one only at the end (which changes nothing the run learns)."""
+    writes one only at the end (which changes nothing the run learns), and no contact cap."""
     assert cfg.checkpoint_every == 0
-    return dataclasses.replace(cfg, checkpoint_every=10)
+    return dataclasses.replace(uncapped(cfg), checkpoint_every=10)
 
 
-NOW = run_config.PRESETS["fast"][1]  # the runs since seed 3 used the preset as it is
+NOW = uncapped(run_config.PRESETS["fast"][1])  # the runs since seed 3: the preset but the cap
 FAST, SCALAR = as_made(NOW), as_made(run_config.FAST_SCALAR)
 run_dirs = pytest.mark.parametrize("run", [ROOT / "results" / r for r in RUNS], ids=RUNS)
 

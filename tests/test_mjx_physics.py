@@ -54,6 +54,7 @@ from mujoco import mjx
 
 from locust_mjx import constants as C
 from locust_mjx.env import scene
+from locust_mjx.env.config import EnvConfig
 from locust_mjx.robot import scripted
 
 # Largest differences allowed per phase (phases on the CPU replay's own timeline): body
@@ -70,6 +71,7 @@ LANDING_STEPS = 50  # physics steps of the landing phase (50 ms); the rest follo
 APEX_TOL = 5e-3  # m; measured +2.0 mm (MJX higher)
 LANDING_X_TOL = 3e-3  # m; measured +0.7 mm (MJX further)
 EVENT_TOL_STEPS = 5  # take-off and touch-down steps; measured 0 and +2 (MJX later)
+CAP_TOL = 1e-4  # m, MJX with the contact cap against MJX without: measured 5.0 um (0.33 m at 8)
 MIN_FLIGHT_STEPS = round(scripted.MIN_FLIGHT_S / 1e-3)  # clear this long is flight (1 ms steps)
 
 
@@ -157,7 +159,7 @@ def cpu(model, recording):
     ctrl, _ = recording
     geoms, rows = floor_geoms(model), loop_rows(model)
     data = reset(model)
-    out = {k: [] for k in ("xpos", "qpos", "qvel", "geom_xpos", "geom_xmat", "jdot_gap")}
+    out = {k: [] for k in ("xpos", "qpos", "qvel", "geom_xpos", "geom_xmat", "jdot_gap", "ncon")}
     for u in ctrl.astype(np.float64):
         data.ctrl[:] = u
         mujoco.mj_step(model, data)
@@ -170,13 +172,12 @@ def cpu(model, recording):
         out["geom_xpos"].append(data.geom_xpos[geoms].copy())
         out["geom_xmat"].append(data.geom_xmat[geoms].reshape(-1, 3, 3).copy())
         out["jdot_gap"].append(data.efc_aref[:rows] - standard_aref(data, rows))
+        out["ncon"].append(data.ncon)  # the contacts that touch (CPU MuJoCo's broadphase)
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-@pytest.fixture(scope="module")
-def mjx_run(model, recording):
-    """The same replay through ``mjx.step`` in one jitted scan (float32)."""
-    ctrl, _ = recording
+def mjx_replay(model, ctrl: np.ndarray) -> dict:
+    """The replay through ``mjx.step`` in one jitted scan (float32), from ``home``."""
     geoms, rows = floor_geoms(model), loop_rows(model)
     mx = mjx.put_model(model)
     key = model.key(C.HOME_KEY).id
@@ -200,6 +201,12 @@ def mjx_run(model, recording):
     print(f"\nMJX: {len(ctrl)} steps compiled and run in {time.perf_counter() - start:.1f} s")
     names = ("xpos", "qpos", "qvel", "geom_xpos", "geom_xmat", "aref")
     return {k: np.asarray(v, np.float64) for k, v in zip(names, out, strict=True)}
+
+
+@pytest.fixture(scope="module")
+def mjx_run(model, recording):
+    """The same replay through ``mjx.step``, every candidate contact solved."""
+    return mjx_replay(model, recording[0])
 
 
 @pytest.fixture(scope="module")
@@ -269,6 +276,21 @@ def test_mjx_follows_cpu_step_by_step(model, cpu, mjx_run, phases):
                 failures.append(f"{name}: {what} off by {m:.3g} > {tol:.3g} "
                                 f"(worst at step {a + int(np.argmax(err[a:b]))})")
     assert not failures, "; ".join(failures)
+
+
+def test_the_contact_cap_keeps_every_touching_contact(model, recording, cpu, mjx_run):
+    """EnvConfig.max_contacts: MJX keeping the deepest few of the 112 candidate contacts
+    replays the scripted jump as MJX solving all of them, while no more touch than it keeps
+    (CPU MuJoCo's broadphase counts them); a cap below what touches at once changes it."""
+    ctrl, _ = recording
+    cap, touching = EnvConfig().max_contacts, int(cpu["ncon"].max())
+    assert mjx.make_data(mjx.put_model(model))._impl.ncon == 112 and 4 < touching < cap
+    capped = mjx_replay(scene.load_model(max_contacts=cap), ctrl)
+    starved = mjx_replay(scene.load_model(max_contacts=touching // 2), ctrl)
+    robot = robot_bodies(model)
+    gap = np.abs(capped["xpos"][:, robot] - mjx_run["xpos"][:, robot]).max()
+    starved_gap = np.abs(starved["xpos"][:, robot] - mjx_run["xpos"][:, robot]).max()
+    assert gap < CAP_TOL and starved_gap > 10 * CAP_TOL, (gap, starved_gap)
 
 
 def test_jump_landmarks_agree(model, recording, cpu, mjx_run):

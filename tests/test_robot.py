@@ -90,11 +90,24 @@ def test_every_link_collides_with_the_world_but_not_with_the_robot(model):
     assert not any(pair(a, b) for a in robot_geoms for b in robot_geoms)
     for world in (C.FLOOR_GEOM, C.OBSTACLE_GEOM):
         assert all(pair(g, model.geom(world).id) for g in colliders)
-    # the feet keep their tuned contact; links are frictionless
-    feet = {model.geom(name).id for name in C.FOOT_GEOMS}
-    for g in colliders:
-        assert model.geom_condim[g] == (1 if g not in feet and g != model.geom(C.TORSO_GEOM).id
-                                        else 3)
+
+
+def test_every_contact_has_friction_the_links_the_larger(model):
+    """MuJoCo gives a contact the larger condim and friction of its two geoms (equal
+    priorities): the world's condim 3 applies to every robot geom, so the links grip too, at
+    their own 1.0 where the world's 0.9 is lower (docs/robot.md, "Contacts"). Read off CPU
+    MuJoCo's contacts with the robot pressed 3 cm into the floor."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(C.HOME_KEY).id)
+    data.qpos[2] -= 0.03
+    mujoco.mj_forward(model, data)
+    feet = {model.geom(name).id for name in (*C.FOOT_GEOMS, C.TORSO_GEOM)}
+    links = [not {int(c.geom1), int(c.geom2)} & feet
+             for c in (data.contact[i] for i in range(data.ncon))]
+    assert 4 <= sum(links) < len(links)
+    for i, link in enumerate(links):
+        c = data.contact[i]
+        assert (c.dim, c.friction[0]) == (3, pytest.approx(1.0 if link else 0.9))
 
 
 def test_the_robot_stands_on_its_feet_not_on_its_links(model):

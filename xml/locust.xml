@@ -18,11 +18,11 @@
     <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
     <default class="visual"><geom group="1"/></default>
     <!-- every link collides with the floor, the obstacle and platforms (contype 2, which their
-         conaffinity 3 takes), never with the robot itself; frictionless (condim 1): a link on
-         an obstacle is a hit, so its contact only has to stop the link passing through, and 1
-         solver row per contact instead of 4 keeps MJX's solver small. The feet are their
-         contact spheres (class foot); the hind tarsus capsule is the foot's, visual only -->
-    <default class="link"><geom group="1" contype="2" conaffinity="0" condim="1"/></default>
+         conaffinity 3 takes), never with the robot itself. A contact takes the larger condim
+         and friction of its two geoms, so a link grips as the world's condim 3 with its own
+         friction 1 (a link on an obstacle is a hit all the same). The feet are their contact
+         spheres (class foot); the hind tarsus capsule is the foot's, visual only -->
+    <default class="link"><geom group="1" contype="2" conaffinity="0"/></default>
     <default class="foot">
       <geom contype="1" conaffinity="0" group="0" friction="0.9 0.01 0.001" rgba="0.15 0.15 0.15 1"/>
     </default>

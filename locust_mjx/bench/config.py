@@ -9,10 +9,11 @@ from typing import Literal
 from locust_mjx.constants import MJX_IMPLS
 
 Section = Literal["mjx", "cpu", "sac", "brax", "sb3", "memory", "solver", "sac_variants",
-                  "xla_flags", "backend", "backend_train", "host_train", "randomisation"]
+                  "xla_flags", "backend", "backend_train", "host_train", "randomisation",
+                  "contacts"]
 SECTIONS: tuple[Section, ...] = ("mjx", "cpu", "sac", "brax", "sb3", "memory", "solver",
                                  "sac_variants", "xla_flags", "backend", "backend_train",
-                                 "host_train", "randomisation")
+                                 "host_train", "randomisation", "contacts")
 # sac_variants and xla_flags compile a training epoch per variant, the backend sections' Warp
 # needs an NVIDIA GPU and warp-lang, host_train trains in a child process per back end and core
 # count, and randomisation compiles the env twice per batch size: asked for by name only
@@ -26,6 +27,16 @@ DEFAULT_XLA_VARIANTS = ["baseline", "xla_gpu_triton_gemm_any=true",
                         "xla_gpu_enable_latency_hiding_scheduler=true"]
 DEFAULT_VARIANTS = ["baseline", "iterations=4,ls_iterations=8", "iterations=1", "ls_iterations=2",
                     "solver=cg", "timestep=0.002"]
+
+
+def parse_cap(text: str) -> int | None:
+    """A contacts-section cap: ``"none"`` -> None (every candidate contact), ``"24"`` -> 24;
+    anything else names the fix."""
+    if text.lower() == "none":
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"BenchConfig.contact_caps: {text!r} is not a whole number >= 1 or none")
+    return int(text)
 
 
 @dataclass
@@ -88,7 +99,8 @@ class BenchConfig:
     --backend-impls, at the --sac preset's size; only when named), host_train (our SAC's training
     with the envs in CPU MuJoCo against MJX, on the CPU, at each of --host-cores; only when
     named), randomisation (the MJX env at each of --envs with the presets' randomised physics
-    and with the model as compiled, side by side; only when named)"""
+    and with the model as compiled, side by side; only when named), contacts (the MJX env under
+    each of --contact-caps: speed, solver rows and the scripted jump; only when named)"""
     skip: tuple[Section, ...] = ()
     """sections to leave out (applied after --sections)"""
     envs: list[int] = field(default_factory=lambda: [8, 64, 512])
@@ -121,6 +133,11 @@ class BenchConfig:
     compiler_flag_variants: list[str] = field(default_factory=lambda: list(DEFAULT_XLA_VARIANTS))
     """xla_flags section: XLA flags to add to XLA_FLAGS (names without dashes, joined by ',';
     ``baseline`` adds none; the first is the reference of the speed ratios)"""
+    contact_caps: list[str] = field(default_factory=lambda: ["none", "8", "16", "24", "32"])
+    """contacts section: EnvConfig.max_contacts values to compare (``none``: every candidate
+    contact; the first is the reference of the ratios and of the jump's changes)"""
+    contact_envs: int = 512
+    """contacts section: the MJX batch each cap is timed at"""
     backend_impls: list[str] = field(default_factory=lambda: list(IMPLS))
     """backend and backend_train sections: MJX implementations to compare (jax, warp; the first
     is the reference of the speed ratios)"""
@@ -149,6 +166,11 @@ class BenchConfig:
         if bad or not self.backend_impls:
             raise ValueError(f"BenchConfig.backend_impls: {bad or 'none'} given; each must be one "
                              f"of {', '.join(IMPLS)}")
+
+        if not self.contact_caps:
+            raise ValueError("BenchConfig.contact_caps: give at least one cap (a number or none)")
+        for cap in self.contact_caps:
+            parse_cap(cap)
 
     def selected(self) -> tuple[Section, ...]:
         return tuple(s for s in SECTIONS if s in self.sections and s not in self.skip)

@@ -93,6 +93,19 @@ def print_solver(result: dict) -> None:
                    f"{_fmt(r['apex_change_cm'], '+.2f'):>8} {r['max_loop_residual_mm']:>8.3f}"))
 
 
+def print_contacts(result: dict) -> None:
+    if not result.get("contacts"):
+        return
+    _print_variants(
+        result["contacts"], "max_contacts", "max contacts", 12,
+        f"{'rows':>5} {'env steps/s':>12} {'x first':>8} {'B/env':>9} {'jump cm':>8} "
+        f"{'height cm':>9} {'apex cm':>8}",
+        lambda r: (f"{r['constraint_rows']:>5} {r['env_steps_per_s']:>12,.0f} "
+                   f"{r['speed_vs_first']:>8.2f} {_fmt(r['state_bytes_per_env_measured']):>9} "
+                   f"{r['distance_vs_first_cm']:>+8.3f} {r['height_vs_first_cm']:>+9.3f} "
+                   f"{r['apex_vs_first_cm']:>+8.3f}"))
+
+
 def print_backend(result: dict) -> None:
     if not result.get("backend"):
         return
@@ -176,6 +189,7 @@ def print_report(result: dict) -> None:
     print(f"\ndevice {m['device']}, CPU {m['cpu']}, jax {m['jax']}, mujoco {m['mujoco']}")
     print_mjx(result)
     print_solver(result)
+    print_contacts(result)
     print_backend(result)
     print_backend_train(result)
     print_host_train(result)

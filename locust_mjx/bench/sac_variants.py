@@ -8,7 +8,8 @@ epoch is traced (``default``, ``high``, ``highest``, or ``bf16``: JAX's dot algo
 replay stay float32). JAX documents ``default`` as the fastest the backend offers for float32
 (TF32 products on recent NVIDIA GPUs) and ``highest`` as full float32. JAX's own ``bfloat16``
 precision name is an alias of ``default``, not bfloat16 products, hence ``bf16`` here.
-``baseline`` is the preset as it is. Each row is the ``sac`` section's
+``max_contacts`` (a number, or ``none``) sets the env's EnvConfig.max_contacts, the candidate
+contacts MJX's solver keeps. ``baseline`` is the preset as it is. Each row is the ``sac`` section's
 measurement (:func:`sac_rates.sac_section`), and ``speed_vs_first`` compares it with the first
 row. A variant that is faster but trains worse is no win: check its learning before adopting it.
 """
@@ -20,7 +21,7 @@ import dataclasses
 
 import jax
 
-from locust_mjx.bench.config import SacBench
+from locust_mjx.bench.config import SacBench, parse_cap
 from locust_mjx.bench.sac_rates import resolve, sac_section
 
 INT_KEYS = ("num_envs", "steps_per_epoch", "updates_per_step", "batch_size")
@@ -44,11 +45,14 @@ def parse_sac_variant(text: str) -> tuple[dict, str | None]:
                 overrides[key] = tuple(int(w) for w in value.split("x"))
             elif key == "precision" and value in PRECISIONS:
                 precision = value
+            elif key == "max_contacts":
+                overrides[key] = parse_cap(value)
             else:
                 raise ValueError
         except ValueError:
             raise ValueError(f"sac variant {text!r}: {part!r} is not one of {', '.join(INT_KEYS)}"
-                             f"=INT, hidden=WxW..., precision={'/'.join(PRECISIONS)}") from None
+                             f"=INT, hidden=WxW..., precision={'/'.join(PRECISIONS)}, "
+                             "max_contacts=INT/none") from None
     return overrides, precision
 
 
@@ -58,7 +62,9 @@ def sac_variants_section(base: SacBench, variants: list[str], repeats: int) -> l
     parsed = [(v, *parse_sac_variant(v)) for v in variants]  # all checked before any runs
     rows = []
     for name, overrides, precision in parsed:
+        env = {k: overrides.pop(k) for k in ("max_contacts",) if k in overrides}
         train = resolve(dataclasses.replace(base, **overrides))
+        train = dataclasses.replace(train, env=dataclasses.replace(train.env, **env))
         scope = (jax.default_matmul_precision(PRECISIONS[precision]) if precision
                  else contextlib.nullcontext())
         with scope:

@@ -24,6 +24,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
     # imported here so that `--help` and a run of one section stay quick
     from locust_mjx.bench.backend import backend_section  # noqa: PLC0415
     from locust_mjx.bench.backend_train import backend_train_section  # noqa: PLC0415
+    from locust_mjx.bench.contacts import contacts_section  # noqa: PLC0415
     from locust_mjx.bench.cpu_rates import cpu_section  # noqa: PLC0415
     from locust_mjx.bench.env_rates import mjx_section, randomisation_section  # noqa: PLC0415
     from locust_mjx.bench.host_train import core_counts, host_train_section  # noqa: PLC0415
@@ -58,10 +59,13 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
             dataclasses.replace(cfg.sac, preset=cfg.host_preset), cfg.host_impls,
             core_counts(cfg.host_cores, threads), cfg.host_collect_seconds, cfg.compile_cache),
         "randomisation": lambda: randomisation_section(cfg.envs, cfg.steps, cfg.repeats),
+        "contacts": lambda: contacts_section(cfg.contact_caps, cfg.contact_envs, cfg.steps,
+                                             cfg.repeats),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
     for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",
-                    "xla_flags", "backend", "backend_train", "host_train", "randomisation"):
+                    "xla_flags", "backend", "backend_train", "host_train", "randomisation",
+                    "contacts"):
         if section in cfg.selected():
             print(f"[bench] {section} ...", flush=True)
             # JAX's in-memory trace caches make a program's HLO depend on what this process

@@ -222,6 +222,14 @@ class EnvConfig:
     jca-star and ddpg), or 'auto' (the cpu presets: 'mujoco' where JAX sees only the CPU and the
     learner is off-policy, else 'jax'; a run's config.json records the one chosen). The CPU twin
     ignores it, and an MJX env made from a 'mujoco' or 'auto' config steps MJX's JAX"""
+    max_contacts: int | None = 24
+    """MJX's JAX back end: of the scene's 112 candidate contacts (every robot geom against the
+    floor and the obstacle), keep the ``max_contacts`` deepest at each physics step for the
+    solver (MJX's ``max_contact_points``); None keeps all 112. Only touching contacts push, and
+    the policies replayed in CPU MuJoCo touch with at most 15 at once (docs/robot.md,
+    "Contacts"), so the cap changes nothing while fewer touch, and shrinks the constraint
+    solver from 471 rows to 119. Warp's broadphase and CPU MuJoCo find the touching contacts
+    themselves and ignore it (runs written before this field read as None: all 112)"""
 
     def __post_init__(self):
         if self.mode not in ("jump", "walk"):
@@ -234,6 +242,11 @@ class EnvConfig:
                              f"{TARGET_FRAMES}")
         if self.impl not in ENV_IMPLS:
             raise ValueError(f"EnvConfig.impl = {self.impl!r}: choose one of {ENV_IMPLS}")
+        if self.max_contacts is not None and (isinstance(self.max_contacts, bool)
+                                              or not isinstance(self.max_contacts, int)
+                                              or self.max_contacts < 1):
+            raise ValueError(f"EnvConfig.max_contacts = {self.max_contacts!r}: give a whole "
+                             "number >= 1, or None to keep every candidate contact")
         if self.weights.traction != 0 and self.impl != "jax":
             raise ValueError(f"RewardWeights.traction reads the feet's contact forces at every "
                              f"physics substep, which impl={self.impl!r} does not yet: pass "

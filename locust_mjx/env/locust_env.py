@@ -61,7 +61,8 @@ class LocustEnv(Env):
         if self.cfg.impl in (CPU_IMPL, AUTO_IMPL):  # the MJX env of a CPU MuJoCo run (evaluation)
             self.cfg = dataclasses.replace(self.cfg, impl="jax")
         B.require_impl(self.cfg.impl)
-        self.mj_model = scene.load_model(scene_xml)
+        self.mj_model = scene.load_model(
+            scene_xml, self.cfg.max_contacts if self.cfg.impl == "jax" else None)
         self.mjx_model = B.put_model(self.mj_model, self.cfg.impl)
         self._warp_template = (B.WarpTemplate(self.mj_model, self.mjx_model)
                                if self.cfg.impl == "warp" else None)

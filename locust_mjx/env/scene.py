@@ -44,9 +44,16 @@ class Layout:
     start_z: Any  # () height of the surface the robot starts on
 
 
-def load_model(path=C.SCENE_XML) -> mujoco.MjModel:
-    """The scene model (robot, floor, obstacle, target)."""
-    return mujoco.MjModel.from_xml_path(str(path))
+def load_model(path=C.SCENE_XML, max_contacts: int | None = None) -> mujoco.MjModel:
+    """The scene model (robot, floor, obstacle, target); ``max_contacts`` sets the model's
+    ``max_contact_points`` numeric, which MJX's JAX collision reads (EnvConfig.max_contacts)
+    and CPU MuJoCo ignores."""
+    if max_contacts is None:
+        return mujoco.MjModel.from_xml_path(str(path))
+    spec = mujoco.MjSpec.from_file(str(path))
+    numeric = spec.numeric(C.MAX_CONTACTS_NUMERIC) or spec.add_numeric(name=C.MAX_CONTACTS_NUMERIC)
+    numeric.data = [float(max_contacts)]
+    return spec.compile()
 
 
 def max_box_half(model: mujoco.MjModel) -> np.ndarray:

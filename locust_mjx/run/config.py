@@ -187,8 +187,11 @@ class TrainConfig:
 def saved_config(data: dict) -> TrainConfig:
     """The TrainConfig of a run's config.json. Runs written while the on-policy loop and PPO
     kept envs counts of their own (``onpolicy.num_envs``, ``ppo.num_envs``) read as
-    ``loop.num_envs``: the count their learner stepped."""
+    ``loop.num_envs``: the count their learner stepped; runs written before
+    ``EnvConfig.max_contacts`` read as None, since their MJX solved every candidate contact."""
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    if isinstance(data.get("env"), dict):
+        data["env"].setdefault("max_contacts", None)
     for name in ("onpolicy", "ppo"):
         count = data.get(name, {}).pop("num_envs", None)
         if count is not None and data.get("algo") == ("a2c" if name == "onpolicy" else name):
