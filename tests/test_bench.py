@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--sections", "mjx", "cpu", "sac", "sb3", "memory", "solver", "sac_variants", "xla_flags",
         "backend", "backend_train", "randomisation", "contacts", "--backend-envs", "4",
         "--backend-steps", "5", "--contact-caps", "24", "4", "--contact-envs", "8",
+        "--contact-touch-steps", "2",
         "--envs", "8", "--steps", "2", "--repeats", "1", "--cpu-seconds", "0.3",
         "--rollout-steps", "2", "--rollouts-per-thread", "1", "--threads", "2",
         "--sac.preset", "smoke", "--sac.repeats", "1", "--sb3.steps", "20", "--sb3.learning-starts", "10",
@@ -147,7 +148,7 @@ def test_contact_caps_are_timed_and_checked(bench):
     """The default cap against one below the 6 feet the robot stands on: fewer solver rows,
     and the scripted jump replayed in MJX moves, where the default's is MJX's usual one."""
     result, stdout = bench
-    kept, starved = result["contacts"]
+    kept, starved = result["contacts"]["caps"]
     assert (kept["max_contacts"], kept["contacts"], kept["constraint_rows"]) == (24, 24, 119)
     assert (starved["max_contacts"], starved["contacts"]) == (4, 4)
     assert starved["constraint_rows"] == kept["constraint_rows"] - 4 * 20
@@ -157,6 +158,11 @@ def test_contact_caps_are_timed_and_checked(bench):
     moved = max(abs(starved[f"{k}_vs_first_cm"]) for k in ("distance", "height", "apex"))
     assert moved > 0.1, starved
     assert "contacts 24" in stdout and "max contacts" in stdout
+    touching = result["contacts"]["touching"]  # 8 envs x 2 steps of random actions
+    assert (touching["envs"], touching["control_steps"]) == (8, 2)
+    assert sum(touching["histogram"]) == 16 and len(touching["histogram"]) == touching["max"] + 1
+    assert set(touching["share_above"]) == {"24", "4"}
+    assert touching["share_above"]["4"] >= touching["share_above"]["24"]
 
 
 def test_contact_caps_name_a_mistake():
@@ -166,6 +172,8 @@ def test_contact_caps_name_a_mistake():
     for bad in (["0"], ["x"], []):
         with pytest.raises(ValueError, match="contact_caps"):
             BenchConfig(contact_caps=bad)
+    with pytest.raises(ValueError, match="contact_touch_steps = 0"):
+        BenchConfig(contact_touch_steps=0)
 
 
 def test_backend_names_an_unknown_impl():

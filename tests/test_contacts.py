@@ -87,6 +87,12 @@ def test_the_command_counts_the_shipped_policys_jump(tmp_path):
     assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
 
 
+def test_a_walking_policy_is_refused_in_one_line():
+    proc = run(ROOT / "results" / "cpu_walk_109m" / "policy-best", "--seeds", "1")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "trained on the 'walk' task" in proc.stderr
+
+
 def test_the_reporting_seeds_are_refused_in_one_line():
     proc = run(SHIPPED, "--first-seed", "10000", "--seeds", "2")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
@@ -103,7 +109,13 @@ def test_the_docs_show_the_counts_and_the_benchmark():
     assert max(r["max"] for r in counted["rows"]) < counted["cap"]
     perf = (ROOT / "docs" / "performance.md").read_text()
     bench = json.loads((ROOT / "docs" / "bench" / "cpu_contacts.json").read_text())
-    for r in bench["contacts"]:
+    touching = bench["contacts"]["touching"]
+    assert (f"at most {touching['max']} contacts touch at once: "
+            f"{100 * touching['share_above']['8']:.3f}% of the env steps have more than 8,\n"
+            f"{100 * touching['share_above']['16']:.3f}% more than 16, none more than 24") in perf
+    assert touching["share_above"]["24"] == 0 and touching["max"] <= 24
+    assert f"flailing, at {touching['max']} (" in (ROOT / "docs" / "robot.md").read_text()
+    for r in bench["contacts"]["caps"]:
         assert (f"| {r['max_contacts']} | {r['contacts']} | {r['constraint_rows']} | "
                 f"{r['env_steps_per_s']:,.0f} | {r['speed_vs_first']:.2f} | "
                 f"{r['distance_vs_first_cm']:+.3f} cm |") in perf

@@ -32,7 +32,7 @@ eulerdamp off, pyramidal cones. Measured on this model (mujoco 4.0.1, mujoco-mjx
   pitch, the landing's to 0.6 mm and 0.002 rad, in float32 as in float64.)
 * after touch-down the two land 2 ms apart with different attitudes and the contacts resolve
   differently: within 50 ms the gap grows to 13 mm and 0.19 rad of hinge angle; after that the
-  links (which collide with the floor, frictionless) reach the ground in different places, and
+  links (which collide with the floor) reach the ground in different places, and
   the settling robot's pose drifts apart to 93 mm and 0.73 rad. The rest phase's tolerance only
   catches gross errors (a body through the floor, an exploded state).
 

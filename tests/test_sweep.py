@@ -52,10 +52,17 @@ def test_items_make_every_combination_and_files_list_variants(tmp_path):
     ({"sac.actor_lr": "fast"}, 'expected a value like'),
     ({"loop.num_envs": 2.5}, "expected a value like"),
     ({"env.sim": 1}, "expected a value like"),
+    ({"sac.batch_size": None}, "expected a value like"),  # not optional: null is refused
 ])
 def test_bad_settings_are_named(overrides, message):
     with pytest.raises(ValueError, match=message):
         apply(SMOKE, overrides)
+
+
+def test_an_optional_setting_takes_null():
+    """``env.max_contacts=null,24`` compares MJX solving every contact with the cap."""
+    variants = parse_items(("env.max_contacts=null,24",))
+    assert [apply(SMOKE, v).env.max_contacts for v in variants] == [None, 24]
 
 
 def test_train_py_names_a_bad_sweep_in_one_line(tmp_path):

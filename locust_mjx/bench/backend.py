@@ -2,13 +2,13 @@
 Warp (``impl='warp'``, which needs warp-lang; it is meant for NVIDIA GPUs).
 
 Every back end replays the same open-loop controls: the scripted jump (``scripted.py``) recorded
-in CPU MuJoCo, settling included. Speed: a batch of envs, each started with its own small
-velocity noise, steps a window of those controls in one jitted scan (physics steps/s, no
-rewards or observations: the physics alone). Accuracy: one env replays the whole recording, and
-its torso path is compared with CPU MuJoCo's (float64, closed loop) at the CPU's touch-down, with
-the largest loop-closure gap of the replay. A back end other than the first (the reference of
-the ratios) that fails here, e.g. Warp without warp-lang, is a row that says why; the first
-one's failure is raised.
+in CPU MuJoCo, settling included; JAX keeps the env's contact cap (``EnvConfig.max_contacts``).
+Speed: a batch of envs, each started with its own small velocity noise, steps a window of those
+controls in one jitted scan (physics steps/s, no rewards or observations: the physics alone).
+Accuracy: one env replays the whole recording, and its torso path is compared with CPU MuJoCo's
+(float64, closed loop) at the CPU's touch-down, with the largest loop-closure gap of the replay.
+A back end other than the first (the reference of the ratios) that fails here, e.g. Warp
+without warp-lang, is a row that says why; the first one's failure is raised.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from locust_mjx import constants as C
 from locust_mjx.bench.common import aot_compile, best_seconds, impl_rows
 from locust_mjx.env import scene
 from locust_mjx.env.batch import make_one, put_model, shared_leaves, vmap_over
+from locust_mjx.env.config import EnvConfig
 from locust_mjx.robot.model import loop_gaps
 from locust_mjx.robot.scripted import run_scripted_jump
 
@@ -130,7 +131,14 @@ def speed(rec: Recording, mx, data, n_envs: int, steps: int, repeats: int) -> di
             "physics_steps_per_s": n_envs * int(ctrl.shape[0]) / best, "compile_s": compile_s}
 
 
-def backend_row(model, rec: Recording, impl: str, n_envs: int, steps: int, repeats: int) -> dict:
+def impl_model(impl: str) -> mujoco.MjModel:
+    """The scene as the env steps it under ``impl``: JAX with the env's contact cap
+    (EnvConfig.max_contacts), Warp with its own broadphase."""
+    return scene.load_model(max_contacts=EnvConfig().max_contacts if impl == "jax" else None)
+
+
+def backend_row(rec: Recording, impl: str, n_envs: int, steps: int, repeats: int) -> dict:
+    model = impl_model(impl)
     mx, data = put(model, impl, worlds=n_envs)
     row = {"impl": impl, **({"warp_lang": version("warp-lang")} if impl == "warp" else {}),
            **speed(rec, mx, data, n_envs, steps, repeats)}
@@ -145,7 +153,6 @@ def print_row(r: dict) -> None:
 
 
 def backend_section(impls: list[str], n_envs: int, steps: int, repeats: int) -> list[dict]:
-    model = scene.load_model()
-    rec = record_jump(model)
-    return impl_rows(impls, lambda impl: backend_row(model, rec, impl, n_envs, steps, repeats),
+    rec = record_jump(scene.load_model())
+    return impl_rows(impls, lambda impl: backend_row(rec, impl, n_envs, steps, repeats),
                      print_row, {"speed_vs_first": "physics_steps_per_s"})

@@ -137,7 +137,11 @@ class BenchConfig:
     """contacts section: EnvConfig.max_contacts values to compare (``none``: every candidate
     contact; the first is the reference of the ratios and of the jump's changes)"""
     contact_envs: int = 512
-    """contacts section: the MJX batch each cap is timed at"""
+    """contacts section: the MJX batch each cap is timed at, and that counts the touching
+    contacts under random actions"""
+    contact_touch_steps: int = 150
+    """contacts section: control steps of random actions over which the touching contacts are
+    counted (150: one episode)"""
     backend_impls: list[str] = field(default_factory=lambda: list(IMPLS))
     """backend and backend_train sections: MJX implementations to compare (jax, warp; the first
     is the reference of the speed ratios)"""
@@ -167,6 +171,9 @@ class BenchConfig:
             raise ValueError(f"BenchConfig.backend_impls: {bad or 'none'} given; each must be one "
                              f"of {', '.join(IMPLS)}")
 
+        for name in ("contact_envs", "contact_touch_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"BenchConfig.{name} = {getattr(self, name)}: give at least 1")
         if not self.contact_caps:
             raise ValueError("BenchConfig.contact_caps: give at least one cap (a number or none)")
         for cap in self.contact_caps:

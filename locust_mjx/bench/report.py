@@ -96,14 +96,18 @@ def print_solver(result: dict) -> None:
 def print_contacts(result: dict) -> None:
     if not result.get("contacts"):
         return
+    touching = result["contacts"]["touching"]
     _print_variants(
-        result["contacts"], "max_contacts", "max contacts", 12,
+        result["contacts"]["caps"], "max_contacts", "max contacts", 12,
         f"{'rows':>5} {'env steps/s':>12} {'x first':>8} {'B/env':>9} {'jump cm':>8} "
         f"{'height cm':>9} {'apex cm':>8}",
         lambda r: (f"{r['constraint_rows']:>5} {r['env_steps_per_s']:>12,.0f} "
                    f"{r['speed_vs_first']:>8.2f} {_fmt(r['state_bytes_per_env_measured']):>9} "
                    f"{r['distance_vs_first_cm']:>+8.3f} {r['height_vs_first_cm']:>+9.3f} "
                    f"{r['apex_vs_first_cm']:>+8.3f}"))
+    above = ", ".join(f"{100 * v:.3f}% above {c}" for c, v in touching["share_above"].items())
+    print(f"touching under random actions ({touching['envs']} envs x {touching['control_steps']} "
+          f"steps): at most {touching['max']}" + (f"; {above}" if above else ""))
 
 
 def print_backend(result: dict) -> None:

@@ -60,7 +60,7 @@ def run_sections(cfg: BenchConfig, result: dict) -> dict:
             core_counts(cfg.host_cores, threads), cfg.host_collect_seconds, cfg.compile_cache),
         "randomisation": lambda: randomisation_section(cfg.envs, cfg.steps, cfg.repeats),
         "contacts": lambda: contacts_section(cfg.contact_caps, cfg.contact_envs, cfg.steps,
-                                             cfg.repeats),
+                                             cfg.repeats, cfg.contact_touch_steps),
     }
     names = {"brax": "brax_sac", "sb3": "sb3_sac"}
     for section in ("memory", "mjx", "cpu", "sac", "brax", "sb3", "solver", "sac_variants",

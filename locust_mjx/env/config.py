@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 from locust_mjx.constants import HOLD_TARGETS, MJX_IMPLS, TARGET_FRAMES
+from locust_mjx.core.serialize import from_json
 from locust_mjx.env.tasks import FixedTask, TaskRanges
 
 CPU_IMPL = "mujoco"  # CPU MuJoCo in threads (locust_mjx.env.host_env): EnvConfig.impl's non-MJX back end
@@ -106,8 +107,9 @@ class PhysicsRanges:
     mass_scale: tuple[float, float] = (1.0, 1.0)
     """factor on the mass and rotational inertia of every robot body"""
     friction: tuple[float, float] = (0.9, 0.9)
-    """sliding friction of the feet, torso, floor, obstacles and platforms (the model's is 0.9;
-    a contact takes the larger of its two geoms', so all are set alike)"""
+    """sliding friction of every geom that collides: the feet, torso, links, floor, obstacles
+    and platforms (the model's is 0.9, its links' 1.0; a contact takes the larger of its two
+    geoms', so all are set alike)"""
     motor_scale: tuple[float, float] = (1.0, 1.0)
     """factor on every motor's torque per unit action (its gear)"""
     damping_scale: tuple[float, float] = (1.0, 1.0)
@@ -226,7 +228,7 @@ class EnvConfig:
     """MJX's JAX back end: of the scene's 112 candidate contacts (every robot geom against the
     floor and the obstacle), keep the ``max_contacts`` deepest at each physics step for the
     solver (MJX's ``max_contact_points``); None keeps all 112. Only touching contacts push, and
-    the policies replayed in CPU MuJoCo touch with at most 15 at once (docs/robot.md,
+    the policies replayed in CPU MuJoCo touch with at most 16-18 at once (docs/robot.md,
     "Contacts"), so the cap changes nothing while fewer touch, and shrinks the constraint
     solver from 471 rows to 119. Warp's broadphase and CPU MuJoCo find the touching contacts
     themselves and ignore it (runs written before this field read as None: all 112)"""
@@ -305,3 +307,13 @@ def walk_config(**overrides) -> EnvConfig:
                 weights=WALK_WEIGHTS, hold_steps=20, target_frame="heading", flip_up_z=0.5)
     base.update(overrides)
     return EnvConfig(**base)
+
+
+# the fields a saved env config (a run's config.json, an exported policy's policy.json) lacks
+# when it was written before them, and what its run had instead: MJX solved every contact
+LEGACY_FIELDS = {"max_contacts": None}
+
+
+def saved_env_config(data: dict) -> EnvConfig:
+    """The EnvConfig a run or policy saved, read as it trained (:data:`LEGACY_FIELDS`)."""
+    return from_json(EnvConfig, {**LEGACY_FIELDS, **data})

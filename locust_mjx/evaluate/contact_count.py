@@ -26,6 +26,7 @@ from locust_mjx.core.cli_help import run_command
 from locust_mjx.env.config import EnvConfig
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.evaluate.evaluation import (
+    check_mode,
     check_seeds,
     env_config_of,
     grid_tasks,
@@ -89,6 +90,7 @@ def run(cfg: ContactCountConfig) -> int:
         if cfg.json is not None and cfg.json.exists():
             raise ValueError(f"--json {cfg.json} exists: remove it or name another file")
         policy = Policy(cfg.path)
+        check_mode(policy, cfg.path, "jump")
         tasks = grid_tasks(cfg.types, cfg.distances)
     except (PolicyError, ValueError) as err:
         print(f"contact_count: {err}", file=sys.stderr)

@@ -11,10 +11,9 @@ import numpy as np
 from scipy import stats
 
 from locust_mjx import constants as C
-from locust_mjx.core.serialize import from_json
 from locust_mjx.env import features as F
 from locust_mjx.env import scene
-from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges
+from locust_mjx.env.config import EnvConfig, InitNoise, PhysicsRanges, saved_env_config
 from locust_mjx.env.cpu_env import CpuLocustEnv
 from locust_mjx.env.tasks import GRID_OBSTACLE_X, MAX_LATERAL, FixedTask
 from locust_mjx.evaluate.aim import Aim, shift_target, start_yaw
@@ -43,14 +42,14 @@ def env_config_of(policy, physics: PhysicsRanges | None = None) -> EnvConfig:
     model as compiled) and from the reporting starts' noise (``InitNoise``'s defaults): a policy
     trained with randomised physics, or with wider or narrower start noise, is measured on the
     same known conditions as any other."""
-    cfg = from_json(EnvConfig, policy.env_config)
+    cfg = saved_env_config(policy.env_config)
     return dataclasses.replace(cfg, physics=physics or PhysicsRanges(), noise=InitNoise())
 
 
 def check_mode(policy, path, mode: str, option: str = "") -> None:
     """Refuse a policy trained on another task than ``mode`` ('jump' or 'walk'), naming its
     ``path`` (and the command-line ``option`` that gave it)."""
-    have = from_json(EnvConfig, policy.env_config).mode
+    have = saved_env_config(policy.env_config).mode
     if have != mode:
         raise ValueError(f"{option + ' ' if option else ''}{path} was trained on the {have!r} "
                          f"task, not {mode!r}")

@@ -11,6 +11,7 @@ from locust_mjx.core.serialize import from_json, to_json  # noqa: F401  (to_json
 from locust_mjx.env.config import (
     AUTO_IMPL,
     CPU_IMPL,
+    LEGACY_FIELDS,
     TRAIN_PHYSICS,
     WALK_WEIGHTS,
     EnvConfig,
@@ -191,7 +192,7 @@ def saved_config(data: dict) -> TrainConfig:
     ``EnvConfig.max_contacts`` read as None, since their MJX solved every candidate contact."""
     data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
     if isinstance(data.get("env"), dict):
-        data["env"].setdefault("max_contacts", None)
+        data["env"] = {**LEGACY_FIELDS, **data["env"]}
     for name in ("onpolicy", "ppo"):
         count = data.get(name, {}).pop("num_envs", None)
         if count is not None and data.get("algo") == ("a2c" if name == "onpolicy" else name):

@@ -23,6 +23,7 @@ import itertools
 import json
 import re
 import time
+import typing
 from pathlib import Path
 
 import jax
@@ -107,8 +108,20 @@ def apply(cfg: TrainConfig, overrides: dict) -> TrainConfig:
                 break
         if not isinstance(node, dict) or path[-1] not in node:
             raise ValueError(f"--sweep {dotted}: no such setting (see python train.py --help)")
+        if value is None and _admits_none(path):  # an optional setting turned off
+            node[path[-1]] = None
+            continue
         node[path[-1]] = _checked(dotted, node[path[-1]], value)
     return from_json(TrainConfig, data)
+
+
+def _admits_none(path: list[str]) -> bool:
+    """Whether the setting at ``path`` (under TrainConfig) is typed as optional (``X | None``)."""
+    tp = TrainConfig
+    for part in path:
+        tp = next((a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)), tp)
+        tp = typing.get_type_hints(tp)[part]
+    return type(None) in typing.get_args(tp)
 
 
 def _checked(name: str, old, new):

@@ -6,6 +6,12 @@ For each run: its epochs and env steps, the wall clock at the end of the first e
 compiles, the replay's prefill and one epoch), the steady epoch (the median epoch's length),
 and the hold-ups: the seconds that the later epochs took beyond the steady one (in-training
 evaluations, checkpoints, an evaluation's compile). ``--json`` writes the same numbers.
+
+An epoch's row is logged before that epoch's evaluation, checkpoint and export, so the last
+ones, after the last epoch (the final evaluation, the one checkpoint at the end of the ``fast``
+preset, the export), are not in the log: the last epoch's end is not the run's. The hold-ups
+also count the ordinary jitter of every epoch longer than the median (about 1 s a run on an
+H100).
 """
 
 from __future__ import annotations
@@ -84,6 +90,7 @@ def run(cfg: TimelineConfig) -> int:
         return 2
     print(table(rows))
     if cfg.json is not None:
+        cfg.json.parent.mkdir(parents=True, exist_ok=True)
         cfg.json.write_text(json.dumps(rows, indent=1))
     return 0
 
