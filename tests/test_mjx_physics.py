@@ -71,7 +71,7 @@ LANDING_STEPS = 50  # physics steps of the landing phase (50 ms); the rest follo
 APEX_TOL = 5e-3  # m; measured +2.0 mm (MJX higher)
 LANDING_X_TOL = 3e-3  # m; measured +0.7 mm (MJX further)
 EVENT_TOL_STEPS = 5  # take-off and touch-down steps; measured 0 and +2 (MJX later)
-CAP_TOL = 1e-4  # m, MJX with the contact cap against MJX without: measured 5.0 um (0.33 m at 8)
+CAP_TOL = 1e-4  # m, MJX with the contact cap against MJX without: measured 5.0 um
 MIN_FLIGHT_STEPS = round(scripted.MIN_FLIGHT_S / 1e-3)  # clear this long is flight (1 ms steps)
 
 
@@ -279,18 +279,19 @@ def test_mjx_follows_cpu_step_by_step(model, cpu, mjx_run, phases):
 
 
 def test_the_contact_cap_keeps_every_touching_contact(model, recording, cpu, mjx_run):
-    """EnvConfig.max_contacts: MJX keeping the deepest few of the 112 candidate contacts
+    """EnvConfig.max_contacts: MJX keeping the deepest 24 of the 112 candidate contacts
     replays the scripted jump as MJX solving all of them, while no more touch than it keeps
-    (CPU MuJoCo's broadphase counts them); a cap below what touches at once changes it."""
+    (CPU MuJoCo's broadphase counts them). (That a cap below what touches changes the motion:
+    tests/test_bench.py, the contacts section's cap of 4.)"""
     ctrl, _ = recording
     cap, touching = EnvConfig().max_contacts, int(cpu["ncon"].max())
-    assert mjx.make_data(mjx.put_model(model))._impl.ncon == 112 and 4 < touching < cap
-    capped = mjx_replay(scene.load_model(max_contacts=cap), ctrl)
-    starved = mjx_replay(scene.load_model(max_contacts=touching // 2), ctrl)
+    capped_model = scene.load_model(max_contacts=cap)
+    assert mjx.make_data(mjx.put_model(model))._impl.ncon == 112
+    assert mjx.make_data(mjx.put_model(capped_model))._impl.ncon == cap and 4 < touching < cap
+    capped = mjx_replay(capped_model, ctrl)
     robot = robot_bodies(model)
     gap = np.abs(capped["xpos"][:, robot] - mjx_run["xpos"][:, robot]).max()
-    starved_gap = np.abs(starved["xpos"][:, robot] - mjx_run["xpos"][:, robot]).max()
-    assert gap < CAP_TOL and starved_gap > 10 * CAP_TOL, (gap, starved_gap)
+    assert gap < CAP_TOL, gap
 
 
 def test_jump_landmarks_agree(model, recording, cpu, mjx_run):
