@@ -19,7 +19,7 @@ import jax
 import numpy as np
 from mujoco import mjx
 
-from locust_mjx.bench.backend import accuracy, put, record_jump
+from locust_mjx.bench.backend import Recording, accuracy, put, record_jump
 from locust_mjx.bench.config import parse_cap
 from locust_mjx.bench.env_rates import mjx_row
 from locust_mjx.env import scene
@@ -28,15 +28,14 @@ from locust_mjx.env.locust_env import LocustEnv
 from locust_mjx.env.wrappers import wrap_for_training
 
 
-def cap_row(cap: int | None, n_envs: int, steps: int, repeats: int) -> dict:
+def cap_row(cap: int | None, rec: Recording, n_envs: int, steps: int, repeats: int) -> dict:
     env = LocustEnv(EnvConfig(max_contacts=cap))
     one = mjx.make_data(env.mjx_model)
     row = {"max_contacts": "none" if cap is None else cap, "contacts": int(one._impl.ncon),  # noqa: SLF001
            "constraint_rows": int(one._impl.nefc)}  # noqa: SLF001
     try:
         row.update(mjx_row(env, n_envs, steps, repeats))
-        model = scene.load_model(max_contacts=cap)
-        return {**row, **accuracy(model, record_jump(model), *put(model, "jax"))}
+        return {**row, **accuracy(env.mj_model, rec, *put(env.mj_model, "jax"))}
     except FloatingPointError as err:
         return {**row, "failed": str(err)}
 
@@ -79,9 +78,10 @@ def relative_to_first(rows: list[dict]) -> None:
 def contacts_section(caps: list[str], n_envs: int, steps: int, repeats: int,
                      touch_steps: int) -> dict:
     parsed = [parse_cap(c) for c in caps]  # every cap is checked before any runs
+    rec = record_jump(scene.load_model())  # CPU MuJoCo: the same recording for every cap
     rows = []
     for cap in parsed:
-        rows.append(cap_row(cap, n_envs, steps, repeats))
+        rows.append(cap_row(cap, rec, n_envs, steps, repeats))
         r = rows[-1]
         print(f"  contacts {r['max_contacts']!s:<5} {r['constraint_rows']:>4} rows " + (
             f"failed: {r['failed']}" if "failed" in r else
